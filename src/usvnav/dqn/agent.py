@@ -1,0 +1,180 @@
+"""DQN (Mnih et al. 2015) as the paper's Algorithm 2: online and target networks of one shape, experience replay,
+target copied every C updates, fixed epsilon-greedy exploration, RMSProp on the squared TD error.
+
+Knows arrays and spaces only, never maps or environments.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from usvnav.dqn.network import MLP
+from usvnav.dqn.replay import Batch
+
+F32 = NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """Hyperparameters of the learner (paper Tables 1, 2, 4; extras off by default)."""
+
+    hidden: tuple[int, int] = (12, 13)
+    """Sizes of the two hidden ReLU layers."""
+    lr: float = 0.03
+    """RMSProp learning rate."""
+    gamma: float = 0.9
+    """Discount factor."""
+    batch_size: int = 64
+    """Transitions per gradient update."""
+    target_update: int = 3000
+    """C: copy the online network into the target network every C gradient updates."""
+    double_dqn: bool = False
+    """Double DQN target (van Hasselt et al. 2016): the online network picks a', the target network values it."""
+    loss: str = "mse"
+    """"mse" = squared TD error (the paper); "huber" = smooth L1 with delta 1 (what Stable-Baselines3 uses)."""
+    max_grad_norm: float | None = None
+    """Clip the gradient's global L2 norm to this value (None: no clipping, as in the paper)."""
+    rms_alpha: float = 0.99
+    """RMSProp smoothing constant (PyTorch's default)."""
+    rms_eps: float = 1e-8
+    """RMSProp denominator epsilon (PyTorch's default)."""
+
+    def __post_init__(self) -> None:
+        if len(self.hidden) != 2 or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
+            raise ValueError(f"hidden must be two positive integers, got {self.hidden}")
+        if not _number(self.lr) or not (math.isfinite(self.lr) and self.lr > 0):
+            raise ValueError(f"lr must be a positive number, got {self.lr}")
+        for name in ("gamma", "rms_alpha"):
+            v = getattr(self, name)
+            if not _number(v) or not 0.0 <= v <= 1.0:
+                raise ValueError(f"{name} must be a number in [0, 1], got {v}")
+        for name in ("batch_size", "target_update"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be a positive integer, got {v}")
+        if self.loss not in ("mse", "huber"):
+            raise ValueError(f"loss must be 'mse' or 'huber', got {self.loss!r}")
+        if self.max_grad_norm is not None and not (math.isfinite(self.max_grad_norm) and self.max_grad_norm > 0):
+            raise ValueError(f"max_grad_norm must be positive or None, got {self.max_grad_norm}")
+        if not (math.isfinite(self.rms_eps) and self.rms_eps > 0):
+            raise ValueError(f"rms_eps must be positive, got {self.rms_eps}")
+
+
+def _number(v: object) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def td_target(
+    reward: F32,
+    terminated: F32,
+    gamma: float,
+    next_q_target: F32,
+    next_q_online: F32 | None = None,
+) -> F32:
+    """y = r on termination, else r + gamma * Q_target(s', a*), with a* = argmax Q_target (DQN) or argmax
+    Q_online (Double DQN, when ``next_q_online`` is given). Truncated transitions are not terminated."""
+    if next_q_online is None:
+        next_v = next_q_target.max(axis=1)
+    else:
+        a_star = next_q_online.argmax(axis=1)
+        next_v = next_q_target[np.arange(a_star.size), a_star]
+    y: F32 = (reward + gamma * (1.0 - terminated) * next_v).astype(np.float32)
+    return y
+
+
+class DQNAgent:
+    """Online/target Q-networks and their RMSProp optimiser, all in flat float32 buffers."""
+
+    def __init__(self, obs_dim: int, n_actions: int, config: DQNConfig, rng: np.random.Generator) -> None:
+        self.config = config
+        self.obs_dim = int(obs_dim)
+        self.n_actions = int(n_actions)
+        sizes = (self.obs_dim, config.hidden[0], config.hidden[1], self.n_actions)
+        self.online = MLP(sizes, rng)
+        self.target = MLP(sizes)
+        self.target.copy_from(self.online)
+        self._grad_flat = np.zeros_like(self.online.flat)
+        self._grads = self.online.views_of(self._grad_flat)
+        self.square_avg = np.zeros_like(self.online.flat)
+        self.updates = 0
+
+    # --------------------------------------------------------------- acting
+    def greedy(self, obs: F32) -> NDArray[np.int64]:
+        """argmax_a Q(s, a) for a batch of observations."""
+        actions: NDArray[np.int64] = self.online.forward(np.asarray(obs, np.float32)).argmax(axis=1)
+        return actions
+
+    def act(self, obs: F32, epsilon: float, rng: np.random.Generator) -> NDArray[np.int64]:
+        """Epsilon-greedy, batched: a random action with probability epsilon, else greedy (SPEC 5; the paper's
+        eq. 21 prints the two cases the other way round)."""
+        actions = self.greedy(obs)
+        explore = rng.random(actions.size) < epsilon
+        n = int(explore.sum())
+        if n:
+            actions[explore] = rng.integers(0, self.n_actions, n)
+        return actions
+
+    # -------------------------------------------------------------- learning
+    def update(self, batch: Batch) -> float:
+        """One gradient step on a batch; syncs the target network every C updates. Returns the loss."""
+        cfg = self.config
+        next_q_t = self.target.forward(batch.next_obs)
+        next_q_o = self.online.forward(batch.next_obs) if cfg.double_dqn else None
+        y = td_target(batch.reward, batch.terminated, cfg.gamma, next_q_t, next_q_o)
+        q, cache = self.online.forward_cached(batch.obs)
+        rows = np.arange(y.size)
+        delta = q[rows, batch.action] - y
+        if cfg.loss == "mse":
+            loss = float(np.mean(delta * delta))
+            g = (2.0 / y.size) * delta
+        else:
+            a = np.abs(delta)
+            loss = float(np.mean(np.where(a < 1.0, 0.5 * delta * delta, a - 0.5)))
+            g = np.clip(delta, -1.0, 1.0) / y.size
+        dq = np.zeros_like(q)
+        dq[rows, batch.action] = g
+        self.online.backward(cache, dq, self._grads)
+        grad = self._grad_flat
+        if cfg.max_grad_norm is not None:
+            norm = float(np.sqrt(np.dot(grad, grad)))
+            coef = cfg.max_grad_norm / (norm + 1e-6)
+            if coef < 1.0:
+                grad *= coef
+        # RMSProp exactly as torch.optim.RMSprop (no momentum, not centred).
+        sa = self.square_avg
+        sa *= cfg.rms_alpha
+        sa += (1.0 - cfg.rms_alpha) * grad * grad
+        self.online.flat -= cfg.lr * grad / (np.sqrt(sa) + cfg.rms_eps)
+        self.updates += 1
+        if self.updates % cfg.target_update == 0:
+            self.sync_target()
+        return loss
+
+    def sync_target(self) -> None:
+        """theta^- <- theta."""
+        self.target.copy_from(self.online)
+
+    # ---------------------------------------------------------- checkpoints
+    def tensors(self) -> dict[str, NDArray[np.float32]]:
+        """Everything needed to resume learning: both networks and the optimiser state."""
+        out = self.online.state_dict("online.")
+        out.update(self.target.state_dict("target."))
+        out["optim.square_avg"] = self.square_avg.copy()
+        out["optim.updates"] = np.array([self.updates], np.int64)  # type: ignore[dict-item]
+        return out
+
+    def load_tensors(self, tensors: dict[str, NDArray[np.generic]], policy_only: bool = False) -> None:
+        self.online.load_state_dict(tensors, "online.")  # type: ignore[arg-type]
+        if policy_only:
+            self.target.copy_from(self.online)
+            return
+        self.target.load_state_dict(tensors, "target.")  # type: ignore[arg-type]
+        sa = np.asarray(tensors["optim.square_avg"])
+        if sa.shape != self.square_avg.shape:
+            raise ValueError(f"optimiser state has shape {sa.shape}, the network needs {self.square_avg.shape}")
+        self.square_avg[...] = sa
+        self.updates = int(np.asarray(tensors["optim.updates"])[0])

@@ -1,0 +1,85 @@
+"""Experience replay memory (paper Algorithm 2): a preallocated numpy ring buffer, filled N transitions at a time."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+class Batch(NamedTuple):
+    """A sample of transitions. ``terminated`` marks true terminal states (goal or collision) only: a truncated
+    episode is not terminal and its TD target still bootstraps."""
+
+    obs: NDArray[np.float32]
+    action: NDArray[np.int64]
+    reward: NDArray[np.float32]
+    next_obs: NDArray[np.float32]
+    terminated: NDArray[np.float32]
+
+
+class ReplayMemory:
+    """Fixed-capacity FIFO memory of ``(s, a, r, s', terminated)``; uniform sampling with replacement."""
+
+    def __init__(self, capacity: int, obs_dim: int) -> None:
+        if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
+            raise ValueError(f"replay capacity must be a positive integer, got {capacity}")
+        self.capacity = capacity
+        self.obs = np.zeros((capacity, obs_dim), np.float32)
+        self.next_obs = np.zeros((capacity, obs_dim), np.float32)
+        self.action = np.zeros(capacity, np.int64)
+        self.reward = np.zeros(capacity, np.float32)
+        self.terminated = np.zeros(capacity, np.float32)
+        self.pos = 0
+        self.size = 0
+
+    def add(
+        self,
+        obs: NDArray[np.float32],
+        action: NDArray[np.integer],
+        reward: NDArray[np.floating],
+        next_obs: NDArray[np.float32],
+        terminated: NDArray[np.bool_],
+    ) -> None:
+        """Append a batch of N transitions (wrapping around, oldest overwritten first)."""
+        n = len(action)
+        if n > self.capacity:  # only the newest `capacity` transitions can be kept
+            obs, action, reward, next_obs, terminated = (
+                a[-self.capacity :] for a in (obs, action, reward, next_obs, terminated)
+            )
+            n = self.capacity
+        idx = (self.pos + np.arange(n)) % self.capacity
+        self.obs[idx] = obs
+        self.action[idx] = action
+        self.reward[idx] = reward
+        self.next_obs[idx] = next_obs
+        self.terminated[idx] = terminated
+        self.pos = int((self.pos + n) % self.capacity)
+        self.size = min(self.size + n, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty replay memory")
+        i = rng.integers(0, self.size, batch_size)
+        return Batch(self.obs[i], self.action[i], self.reward[i], self.next_obs[i], self.terminated[i])
+
+    def state(self) -> dict[str, NDArray[np.generic]]:
+        """Arrays for a checkpoint (only the filled part)."""
+        n = self.size
+        return {
+            "obs": self.obs[:n], "next_obs": self.next_obs[:n], "action": self.action[:n],
+            "reward": self.reward[:n], "terminated": self.terminated[:n],
+            "pos_size": np.array([self.pos, self.size], np.int64),
+        }
+
+    def load_state(self, arrays: dict[str, NDArray[np.generic]]) -> None:
+        pos, size = (int(v) for v in arrays["pos_size"])
+        if not (0 <= size <= self.capacity and 0 <= pos < self.capacity):
+            raise ValueError(f"replay checkpoint (pos {pos}, size {size}) does not fit capacity {self.capacity}")
+        for key in ("obs", "next_obs", "action", "reward", "terminated"):
+            a = arrays[key]
+            if a.shape[0] != size or a.shape[1:] != getattr(self, key).shape[1:]:
+                raise ValueError(f"replay checkpoint array {key!r} has shape {a.shape}, expected ({size}, ...)")
+            getattr(self, key)[:size] = a
+        self.pos, self.size = pos, size

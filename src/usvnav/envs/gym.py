@@ -1,0 +1,213 @@
+"""Gymnasium wrappers over the batched core: ``usvnav/SingleUSV-v0`` and its native vector env."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+from pathlib import Path
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from numpy.typing import NDArray
+
+from usvnav.envs.rewards import SingleRewardConfig
+from usvnav.envs.single import OBS_DIM, SINGLE_ACTIONS_DEG, SingleUSVConfig, SingleUSVCore
+from usvnav.maps import DEFAULT_MAP, OccupancyGrid, Scenario, load_map
+
+
+def _resolve_map(map: str | Path | OccupancyGrid) -> OccupancyGrid:
+    return map if isinstance(map, OccupancyGrid) else load_map(map)
+
+
+def _resolve_rewards(rewards: SingleRewardConfig | dict[str, Any] | None) -> SingleRewardConfig:
+    if rewards is None:
+        return SingleRewardConfig()
+    if isinstance(rewards, SingleRewardConfig):
+        return rewards
+    known = {f.name for f in fields(SingleRewardConfig)}
+    unknown = set(rewards) - known
+    if unknown:
+        raise ValueError(f"unknown reward coefficient(s) {sorted(unknown)}; known: {sorted(known)}")
+    return SingleRewardConfig(**rewards)
+
+
+def _scenario(
+    grid: OccupancyGrid,
+    start: tuple[float, float, float] | None,
+    goal: tuple[float, float] | None,
+    goal_half: float | None,
+) -> Scenario:
+    base = grid.scenario
+    if base is None and (start is None or goal is None):
+        raise ValueError(f"map {grid.name!r} has no default scenario: give start=(x, y, phi) and goal=(x, y)")
+    s = start if start is not None else base.start  # type: ignore[union-attr]
+    g = goal if goal is not None else base.goal  # type: ignore[union-attr]
+    h = goal_half if goal_half is not None else (base.goal_half if base is not None else 20.0)
+    return Scenario((float(s[0]), float(s[1]), float(s[2])), (float(g[0]), float(g[1])), float(h))
+
+
+def make_core(
+    num_envs: int,
+    map: str | Path | OccupancyGrid = DEFAULT_MAP,
+    speed: float = 30.0,
+    max_episode_steps: int = 150,
+    rewards: SingleRewardConfig | dict[str, Any] | None = None,
+    start: tuple[float, float, float] | None = None,
+    goal: tuple[float, float] | None = None,
+    goal_half: float | None = None,
+    random_start: bool = False,
+    autoreset: bool = True,
+) -> SingleUSVCore:
+    """Build the batched core from the keyword arguments the registered envs accept."""
+    grid = _resolve_map(map)
+    config = SingleUSVConfig(
+        speed=float(speed), max_steps=int(max_episode_steps), rewards=_resolve_rewards(rewards),
+        random_start=bool(random_start),
+    )
+    return SingleUSVCore(grid, num_envs, config, _scenario(grid, start, goal, goal_half), autoreset=autoreset)
+
+
+def _spaces() -> tuple[spaces.Box, spaces.Discrete]:
+    obs = spaces.Box(np.array([0.0, 0.0, -1.0], np.float32), np.array([1.0, 1.0, 1.0], np.float32), dtype=np.float32)
+    return obs, spaces.Discrete(SINGLE_ACTIONS_DEG.size)
+
+
+class SingleUSVEnv(gym.Env[NDArray[np.float32], np.int64]):
+    """Single-USV path planning on a raster map (Zhou et al. 2019, section III-B).
+
+    ## Description
+    A vessel with constant surge speed ``v`` (px/step) chooses a heading change each step and must reach the
+    square goal area without touching land or leaving the map. World frame: origin at the map's south-west
+    corner, x east, y north, 1 unit = 1 px; headings counter-clockwise from +x.
+
+    ## Action Space
+    ``Discrete(13)``: heading change ``-60 + 10 * a`` degrees (0 = -60 deg, 6 = straight on, 12 = +60 deg).
+
+    ## Observation Space
+    ``Box(3,)`` float32, the paper's 3-feature state normalised:
+
+    | index | observation | min | max |
+    |---|---|---|---|
+    | 0 | x / W | 0 | 1 |
+    | 1 | y / H | 0 | 1 |
+    | 2 | phi / pi | -1 | 1 |
+
+    ## Rewards
+    The sum of five terms, each reported in ``info["reward_terms"]`` (coefficients:
+    :class:`usvnav.envs.rewards.SingleRewardConfig`): ``terminal`` on entering the goal area; ``obstacle`` when
+    the straight segment to the next position touches an obstacle or off-map cell (Fig. 4b-c, exact raster
+    test); ``heading`` (eq. 9) ``-l_dphi |a| - l_phi0 |wrap(phi' - phi0)|`` with ``phi0`` the bearing from the
+    current position to the goal; ``distance`` (eq. 10) ``-l_dist * ||(x', y') - goal||``; ``safety`` when an
+    obstacle lies in the 21 x 21 px square around the next position.
+
+    ## Starting State
+    The scenario start ``(x, y, phi)`` of the map (top-left for the paper maps), ``options={"start": (x, y,
+    phi)}`` in :meth:`reset`, or a random safe water cell with ``random_start=True``.
+
+    ## Episode End
+    ### Termination
+    Entering the goal area (the step's segment meets the square; ``info["success"]``) or a collision
+    (``info["collision"]``; a collision on the same step as goal entry is a collision).
+    ### Truncation
+    After ``max_episode_steps`` steps (default 150).
+
+    ## Arguments
+    ``map`` (name, ``.png``/``.npy`` path or :class:`OccupancyGrid`, default ``"complex"``), ``speed`` (px/step,
+    default 30), ``max_episode_steps``, ``rewards`` (config or dict of coefficients), ``start``, ``goal``,
+    ``goal_half``, ``random_start``, ``render_mode`` (``"rgb_array"``).
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.core = make_core(1, autoreset=False, **kwargs)
+        self.observation_space, self.action_space = _spaces()
+        self.render_mode = render_mode
+        self._trail: list[tuple[float, float]] = []
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        # The core's generator is derived from the env's, so the only randomness is self.np_random.
+        self.core.rng = self.np_random
+        start = (options or {}).get("start")
+        self.core.reset_envs(np.arange(1), start=tuple(start) if start is not None else None)
+        self._trail = [(float(self.core.x[0]), float(self.core.y[0]))]
+        return self.core.observe()[0], {}
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
+        out = self.core.step(np.asarray([action], np.int64).reshape(1))
+        self._trail.append((float(self.core.x[0]), float(self.core.y[0])))
+        info = {
+            "success": bool(out.success[0]),
+            "collision": bool(out.collision[0]),
+            "reward_terms": {k: float(v[0]) for k, v in out.terms.items()},
+        }
+        return out.obs[0], float(out.reward[0]), bool(out.terminated[0]), bool(out.truncated[0]), info
+
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+        if self.render_mode != "rgb_array":
+            return None
+        grid = self.core.grid
+        img = np.where(grid.occ[::-1, :, None], 0, 255).astype(np.uint8).repeat(3, axis=2)
+        s = self.core.scenario
+        h = grid.height
+        gx0, gx1 = int(max(s.goal[0] - s.goal_half, 0)), int(min(s.goal[0] + s.goal_half, grid.width - 1))
+        gy0, gy1 = int(max(s.goal[1] - s.goal_half, 0)), int(min(s.goal[1] + s.goal_half, h - 1))
+        img[h - 1 - gy1 : h - gy0, gx0 : gx1 + 1] = (255, 215, 0)
+        for x, y in self._trail:
+            ix, iy = int(math.floor(x)), int(math.floor(y))
+            if 0 <= ix < grid.width and 0 <= iy < h:
+                img[max(h - 1 - iy - 2, 0) : h - iy + 2, max(ix - 2, 0) : ix + 3] = (220, 0, 0)
+        return img
+
+
+class SingleUSVVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]):
+    """The native batched vector env of ``usvnav/SingleUSV-v0`` (same-step auto-reset).
+
+    When sub-env ``i`` ends, the returned observation is already the first of its next episode; the final
+    observation is in ``info["final_obs"][i]`` (Gymnasium's ``AutoresetMode.SAME_STEP``). ``info`` also carries
+    ``success``, ``collision`` and ``reward_terms`` as arrays.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
+        self.core = make_core(num_envs, autoreset=True, **kwargs)
+        self.num_envs = num_envs
+        self.single_observation_space, self.single_action_space = _spaces()
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
+
+    def reset(
+        self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        if isinstance(seed, list):
+            seed = seed[0] if seed else None
+        super().reset(seed=seed)
+        self.core.rng = self.np_random
+        self.core.reset_envs(np.arange(self.num_envs))
+        return self.core.observe(), {}
+
+    def step(
+        self, actions: NDArray[np.int64]
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        out = self.core.step(np.asarray(actions, np.int64))
+        info: dict[str, Any] = {"success": out.success, "collision": out.collision, "reward_terms": out.terms}
+        done = out.terminated | out.truncated
+        if done.any():
+            info["final_obs"] = out.final_obs  # rows where ``_final_obs`` is False equal ``obs``
+            info["_final_obs"] = done
+        return out.obs, out.reward, out.terminated, out.truncated, info
+
+
+__all__ = ["OBS_DIM", "SingleUSVEnv", "SingleUSVVectorEnv", "make_core"]

@@ -1,0 +1,190 @@
+"""The batched single-USV MDP (paper III-B, SPEC 3): N independent vessels advanced in one array step.
+
+This is the only implementation of the physics and rewards; the Gymnasium env, its vector env and the trainers
+are thin wrappers over :class:`SingleUSVCore`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from usvnav.envs import rewards as R
+from usvnav.envs.kinematics import advance, wrap_angle
+from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
+from usvnav.maps.geometry import CollisionRaster, reachable_mask, segment_hits_box
+from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+SINGLE_ACTIONS_DEG = np.arange(-60, 61, 10, dtype=np.float64)
+"""The 13 heading changes of eq. (7): index 0 = -60 deg (starboard, clockwise), 6 = straight on, 12 = +60 deg."""
+SINGLE_ACTIONS_RAD = np.deg2rad(SINGLE_ACTIONS_DEG)
+OBS_DIM = 3
+
+
+@dataclass(frozen=True)
+class SingleUSVConfig:
+    """Everything that defines a single-USV task besides the map."""
+
+    speed: float = 30.0
+    """Surge speed v in px per step (the paper uses 30 and 50)."""
+    max_steps: int = 150
+    """Episode truncation length in steps."""
+    rewards: R.SingleRewardConfig = field(default_factory=R.SingleRewardConfig)
+    """Reward coefficients."""
+    safety_half: int = 10
+    """Half-size of the safety square in px (10 = the paper's 21 x 21 px square)."""
+    random_start: bool = False
+    """Start each episode at a random safe water cell with a random heading instead of the scenario start."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.speed, bool) or not (math.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"speed must be a positive number of px per step, got {self.speed}")
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise ValueError(f"max_steps must be a positive integer, got {self.max_steps}")
+        if isinstance(self.safety_half, bool) or not isinstance(self.safety_half, int) or self.safety_half < 0:
+            raise ValueError(f"safety_half must be a non-negative integer, got {self.safety_half}")
+
+
+class StepBatch(NamedTuple):
+    """What :meth:`SingleUSVCore.step` returns, all arrays of length N.
+
+    ``obs`` is the observation to act on next (after auto-reset where an episode ended); ``final_obs`` is the
+    observation reached by this step (what the TD target bootstraps from).
+    """
+
+    obs: NDArray[np.float32]
+    final_obs: NDArray[np.float32]
+    reward: FloatArray
+    terminated: BoolArray
+    truncated: BoolArray
+    success: BoolArray
+    collision: BoolArray
+    terms: dict[str, FloatArray]
+
+
+class SingleUSVCore:
+    """N single-USV episodes on one map, stepped together.
+
+    State is a struct of arrays (``x``, ``y``, ``phi``, ``steps``); ``step`` takes N action indices. With
+    ``autoreset=True`` an episode that ends is restarted in the same call (its final observation is returned in
+    ``final_obs``). Randomness (random starts only) comes from the generator seeded in :meth:`reset`.
+    """
+
+    def __init__(
+        self,
+        grid: OccupancyGrid,
+        num_envs: int = 1,
+        config: SingleUSVConfig | None = None,
+        scenario: Scenario | None = None,
+        autoreset: bool = True,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs}")
+        self.grid = grid
+        self.config = config or SingleUSVConfig()
+        scenario = scenario or grid.scenario
+        if scenario is None:
+            raise MapError(f"map {grid.name!r} has no default start/goal; give a scenario")
+        check_scenario(grid, scenario)
+        self.scenario = scenario
+        self.num_envs = num_envs
+        self.autoreset = autoreset
+        self.raster = CollisionRaster.build(grid, self.config.safety_half)
+        self._scale = np.array([1.0 / grid.width, 1.0 / grid.height, 1.0 / math.pi])
+        self.x = np.zeros(num_envs)
+        self.y = np.zeros(num_envs)
+        self.phi = np.zeros(num_envs)
+        self.steps = np.zeros(num_envs, np.int64)
+        self.rng = np.random.default_rng()
+        self._start_cells: NDArray[np.intp] | None = None
+
+    # ---------------------------------------------------------------- resets
+    def _random_start_cells(self) -> NDArray[np.intp]:
+        if self._start_cells is None:
+            labels, navigable = reachable_mask(self.grid.occ, SAFETY_MARGIN_PX)
+            gx, gy = self.scenario.goal
+            goal_label = labels[int(gy), int(gx)]
+            pool = navigable & (labels == goal_label) if goal_label else ~self.grid.occ
+            self._start_cells = np.flatnonzero(pool)
+        return self._start_cells
+
+    def reset(self, seed: int | None = None) -> NDArray[np.float32]:
+        """Restart all N episodes; ``seed`` reseeds the generator behind random starts."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.reset_envs(np.arange(self.num_envs))
+        return self.observe()
+
+    def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
+        """Restart the episodes ``idx`` at ``start``, the scenario start, or random starts (config)."""
+        n = idx.size
+        if n == 0:
+            return
+        if start is not None:
+            x, y, phi = (float(v) for v in start)
+            check_scenario(self.grid, Scenario((x, y, phi), self.scenario.goal, self.scenario.goal_half))
+            self.x[idx], self.y[idx], self.phi[idx] = x, y, wrap_angle(np.float64(phi))
+        elif self.config.random_start:
+            cells = self.rng.choice(self._random_start_cells(), size=n)
+            iy, ix = np.divmod(cells, self.grid.width)
+            self.x[idx] = ix + self.rng.random(n)
+            self.y[idx] = iy + self.rng.random(n)
+            self.phi[idx] = self.rng.uniform(-math.pi, math.pi, n)
+        else:
+            self.x[idx], self.y[idx], self.phi[idx] = self.scenario.start
+        self.steps[idx] = 0
+
+    def observe(self) -> NDArray[np.float32]:
+        """Normalised observations ``(x / W, y / H, phi / pi)``, shape (N, 3), clipped to the observation box."""
+        return self._normalise(self.x, self.y, self.phi)
+
+    def _normalise(self, x: FloatArray, y: FloatArray, phi: FloatArray) -> NDArray[np.float32]:
+        obs = np.stack([x, y, phi], axis=1) * self._scale
+        np.clip(obs, (0.0, 0.0, -1.0), (1.0, 1.0, 1.0), out=obs)
+        return obs.astype(np.float32)
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: NDArray[np.integer]) -> StepBatch:
+        """Advance all N vessels by one action each (indices into :data:`SINGLE_ACTIONS_DEG`)."""
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs,):
+            raise ValueError(f"expected {self.num_envs} actions, got shape {a.shape}")
+        if a.size and (a.min() < 0 or a.max() >= SINGLE_ACTIONS_RAD.size):
+            raise ValueError(f"actions must be in 0..{SINGLE_ACTIONS_RAD.size - 1}")
+        cfg = self.config
+        rc = cfg.rewards
+        gx, gy = self.scenario.goal
+        dphi = SINGLE_ACTIONS_RAD[a]
+        x, y, phi = self.x, self.y, self.phi
+        x1, y1, phi1 = advance(x, y, phi, dphi, cfg.speed)
+        collision = self.raster.segment_blocked(x, y, x1, y1)
+        success = segment_hits_box(x, y, x1, y1, gx, gy, self.scenario.goal_half) & ~collision
+        unsafe = self.raster.unsafe(x1, y1)
+        phi_ref = np.arctan2(gy - y, gx - x) if rc.arrival_heading is None else np.full_like(x, rc.arrival_heading)
+        terms = {
+            "terminal": R.terminal_term(success, rc),
+            "obstacle": R.obstacle_term(collision, rc.obstacle),
+            "heading": R.heading_term(phi, phi + dphi, phi_ref, rc),
+            "distance": R.distance_term(x1, y1, gx, gy, rc),
+            "safety": R.safety_term(unsafe, rc.safety),
+        }
+        reward = terms["terminal"] + terms["obstacle"] + terms["heading"] + terms["distance"] + terms["safety"]
+        self.x, self.y, self.phi = x1, y1, phi1
+        self.steps += 1
+        terminated = success | collision
+        truncated = (self.steps >= cfg.max_steps) & ~terminated
+        final_obs = self.observe()
+        obs = final_obs
+        if self.autoreset:
+            done = np.flatnonzero(terminated | truncated)
+            if done.size:
+                self.reset_envs(done)
+                obs = self.observe()
+        return StepBatch(obs, final_obs, reward, terminated, truncated, success, collision, terms)

@@ -1,0 +1,240 @@
+"""Exact raster geometry, batched over N queries.
+
+Collision semantics (used everywhere in usvnav): every obstacle cell and every cell off the map is a *closed*
+unit square ``[ix, ix+1] x [iy, iy+1]``. A straight segment collides iff it has at least one point in common
+with such a square, so grazing a corner or running along an edge of land counts (the conservative choice for a
+vessel). Coordinates are compared with a tolerance of :data:`EPS` px, i.e. squares are inflated by 1e-9 px,
+which makes the test robust to rounding and is far below any physical meaning.
+
+The segment test is a supercover traversal written for numpy: each segment is walked along its major axis one
+unit column at a time; within a column the segment spans at most three cells of the minor axis (its slope is at
+most 1), so an ``(N, columns, 3)`` block of lookups covers every cell the segment touches. No sampling: a 1-px
+wall can never be tunnelled through, whatever the step length. A cheap, exact pre-filter skips the traversal for
+segments whose distance to every obstacle is provably positive (a chain of obstacle-free disks from a distance
+transform covers them).
+
+The safety test counts obstacle cells in a square window with a summed-area table: O(1) per query.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from usvnav.maps.grid import OccupancyGrid
+
+EPS = 1e-9
+"""Tolerance (px) on coordinates in the closed-square tests."""
+
+_PAD = 2
+_PREFILTER_SAMPLES = 5
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True, eq=False)
+class CollisionRaster:
+    """Pre-computed lookup tables of one grid for batched collision, safety and clearance queries.
+
+    Build it once per map (``CollisionRaster.build(grid)``) and reuse it; every query is vectorised.
+
+    Attributes:
+        width, height: map size in px.
+        safety_half: half-size of the safety window in cells (10 gives the paper's 21 x 21 px square).
+    """
+
+    width: int
+    height: int
+    safety_half: int
+    _flat: NDArray[np.bool_]  # padded occupancy, then its transpose, raveled
+    _wp: int
+    _hp: int
+    _sat: NDArray[np.int32]
+    _lower_bound: FloatArray  # padded, per cell: a lower bound on the distance from any point in it to obstacles
+    _edt_idx: NDArray[np.intp]  # nearest obstacle cell (padded indices) of every padded cell
+
+    @staticmethod
+    def build(grid: OccupancyGrid, safety_half: int = 10) -> CollisionRaster:
+        if safety_half < 0:
+            raise ValueError(f"safety_half must be >= 0, got {safety_half}")
+        occ = grid.occ
+        h, w = occ.shape
+        padded = np.pad(occ, _PAD, constant_values=True)
+        flat = np.concatenate([padded.ravel(), np.ascontiguousarray(padded.T).ravel()])
+        sp = np.pad(occ, safety_half, constant_values=True).astype(np.int32)
+        sat = np.zeros((sp.shape[0] + 1, sp.shape[1] + 1), np.int32)
+        sat[1:, 1:] = sp.cumsum(0).cumsum(1)
+        # Distance between the centres of a cell and of its nearest obstacle cell; any point of the cell is at
+        # least that minus sqrt(2) away from every point of every obstacle square (triangle inequality).
+        edt, idx = ndimage.distance_transform_edt(~padded, return_indices=True)
+        lower = edt - math.sqrt(2.0) - 1e-6
+        return CollisionRaster(w, h, safety_half, flat, padded.shape[1], padded.shape[0], sat, lower, idx)
+
+    # ------------------------------------------------------------------ points
+    def _cell(self, x: FloatArray, y: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """Padded (row, col) of the cell containing each point, clipped into the obstacle padding."""
+        ix = np.clip(np.floor(x), -_PAD, self.width + _PAD - 1).astype(np.intp) + _PAD
+        iy = np.clip(np.floor(y), -_PAD, self.height + _PAD - 1).astype(np.intp) + _PAD
+        return iy, ix
+
+    def point_blocked(self, x: FloatArray, y: FloatArray) -> BoolArray:
+        """True where the point is in an obstacle cell or off the map (half-open cells, SPEC 1)."""
+        x = np.asarray(x, np.float64)
+        y = np.asarray(y, np.float64)
+        iy, ix = self._cell(np.nan_to_num(x, nan=-1.0), np.nan_to_num(y, nan=-1.0))
+        blocked: BoolArray = self._flat[iy * self._wp + ix]
+        return blocked | ~np.isfinite(x) | ~np.isfinite(y)
+
+    def unsafe(self, x: FloatArray, y: FloatArray) -> BoolArray:
+        """True where any obstacle (or off-map) cell lies in the safety window centred on the point's cell."""
+        s = self.safety_half
+        ix = np.clip(np.floor(np.nan_to_num(x, nan=-1.0)), 0, self.width - 1).astype(np.intp)
+        iy = np.clip(np.floor(np.nan_to_num(y, nan=-1.0)), 0, self.height - 1).astype(np.intp)
+        sat = self._sat
+        k = 2 * s + 1
+        count = sat[iy + k, ix + k] - sat[iy, ix + k] - sat[iy + k, ix] + sat[iy, ix]
+        return count > 0
+
+    def clearance(self, x: FloatArray, y: FloatArray) -> FloatArray:
+        """Distance (px) from each point to the nearest obstacle or off-map square, 0 inside one.
+
+        Exact distance to the obstacle cell nearest to the point's cell centre (a distance transform); this is
+        the true clearance or overestimates it by less than one pixel. For metrics, not for collision.
+        """
+        x = np.asarray(x, np.float64)
+        y = np.asarray(y, np.float64)
+        iy, ix = self._cell(x, y)
+        oy = self._edt_idx[0, iy, ix] - _PAD
+        ox = self._edt_idx[1, iy, ix] - _PAD
+        dx = np.maximum(np.maximum(ox - x, x - (ox + 1)), 0.0)
+        dy = np.maximum(np.maximum(oy - y, y - (oy + 1)), 0.0)
+        return np.where(self.point_blocked(x, y), 0.0, np.hypot(dx, dy))
+
+    # ---------------------------------------------------------------- segments
+    def segment_blocked(
+        self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray, prefilter: bool = True
+    ) -> BoolArray:
+        """True where the closed segment (x0, y0)-(x1, y1) touches an obstacle or off-map square.
+
+        Batched over N segments of any length. ``prefilter=False`` runs the exact traversal on every segment
+        (the pre-filter never changes the answer; the switch exists for tests and benchmarks).
+        """
+        x0, y0, x1, y1 = (np.asarray(a, np.float64).ravel() for a in (x0, y0, x1, y1))
+        out = np.zeros(x0.shape, np.bool_)
+        finite = np.isfinite(x0) & np.isfinite(y0) & np.isfinite(x1) & np.isfinite(y1)
+        out[~finite] = True
+        todo = np.flatnonzero(finite)
+        if prefilter and todo.size:
+            free = self._provably_free(x0[todo], y0[todo], x1[todo], y1[todo])
+            todo = todo[~free]
+        if todo.size:
+            out[todo] = self._traverse(x0[todo], y0[todo], x1[todo], y1[todo])
+        return out
+
+    def _provably_free(self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray) -> BoolArray:
+        """True where a chain of obstacle-free disks around sample points covers the whole segment."""
+        k = _PREFILTER_SAMPLES
+        t = np.linspace(0.0, 1.0, k)
+        xs = x0[:, None] + (x1 - x0)[:, None] * t
+        ys = y0[:, None] + (y1 - y0)[:, None] * t
+        iy, ix = self._cell(xs, ys)
+        lb = self._lower_bound[iy, ix]
+        spacing = np.hypot(x1 - x0, y1 - y0) / (k - 1)
+        covered = (lb[:, :-1] + lb[:, 1:] > spacing[:, None]) & (lb[:, :-1] > 0) & (lb[:, 1:] > 0)
+        result: BoolArray = covered.all(axis=1)
+        return result
+
+    def _traverse(self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray) -> BoolArray:
+        """Exact closed supercover test (see the module docstring)."""
+        dx = x1 - x0
+        dy = y1 - y0
+        xmajor = np.abs(dx) >= np.abs(dy)
+        # Major coordinate u, minor coordinate w; the segment runs from u0 to u1 with u0 <= u1.
+        ua = np.where(xmajor, x0, y0)
+        wa = np.where(xmajor, y0, x0)
+        ub = np.where(xmajor, x1, y1)
+        wb = np.where(xmajor, y1, x1)
+        swap = ua > ub
+        u0 = np.where(swap, ub, ua)
+        u1 = np.where(swap, ua, ub)
+        w0 = np.where(swap, wb, wa)
+        w1 = np.where(swap, wa, wb)
+        du = u1 - u0
+        slope = np.divide(w1 - w0, du, out=np.zeros_like(du), where=du > 0)
+        # Columns c whose closed slab [c, c+1] meets [u0, u1].
+        c_first = np.ceil(u0 - EPS) - 1.0
+        c_last = np.floor(u1 + EPS)
+        n_cols = int(np.max(c_last - c_first)) + 1
+        cols = c_first[:, None] + np.arange(n_cols, dtype=np.float64)
+        valid = cols <= c_last[:, None]
+        ua_c = np.maximum(cols, u0[:, None])
+        ub_c = np.minimum(cols + 1.0, u1[:, None])
+        wa_c = w0[:, None] + (ua_c - u0[:, None]) * slope[:, None]
+        wb_c = w0[:, None] + (ub_c - u0[:, None]) * slope[:, None]
+        lo = np.minimum(wa_c, wb_c)
+        hi = np.maximum(wa_c, wb_c)
+        r_first = np.ceil(lo - EPS) - 1.0
+        r_last = np.floor(hi + EPS)
+        rows = r_first[:, :, None] + np.arange(3, dtype=np.float64)
+        valid3 = valid[:, :, None] & (rows <= r_last[:, :, None])
+        # Flat lookup: x-major reads the padded grid P[w, u], y-major reads its transpose P.T[w, u].
+        u_ext = np.where(xmajor, self.width, self.height)[:, None, None]
+        w_ext = np.where(xmajor, self.height, self.width)[:, None, None]
+        ui = np.clip(cols[:, :, None], -_PAD, u_ext + _PAD - 1).astype(np.intp) + _PAD
+        wi = np.clip(rows, -_PAD, w_ext + _PAD - 1).astype(np.intp) + _PAD
+        stride = np.where(xmajor, self._wp, self._hp)[:, None, None]
+        base = np.where(xmajor, 0, self._wp * self._hp)[:, None, None]
+        hits = self._flat[base + wi * stride + ui] & valid3
+        result: BoolArray = hits.any(axis=(1, 2))
+        return result
+
+
+def segment_hits_box(
+    x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray, cx: float, cy: float, half: float
+) -> BoolArray:
+    """True where the segment meets the closed axis-aligned square of half-size ``half`` centred at (cx, cy).
+
+    Slab (Liang-Barsky) clipping, batched.
+    """
+    x0, y0, x1, y1 = (np.asarray(a, np.float64) for a in (x0, y0, x1, y1))
+    t_lo = np.zeros(np.broadcast(x0, y0, x1, y1).shape)
+    t_hi = np.ones_like(t_lo)
+    for p0, p1, c in ((x0, x1, cx), (y0, y1, cy)):
+        d = p1 - p0
+        lo_b, hi_b = c - half, c + half
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta = (lo_b - p0) / d
+            tb = (hi_b - p0) / d
+        parallel = d == 0
+        inside = (p0 >= lo_b) & (p0 <= hi_b)
+        t_enter = np.where(parallel, np.where(inside, 0.0, np.inf), np.minimum(ta, tb))
+        t_exit = np.where(parallel, np.where(inside, 1.0, -np.inf), np.maximum(ta, tb))
+        t_lo = np.maximum(t_lo, t_enter)
+        t_hi = np.minimum(t_hi, t_exit)
+    result: BoolArray = t_lo <= t_hi
+    return result
+
+
+def in_box(x: FloatArray, y: FloatArray, cx: float, cy: float, half: float) -> BoolArray:
+    """True where the point lies in the closed square of half-size ``half`` centred at (cx, cy)."""
+    result: BoolArray = (np.abs(np.asarray(x) - cx) <= half) & (np.abs(np.asarray(y) - cy) <= half)
+    return result
+
+
+def reachable_mask(occ: BoolArray, margin: int = 0) -> tuple[NDArray[np.int32], BoolArray]:
+    """Connected components (4-connected) of the water cells that keep ``margin`` cells from land and the edge.
+
+    Returns ``(labels, navigable)``: ``labels[iy, ix]`` is the component id (0 = not navigable).
+    """
+    navigable = ~occ
+    if margin > 0:
+        size = 2 * margin + 1
+        blocked = ndimage.maximum_filter(occ.astype(np.uint8), size=size, mode="constant", cval=1) > 0
+        navigable = ~blocked
+    labels, _ = ndimage.label(navigable)
+    return labels.astype(np.int32), navigable

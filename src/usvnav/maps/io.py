@@ -1,0 +1,201 @@
+"""Reading and writing maps: PNG (black = obstacle, row 0 = north) and ``.npy`` (``occ[iy, ix]``, row 0 = south).
+
+The north-up / south-up flip happens here and nowhere else (SPEC 1). A georeferenced PNG ``NAME.png`` may carry
+a sidecar ``NAME.json`` (``crs``, ``transform``, ``metres_per_px``, ``bbox``, ``source``, optional ``scenario``).
+Every problem a user's file can have raises :class:`MapError` with one line naming the file and the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+
+MAX_SIDE = 20000
+"""Largest accepted map side in px (a 20000 x 20000 grid is 400 MB of bool; anything bigger is a mistake)."""
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _check_grid_array(arr: NDArray[Any], where: str) -> NDArray[np.bool_]:
+    if arr.ndim != 2:
+        raise MapError(f"{where}: expected a 2-D grid, got shape {arr.shape}")
+    if min(arr.shape) < 2 or max(arr.shape) > MAX_SIDE:
+        raise MapError(f"{where}: grid shape {arr.shape} is outside 2..{MAX_SIDE} px per side")
+    if arr.dtype == np.bool_:
+        out = arr
+    elif np.issubdtype(arr.dtype, np.number):
+        if not np.isin(arr, (0, 1)).all():
+            raise MapError(f"{where}: grid values must be 0/1 or bool, found others")
+        out = arr.astype(bool)
+    else:
+        raise MapError(f"{where}: grid dtype {arr.dtype} is not bool or numeric")
+    if out.all():
+        raise MapError(f"{where}: every cell is an obstacle (all land)")
+    return np.ascontiguousarray(out)
+
+
+def load_npy(path: str | Path, name: str | None = None) -> OccupancyGrid:
+    """Load ``occ[iy, ix]`` (row 0 = south, True/1 = obstacle) from a ``.npy`` file. Pickles are refused."""
+    path = Path(path)
+    if not path.is_file():
+        raise MapError(f"map file not found: {path}")
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise MapError(f"{path}: not a readable .npy grid ({exc})") from None
+    if not isinstance(arr, np.ndarray):
+        raise MapError(f"{path}: not a single .npy array")
+    return OccupancyGrid(_check_grid_array(arr, str(path)), name or path.stem)
+
+
+def save_npy(grid: OccupancyGrid, path: str | Path) -> None:
+    """Write ``occ[iy, ix]`` (row 0 = south) as a bool ``.npy``, atomically."""
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, grid.occ, allow_pickle=False)
+    atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def _image_to_occ(img: Any, where: str) -> NDArray[np.bool_]:
+    from PIL import Image
+
+    if img.mode in ("RGBA", "LA", "PA") or (img.mode == "P" and "transparency" in img.info):
+        img = img.convert("RGBA")
+        arr = np.asarray(img)
+        if (arr[..., 3] != 255).any():
+            raise MapError(f"{where}: image has transparent pixels; use an opaque black/white image")
+        img = img.convert("RGB")
+    gray = np.asarray(img.convert("L") if img.mode != "1" else img.convert("L"))
+    if gray.ndim != 2:
+        raise MapError(f"{where}: cannot read a 2-D image")
+    values = np.unique(gray)
+    if not np.isin(values, (0, 255)).all():
+        raise MapError(
+            f"{where}: image is not binary (found {values.size} grey levels; expected only black 0 and white 255)"
+        )
+    # Image row 0 is north; the grid's row 0 is south (SPEC 1).
+    result: NDArray[np.bool_] = (gray == 0)[::-1]
+    return result
+
+
+def load_png(path: str | Path, name: str | None = None) -> OccupancyGrid:
+    """Load a black (obstacle) / white (water) PNG, and its sidecar JSON if one lies beside it."""
+    from PIL import Image, UnidentifiedImageError
+
+    path = Path(path)
+    if not path.is_file():
+        raise MapError(f"map file not found: {path}")
+    try:
+        with Image.open(path) as img:
+            img.load()
+            if max(img.size) > MAX_SIDE:
+                raise MapError(f"{path}: image {img.size[0]} x {img.size[1]} exceeds {MAX_SIDE} px per side")
+            occ = _image_to_occ(img, str(path))
+    except MapError:
+        raise
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
+        raise MapError(f"{path}: not a readable image ({exc})") from None
+    except Image.DecompressionBombError as exc:  # pragma: no cover - depends on PIL limits
+        raise MapError(f"{path}: image too large ({exc})") from None
+    occ = _check_grid_array(occ, str(path))
+    sidecar = path.with_suffix(".json")
+    meta = read_sidecar(sidecar) if sidecar.is_file() else None
+    scenario = meta.pop("scenario", None) if meta else None
+    mpp = float(meta.get("metres_per_px", 1.0)) if meta else 1.0
+    return OccupancyGrid(occ, name or path.stem, scenario, mpp, meta)
+
+
+def save_png(grid: OccupancyGrid, path: str | Path, sidecar: bool = True) -> None:
+    """Write the grid as a north-up black/white PNG (atomically), plus its sidecar JSON when georeferenced."""
+    import io
+
+    from PIL import Image
+
+    img = Image.fromarray(np.where(grid.occ[::-1], 0, 255).astype(np.uint8), mode="L")
+    buf = io.BytesIO()
+    img.save(buf, format="PNG", optimize=True)
+    path = Path(path)
+    atomic_write_bytes(path, buf.getvalue())
+    if sidecar and grid.georef is not None:
+        meta = dict(grid.georef)
+        if grid.scenario is not None:
+            meta["scenario"] = scenario_to_json(grid.scenario)
+        atomic_write_bytes(path.with_suffix(".json"), (json.dumps(meta, indent=2) + "\n").encode())
+
+
+def scenario_to_json(s: Scenario) -> dict[str, Any]:
+    return {"start": list(s.start), "goal": list(s.goal), "goal_half": s.goal_half}
+
+
+def _finite_list(value: Any, n: int, key: str, where: str) -> list[float]:
+    if not isinstance(value, list | tuple) or len(value) != n:
+        raise MapError(f"{where}: {key!r} must be a list of {n} numbers, got {value!r}")
+    out = []
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
+            raise MapError(f"{where}: {key!r} must be a list of {n} finite numbers, got {value!r}")
+        out.append(float(v))
+    return out
+
+
+def read_sidecar(path: str | Path) -> dict[str, Any]:
+    """Read and validate a map sidecar JSON. Returns a dict; ``scenario`` (if any) is a :class:`Scenario`."""
+    path = Path(path)
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MapError(f"{path}: not a readable JSON sidecar ({exc})") from None
+    if not isinstance(meta, dict):
+        raise MapError(f"{path}: sidecar must be a JSON object")
+    where = str(path)
+    if "metres_per_px" in meta:
+        mpp = meta["metres_per_px"]
+        if isinstance(mpp, bool) or not isinstance(mpp, int | float) or not (np.isfinite(mpp) and mpp > 0):
+            raise MapError(f"{where}: 'metres_per_px' must be a positive number, got {mpp!r}")
+    if "transform" in meta:
+        _finite_list(meta["transform"], 6, "transform", where)
+    if "scenario" in meta:
+        sc = meta["scenario"]
+        if not isinstance(sc, dict):
+            raise MapError(f"{where}: 'scenario' must be an object")
+        start = _finite_list(sc.get("start"), 3, "scenario.start", where)
+        goal = _finite_list(sc.get("goal"), 2, "scenario.goal", where)
+        half = sc.get("goal_half", 20.0)
+        if isinstance(half, bool) or not isinstance(half, int | float) or not (np.isfinite(half) and half > 0):
+            raise MapError(f"{where}: 'scenario.goal_half' must be a positive number, got {half!r}")
+        meta["scenario"] = Scenario((start[0], start[1], start[2]), (goal[0], goal[1]), float(half))
+    return meta
+
+
+def load_map_file(path: str | Path) -> OccupancyGrid:
+    """Load a ``.png`` or ``.npy`` map by its extension."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
+        return load_npy(path)
+    if suffix == ".png":
+        return load_png(path)
+    raise MapError(f"{path}: unsupported map file type {suffix!r} (use .png or .npy)")

@@ -1,0 +1,121 @@
+"""Figures from run artefacts (``metrics.csv``, trajectory JSON) and maps. Never touches the agent.
+
+Colours follow the paper: obstacles black, the single vessel's steps as red dots on a black line, the goal point a
+red square inside the yellow goal area; in formations the leader is red and the followers blue and yellow.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")  # figures are files; never open a window
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.colors import ListedColormap  # noqa: E402
+
+from usvnav.maps.grid import OccupancyGrid  # noqa: E402
+from usvnav.maps.io import atomic_write_bytes  # noqa: E402
+
+_MAP_CMAP = ListedColormap(["white", "black"])
+VESSEL_COLOURS = ("red", "tab:blue", "gold")
+
+
+def _save(fig: Any, path: str | Path) -> None:
+    import io
+
+    buf = io.BytesIO()
+    suffix = Path(path).suffix.lstrip(".").lower() or "png"
+    fig.savefig(buf, format=suffix, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def draw_map(ax: Axes, grid: OccupancyGrid, goal: Sequence[float] | None = None, goal_half: float | None = None) -> None:
+    """Obstacles black on white, y up (``origin="lower"``), goal area yellow with the goal point a red square."""
+    ax.imshow(grid.occ, origin="lower", cmap=_MAP_CMAP, vmin=0, vmax=1, interpolation="nearest",
+              extent=(0, grid.width, 0, grid.height))
+    if goal is not None and goal_half is not None:
+        ax.add_patch(plt.Rectangle((goal[0] - goal_half, goal[1] - goal_half), 2 * goal_half, 2 * goal_half,
+                                   color="yellow", alpha=0.9, zorder=2))
+        ax.plot(goal[0], goal[1], "s", color="red", markersize=6, zorder=3)
+    ax.set_xlim(0, grid.width)
+    ax.set_ylim(0, grid.height)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (px)")
+    ax.set_ylabel("y (px)")
+
+
+def plot_map(grid: OccupancyGrid, path: str | Path, title: str | None = None) -> None:
+    """The map with its scenario's start (red dot) and goal area."""
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    s = grid.scenario
+    draw_map(ax, grid, s.goal if s else None, s.goal_half if s else None)
+    if s is not None:
+        ax.plot(s.start[0], s.start[1], "o", color="red", markersize=7, zorder=4)
+    ax.set_title(title or grid.name)
+    _save(fig, path)
+
+
+def plot_trajectories(grid: OccupancyGrid, rollout: dict[str, Any], path: str | Path, title: str | None = None) -> None:
+    """Trajectory figure (paper Fig. 10 / 12): one path per vessel in ``rollout["vessels"]`` (eval JSON shape)."""
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    draw_map(ax, grid, rollout.get("goal"), rollout.get("goal_half"))
+    vessels = rollout["vessels"]
+    single = len(vessels) == 1
+    for i, v in enumerate(vessels):
+        p = np.asarray(v["path"], dtype=float)
+        colour = VESSEL_COLOURS[i % len(VESSEL_COLOURS)]
+        ax.plot(p[:, 0], p[:, 1], "-", color="black" if single else colour, linewidth=1.2, zorder=4)
+        ax.plot(p[:, 0], p[:, 1], "o", color="red" if single else colour, markersize=3.5, zorder=5,
+                label=v.get("name"))
+    if not single:
+        ax.legend(loc="upper right", fontsize=8)
+    outcome = "success" if rollout.get("success") else ("collision" if rollout.get("collision") else "no arrival")
+    ax.set_title(title or f"{rollout.get('map', grid.name)}: {outcome} in {rollout.get('steps')} steps")
+    _save(fig, path)
+
+
+def read_metrics(path: str | Path) -> dict[str, np.ndarray]:
+    """Columns of a ``metrics.csv`` as float arrays."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return {}
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def moving_average(x: np.ndarray, window: int) -> np.ndarray:
+    """Trailing mean over up to ``window`` values (shorter at the start, so the curve starts at episode 1)."""
+    c = np.cumsum(np.insert(np.asarray(x, float), 0, 0.0))
+    idx = np.arange(1, x.size + 1)
+    lo = np.maximum(idx - window, 0)
+    result: np.ndarray = (c[idx] - c[lo]) / (idx - lo)
+    return result
+
+
+def plot_training_curve(metrics_csv: str | Path, path: str | Path, window: int = 1000, title: str | None = None) -> None:
+    """Episode return and its moving average (paper Fig. 11: window 1000 episodes), plus the success rate."""
+    m = read_metrics(metrics_csv)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    if m:
+        ep = m["episode"]
+        w = int(min(window, max(ep.size, 1)))
+        ax.plot(ep, m["return"], color="0.75", linewidth=0.5, label="episode return")
+        ax.plot(ep, moving_average(m["return"], w), color="tab:blue", linewidth=1.8, label=f"moving average ({w})")
+        ax2 = ax.twinx()
+        ax2.plot(ep, moving_average(m["success"], w), color="tab:green", linewidth=1.2, label="success rate")
+        ax2.set_ylim(-0.02, 1.02)
+        ax2.set_ylabel("success rate (moving average)")
+        lines = ax.get_legend_handles_labels()
+        lines2 = ax2.get_legend_handles_labels()
+        ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="lower right", fontsize=8)
+    ax.set_xlabel("episode")
+    ax.set_ylabel("return")
+    ax.set_title(title or "training")
+    _save(fig, path)

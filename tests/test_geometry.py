@@ -1,0 +1,176 @@
+"""Exact raster geometry against brute force (rational arithmetic and dense sampling)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from reference import blocked_exact, blocked_sampled, segment_touches_square
+
+from usvnav.maps import CollisionRaster, OccupancyGrid, segment_hits_box
+from usvnav.maps.geometry import reachable_mask
+
+# Coordinates on a 1/16 px lattice: exact in binary floating point, and any genuine near miss of a grid corner
+# is then far larger than the 1e-9 px tolerance, so the exact rational reference is the right oracle.
+coord = st.integers(-48, 16 * 26 + 48).map(lambda k: k / 16)
+
+
+@st.composite
+def grid_and_segments(draw):
+    h = draw(st.integers(3, 24))
+    w = draw(st.integers(3, 24))
+    density = draw(st.sampled_from([0.02, 0.1, 0.3]))
+    seed = draw(st.integers(0, 2**31))
+    occ = np.random.default_rng(seed).random((h, w)) < density
+    occ[0, 0] = False
+    segs = draw(st.lists(st.tuples(coord, coord, coord, coord), min_size=1, max_size=25))
+    return occ, np.array(segs, dtype=np.float64)
+
+
+@settings(max_examples=150, deadline=None)
+@given(grid_and_segments(), st.booleans())
+def test_segment_test_equals_exact_reference(case, prefilter):
+    occ, segs = case
+    raster = CollisionRaster.build(OccupancyGrid(occ))
+    got = raster.segment_blocked(*segs.T, prefilter=prefilter)
+    want = [blocked_exact(occ, *s) for s in segs]
+    assert got.tolist() == want
+
+
+@settings(max_examples=80, deadline=None)
+@given(grid_and_segments())
+def test_dense_sampling_never_finds_a_missed_collision(case):
+    occ, segs = case
+    raster = CollisionRaster.build(OccupancyGrid(occ))
+    got = raster.segment_blocked(*segs.T)
+    for s, g in zip(segs, got):
+        if blocked_sampled(occ, *s):
+            assert g, f"segment {s} crosses an obstacle sample but was reported free"
+
+
+@pytest.mark.parametrize("angle_deg", [0, 1, 17, 45, 63, 89.5, 90, 135, 180, 225, 270, 300, 359])
+def test_one_pixel_wall_is_never_tunnelled_at_50px(angle_deg):
+    # A vertical and a horizontal 1-px wall through the middle of a 200 x 200 map; every 50 px step that
+    # straddles a wall must collide, whichever angle it crosses at.
+    occ = np.zeros((200, 200), bool)
+    occ[:, 100] = True
+    occ[100, :] = True
+    raster = CollisionRaster.build(OccupancyGrid(occ))
+    a = math.radians(angle_deg)
+    rng = np.random.default_rng(int(angle_deg * 10))
+    x0 = rng.uniform(60, 140, 4000)
+    y0 = rng.uniform(60, 140, 4000)
+    x1 = x0 + 50 * math.cos(a)
+    y1 = y0 + 50 * math.sin(a)
+    crosses = ((np.minimum(x0, x1) <= 101) & (np.maximum(x0, x1) >= 100)) | (
+        (np.minimum(y0, y1) <= 101) & (np.maximum(y0, y1) >= 100)
+    )
+    got = raster.segment_blocked(x0, y0, x1, y1)
+    assert crosses.any()
+    np.testing.assert_array_equal(got, crosses)
+
+
+def test_diagonal_wall_of_corner_touching_cells_blocks_crossings():
+    # Cells (i, i) form a diagonal wall that only touches itself at corners; a segment crossing the
+    # anti-diagonal between two cells passes exactly through a shared corner and must collide.
+    occ = np.zeros((50, 50), bool)
+    idx = np.arange(50)
+    occ[idx, idx] = True
+    raster = CollisionRaster.build(OccupancyGrid(occ))
+    # From below-right to above-left through the corner (20, 20) shared by cells (19, 19) and (20, 20).
+    assert raster.segment_blocked(np.array([25.0]), np.array([15.0]), np.array([15.0]), np.array([25.0]))[0]
+    # A segment parallel to the wall, 2 px off it, is free.
+    assert not raster.segment_blocked(np.array([12.5]), np.array([10.5]), np.array([42.5]), np.array([40.5]))[0]
+
+
+def test_exact_corner_and_edge_touches():
+    occ = np.zeros((10, 10), bool)
+    occ[5, 5] = True  # the square [5, 6] x [5, 6]
+    r = CollisionRaster.build(OccupancyGrid(occ))
+
+    def blocked(*s):
+        return bool(r.segment_blocked(*(np.array([v]) for v in s))[0])
+
+    assert blocked(3.0, 3.0, 5.0, 5.0)  # ends exactly on the corner
+    assert blocked(4.0, 6.0, 5.0, 7.0) is False
+    assert blocked(4.0, 7.0, 7.0, 4.0)  # through the corner (5, 6) and on across the square
+    assert blocked(3.0, 8.0, 6.0, 5.0)  # touches only the corner (6, 5)? passes (5, 6): corner touch
+    assert blocked(2.0, 6.0, 9.0, 6.0)  # runs along the top edge y = 6
+    assert not blocked(2.0, 6.25, 9.0, 6.25)
+    assert not blocked(4.5, 4.5, 4.9, 4.9)
+    assert blocked(0.0, 5.5, 0.0, 5.5)  # a point on the map's west edge touches the off-map cell
+
+
+def test_prefilter_never_changes_the_answer_on_a_real_map():
+    from usvnav.maps import named_map
+
+    raster = CollisionRaster.build(named_map("dense"))
+    rng = np.random.default_rng(0)
+    x0, y0 = rng.uniform(-5, 505, (2, 20000))
+    a = rng.uniform(-math.pi, math.pi, 20000)
+    v = rng.choice([30.0, 50.0], 20000)
+    x1, y1 = x0 + v * np.cos(a), y0 + v * np.sin(a)
+    np.testing.assert_array_equal(
+        raster.segment_blocked(x0, y0, x1, y1, prefilter=True), raster.segment_blocked(x0, y0, x1, y1, prefilter=False)
+    )
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31), st.integers(0, 12))
+def test_safety_window_matches_brute_force(seed, half):
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(5, 40, 2)
+    occ = rng.random((h, w)) < 0.03
+    occ[0, 0] = False
+    raster = CollisionRaster.build(OccupancyGrid(occ), safety_half=half)
+    xs = rng.uniform(0, w, 200)
+    ys = rng.uniform(0, h, 200)
+    padded = np.pad(occ, half, constant_values=True)
+    want = []
+    for x, y in zip(xs, ys):
+        ix, iy = int(x), int(y)
+        want.append(bool(padded[iy : iy + 2 * half + 1, ix : ix + 2 * half + 1].any()))
+    assert raster.unsafe(xs, ys).tolist() == want
+
+
+def test_clearance_is_close_to_brute_force():
+    from usvnav.maps import named_map
+
+    grid = named_map("intermediate")
+    raster = CollisionRaster.build(grid)
+    rng = np.random.default_rng(1)
+    xs, ys = rng.uniform(0, 500, (2, 300))
+    got = raster.clearance(xs, ys)
+    oy, ox = np.nonzero(np.pad(grid.occ, 1, constant_values=True))
+    oy, ox = oy - 1, ox - 1
+    for x, y, g in zip(xs, ys, got):
+        dx = np.maximum(np.maximum(ox - x, x - (ox + 1)), 0)
+        dy = np.maximum(np.maximum(oy - y, y - (oy + 1)), 0)
+        true = np.hypot(dx, dy).min()
+        assert true - 1e-9 <= g <= true + 1.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(coord, coord, coord, coord, st.integers(0, 20), st.integers(0, 20), st.integers(1, 6))
+def test_goal_box_hit_matches_exact(x0, y0, x1, y1, cx, cy, half):
+    got = bool(segment_hits_box(np.array(x0), np.array(y0), np.array(x1), np.array(y1), cx, cy, half))
+    # A box of half-size h is the union of (2h)^2 unit squares; test those exactly.
+    want = any(
+        segment_touches_square(x0, y0, x1, y1, sx, sy)
+        for sx in range(cx - half, cx + half)
+        for sy in range(cy - half, cy + half)
+    )
+    assert got == want
+
+
+def test_reachable_mask_margin():
+    occ = np.zeros((30, 30), bool)
+    occ[:, 15] = True
+    occ[10:12, 15] = False  # a 2-px gap
+    labels, nav = reachable_mask(occ, margin=0)
+    assert labels[5, 5] == labels[5, 25]
+    labels, nav = reachable_mask(occ, margin=3)
+    assert labels[15, 5] != labels[15, 25] or not nav[15, 25]
