@@ -1,0 +1,264 @@
+"""The ``usvnav`` command line: thin commands over the library (SPEC 7).
+
+Every error a user can cause prints one line ``usvnav: error: ...`` and exits with status 2; set
+``USVNAV_DEBUG=1`` to see the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any, NoReturn
+
+from usvnav.maps.grid import MapError
+
+EXIT_USAGE = 2
+
+
+class CliError(Exception):
+    """A user-facing error: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        print(f"usvnav: error: {message} (see '{self.prog} --help')", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from usvnav.dqn.presets import PRESETS
+    from usvnav.scenarios import SCENARIOS
+
+    p = _Parser(prog="usvnav", description="Deep-RL path planning for unmanned surface vehicles.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    t = sub.add_parser("train", help="train a DQN policy and write a run directory")
+    t.add_argument("kind", choices=["single", "formation"])
+    src = t.add_mutually_exclusive_group()
+    src.add_argument("--scenario", choices=sorted(SCENARIOS), help="a paper experiment (sets map and speed)")
+    src.add_argument("--map", help="named map (usvnav maps list) or a .png/.npy file")
+    t.add_argument("--preset", choices=["usvnav", *PRESETS], help="hyperparameter set (default: usvnav)")
+    t.add_argument("--mode", choices=["fixed", "flexible"], help="formation shape mode")
+    t.add_argument("--speed", type=_positive_float, help="surge speed in px per step (default 50)")
+    t.add_argument("--episodes", type=_positive_int, help="episode budget (default: the preset's)")
+    t.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+    t.add_argument("--envs", type=_positive_int, help="vessels stepped in lockstep (default 32)")
+    t.add_argument("--updates-per-step", type=_positive_int, help="gradient updates per vector step")
+    t.add_argument("--random-start", action="store_true", help="train from random safe starts")
+    t.add_argument("--out", required=True, type=Path, help="run directory to create")
+    t.add_argument("--quiet", action="store_true", help="no progress display")
+
+    e = sub.add_parser("eval", help="greedy rollout of a trained run from its scenario start")
+    e.add_argument("run", type=Path)
+    e.add_argument("--json", type=Path, help="write the rollout JSON here (default RUN/eval.json)")
+    e.add_argument("--plot", type=Path, help="write the trajectory figure here (default RUN/trajectory.png)")
+
+    pl = sub.add_parser("plot", help="training curve and trajectory figures of a run")
+    pl.add_argument("run", type=Path)
+    pl.add_argument("--window", type=_positive_int, default=1000, help="moving-average window (episodes)")
+
+    m = sub.add_parser("maps", help="list, show and export maps")
+    msub = m.add_subparsers(dest="maps_command", required=True, parser_class=_Parser)
+    msub.add_parser("list", help="the named maps")
+    ms = msub.add_parser("show", help="render or export one map")
+    ms.add_argument("name", help="named map or a .png/.npy file")
+    ms.add_argument("--png", type=Path, help="write the map as a north-up black/white PNG")
+    ms.add_argument("--npy", type=Path, help="write occ[iy, ix] (row 0 = south, True = obstacle) as .npy")
+    ms.add_argument("--figure", type=Path, help="write a figure with the start and the goal area")
+
+    d = sub.add_parser("demo", help="train the default scenario (Fig. 10d) from scratch and write its figures")
+    d.add_argument("--out", type=Path, default=Path("demo-out"))
+    d.add_argument("--seed", type=_seed, default=0)
+    return p
+
+
+# ------------------------------------------------------------------------------------------------ commands
+def cmd_maps(args: argparse.Namespace) -> int:
+    from usvnav.maps import NAMED_MAPS, load_map, save_npy, save_png
+    from usvnav.plots import plot_map
+
+    if args.maps_command == "list":
+        for name, spec in NAMED_MAPS.items():
+            print(f"{name:14s} {spec.size} x {spec.size} px  {spec.description}")
+        return 0
+    grid = load_map(args.name)
+    if args.png:
+        save_png(grid, args.png)
+        print(f"wrote {args.png}")
+    if args.npy:
+        save_npy(grid, args.npy)
+        print(f"wrote {args.npy}")
+    if args.figure:
+        plot_map(grid, args.figure)
+        print(f"wrote {args.figure}")
+    if not (args.png or args.npy or args.figure):
+        obstacles = float(grid.occ.mean())
+        s = grid.scenario
+        print(f"{grid.name}: {grid.width} x {grid.height} px, {obstacles:.1%} obstacle, {grid.metres_per_px:g} m/px")
+        if s:
+            print(f"start {s.start[:2]} heading {math.degrees(s.start[2]):.0f} deg; goal {s.goal} +/- {s.goal_half:g}")
+    return 0
+
+
+def _train_config(args: argparse.Namespace) -> Any:
+    from usvnav.scenarios import scenario
+    from usvnav.train import resolve_config
+
+    if args.kind == "formation":
+        raise CliError("formation training is not implemented yet (tracked in issue 4); use 'train single'")
+    map_name, speed = args.map, args.speed
+    if args.scenario:
+        sc = scenario(args.scenario)
+        map_name, speed = sc.map, speed or sc.speed
+    if args.mode is not None:
+        raise CliError("--mode applies to 'train formation' only")
+    return resolve_config(
+        args.kind, args.preset, map=map_name, speed=speed, episodes=args.episodes, seed=args.seed,
+        num_envs=args.envs, updates_per_step=args.updates_per_step, random_start=args.random_start or None,
+    )
+
+
+def _finish_run(run: Path, quiet: bool = False) -> dict[str, Any]:
+    """Evaluate a trained run and write its eval JSON and figures."""
+    from usvnav.evaluate import evaluate_run
+    from usvnav.maps.io import atomic_write_bytes
+    from usvnav.plots import plot_training_curve, plot_trajectories
+
+    result, grid = evaluate_run(run)
+    atomic_write_bytes(run / "eval.json", (json.dumps(result, indent=1) + "\n").encode())
+    plot_trajectories(grid, result, run / "trajectory.png")
+    plot_training_curve(run / "metrics.csv", run / "training_curve.png")
+    return result
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from usvnav.maps import load_map
+    from usvnav.train import train
+
+    cfg = _train_config(args)
+    load_map(cfg.map)  # fail before creating anything
+    if (args.out / "config.json").exists():
+        raise CliError(f"run directory {args.out} already holds a run; choose another --out")
+    summary = train(cfg, args.out, progress=not args.quiet)
+    result = _finish_run(args.out)
+    verdict = "solved" if summary.solved else "not solved within the budget"
+    print(
+        f"{verdict}: {summary.episodes} episodes, {summary.env_steps} env steps, {summary.wall_s:.1f} s "
+        f"({summary.env_steps_per_s:,.0f} env steps/s, replay ratio {summary.replay_ratio:g})"
+    )
+    outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
+    print(f"greedy rollout: {outcome} in {result['steps']} steps, path {result['metrics']['path_length_px']:.0f} px")
+    print(f"run directory: {args.out}")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from usvnav.evaluate import evaluate_run
+    from usvnav.maps.io import atomic_write_bytes
+    from usvnav.plots import plot_trajectories
+
+    result, grid = evaluate_run(args.run)
+    json_path = args.json or args.run / "eval.json"
+    atomic_write_bytes(json_path, (json.dumps(result, indent=1) + "\n").encode())
+    plot_path = args.plot or args.run / "trajectory.png"
+    plot_trajectories(grid, result, plot_path)
+    m = result["metrics"]
+    outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
+    print(f"{outcome}: {result['steps']} steps, path {m['path_length_px']:.1f} px, "
+          f"min clearance {m['min_clearance_px']:.1f} px")
+    print(f"wrote {json_path} and {plot_path}")
+    return 0 if result["success"] else 1
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from usvnav.evaluate import load_config
+    from usvnav.plots import plot_training_curve
+
+    load_config(args.run)
+    metrics = args.run / "metrics.csv"
+    if not metrics.is_file():
+        raise CliError(f"{metrics} not found")
+    plot_training_curve(metrics, args.run / "training_curve.png", window=args.window)
+    print(f"wrote {args.run / 'training_curve.png'}")
+    if (args.run / "policy.safetensors").is_file():
+        ns = argparse.Namespace(run=args.run, json=None, plot=None)
+        cmd_eval(ns)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from usvnav.maps import NAMED_MAPS, named_map
+    from usvnav.plots import plot_map
+
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    for name in NAMED_MAPS:
+        plot_map(named_map(name), out / f"map-{name}.png")
+    run = out / f"fig10d-seed{args.seed}"
+    if (run / "config.json").exists():
+        import shutil
+
+        shutil.rmtree(run)  # the demo's own output, recreated each time
+    ns = argparse.Namespace(kind="single", scenario="fig10d", map=None, preset=None, mode=None, speed=None,
+                            episodes=None, seed=args.seed, envs=None, updates_per_step=None, random_start=False,
+                            out=run, quiet=False)
+    print("training a single USV on the complex map at 50 px/step (paper Fig. 10d) from scratch ...")
+    cmd_train(ns)
+    print(f"figures: {run / 'trajectory.png'}, {run / 'training_curve.png'}, {out}/map-*.png")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handlers = {"maps": cmd_maps, "train": cmd_train, "eval": cmd_eval, "plot": cmd_plot, "demo": cmd_demo}
+    try:
+        return handlers[args.command](args)
+    except KeyboardInterrupt:
+        print("usvnav: interrupted", file=sys.stderr)
+        return 130
+    except (CliError, MapError, ValueError, FileExistsError, FileNotFoundError, IsADirectoryError,
+            NotADirectoryError, PermissionError) as exc:
+        if os.environ.get("USVNAV_DEBUG"):
+            raise
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"usvnav: error: {msg}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,124 @@
+"""Short end-to-end runs of the command line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from safetensors.numpy import load_file
+
+from usvnav.cli import main
+from usvnav.evaluate import load_agent, load_config
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "usvnav.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_maps_list_and_show(tmp_path, capsys):
+    assert main(["maps", "list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("simple", "intermediate", "complex", "dense"):
+        assert name in out
+    assert main(["maps", "show", "complex", "--png", str(tmp_path / "c.png"), "--npy", str(tmp_path / "c.npy"),
+                 "--figure", str(tmp_path / "f.png")]) == 0
+    occ = np.load(tmp_path / "c.npy")
+    from usvnav.maps import load_png, named_map
+
+    np.testing.assert_array_equal(occ, named_map("complex").occ)
+    np.testing.assert_array_equal(load_png(tmp_path / "c.png").occ, occ)
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["train", "single", "--speed", "-4", "--out", "X"], "--speed"),
+        (["train", "single", "--episodes", "0", "--out", "X"], "--episodes"),
+        (["train", "single", "--map", "missing.png", "--out", "X"], "not found"),
+        (["train", "single", "--map", "atlantis", "--out", "X"], "unknown map"),
+        (["train", "single", "--preset", "bogus", "--out", "X"], "--preset"),
+        (["eval", "no-such-run"], "not found"),
+        (["maps", "show", "missing.npy"], "not found"),
+    ],
+)
+def test_user_errors_are_one_line_and_exit_2(tmp_path, argv, needle):
+    argv = [str(tmp_path / a) if a == "X" else a for a in argv]
+    r = run_cli(*argv)
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_start_on_land_in_user_map_is_exit_2(tmp_path):
+    from usvnav.maps import save_png
+    from usvnav.maps.grid import OccupancyGrid
+
+    occ = np.zeros((100, 100), bool)
+    occ[80:, :20] = True  # land where the scaled paper start would be
+    save_png(OccupancyGrid(occ), tmp_path / "m.png")
+    (tmp_path / "m.json").write_text(json.dumps({"scenario": {"start": [10, 90, 0], "goal": [90, 10]}}))
+    r = run_cli("train", "single", "--map", str(tmp_path / "m.png"), "--out", str(tmp_path / "run"))
+    assert r.returncode == 2 and "start (10, 90) is on land" in r.stderr
+
+
+@pytest.mark.slow
+def test_train_eval_plot_round_trip(tmp_path):
+    run = tmp_path / "run"
+    r = run_cli("train", "single", "--scenario", "fig10d", "--episodes", "400", "--seed", "1", "--out", str(run),
+                "--quiet")
+    assert r.returncode == 0, r.stderr
+    for f in ("config.json", "metrics.csv", "policy.safetensors", "policy.json", "eval.json", "trajectory.png",
+              "training_curve.png"):
+        assert (run / f).is_file(), f
+    lines = (run / "metrics.csv").read_text().splitlines()
+    assert lines[0] == "episode,steps,return,success,collision,wall_s"
+    assert len(lines) == 401
+    cfg = load_config(run)
+    assert cfg.map == "complex" and cfg.speed == 50.0 and cfg.episodes == 400
+    meta = json.loads((run / "policy.json").read_text())
+    assert meta["network"] == [3, 8, 13, 13] and meta["episodes"] == 400
+    tensors = load_file(str(run / "policy.safetensors"))
+    assert tensors["0.weight"].shape == (8, 3)
+
+    # eval JSON shape (SPEC 7), start state first; re-running eval reproduces it exactly.
+    ev = json.loads((run / "eval.json").read_text())
+    assert set(ev) >= {"map", "goal", "goal_half", "success", "collision", "steps", "vessels", "metrics"}
+    path = ev["vessels"][0]["path"]
+    assert path[0][:2] == [40.0, 460.0] and len(path) == ev["steps"] + 1
+    r2 = run_cli("eval", str(run), "--json", str(tmp_path / "e.json"), "--plot", str(tmp_path / "e.png"))
+    assert r2.returncode in (0, 1), r2.stderr
+    assert json.loads((tmp_path / "e.json").read_text()) == ev
+    r3 = run_cli("plot", str(run))
+    assert r3.returncode in (0, 1), r3.stderr
+
+    # save/load reproduces the actions exactly
+    agent = load_agent(run, cfg)
+    obs = np.random.default_rng(0).random((256, 3), dtype=np.float32)
+    from usvnav.dqn import MLP
+
+    twin = MLP(agent.online.sizes)
+    twin.load_state_dict(tensors)
+    np.testing.assert_array_equal(agent.greedy(obs), twin.forward(obs).argmax(1))
+
+    # the same seed gives the same metrics (wall-clock column aside) and the same weights
+    run_b = tmp_path / "run_b"
+    r4 = run_cli("train", "single", "--scenario", "fig10d", "--episodes", "400", "--seed", "1", "--out", str(run_b),
+                 "--quiet")
+    assert r4.returncode == 0
+
+    def strip_wall(p):
+        return [ln.rsplit(",", 1)[0] for ln in p.read_text().splitlines()]
+
+    assert strip_wall(run / "metrics.csv") == strip_wall(run_b / "metrics.csv")
+    tb = load_file(str(run_b / "policy.safetensors"))
+    for k in tensors:
+        np.testing.assert_array_equal(tensors[k], tb[k])
+
+    # an existing run directory is never overwritten
+    r5 = run_cli("train", "single", "--episodes", "5", "--out", str(run))
+    assert r5.returncode == 2 and "already holds a run" in r5.stderr
+    assert len((run / "metrics.csv").read_text().splitlines()) == 401
