@@ -23,8 +23,22 @@ def test_maps_list_and_show(tmp_path, capsys):
     out = capsys.readouterr().out
     for name in ("simple", "intermediate", "complex", "dense"):
         assert name in out
-    assert main(["maps", "show", "complex", "--png", str(tmp_path / "c.png"), "--npy", str(tmp_path / "c.npy"),
-                 "--figure", str(tmp_path / "f.png")]) == 0
+    assert (
+        main(
+            [
+                "maps",
+                "show",
+                "complex",
+                "--png",
+                str(tmp_path / "c.png"),
+                "--npy",
+                str(tmp_path / "c.npy"),
+                "--figure",
+                str(tmp_path / "f.png"),
+            ]
+        )
+        == 0
+    )
     occ = np.load(tmp_path / "c.npy")
     from usvnav.maps import load_png, named_map
 
@@ -68,11 +82,19 @@ def test_start_on_land_in_user_map_is_exit_2(tmp_path):
 @pytest.mark.slow
 def test_train_eval_plot_round_trip(tmp_path):
     run = tmp_path / "run"
-    r = run_cli("train", "single", "--scenario", "fig10d", "--episodes", "400", "--seed", "1", "--out", str(run),
-                "--quiet")
+    r = run_cli(
+        "train", "single", "--scenario", "fig10d", "--episodes", "400", "--seed", "1", "--out", str(run), "--quiet"
+    )
     assert r.returncode == 0, r.stderr
-    for f in ("config.json", "metrics.csv", "policy.safetensors", "policy.json", "eval.json", "trajectory.png",
-              "training_curve.png"):
+    for f in (
+        "config.json",
+        "metrics.csv",
+        "policy.safetensors",
+        "policy.json",
+        "eval.json",
+        "trajectory.png",
+        "training_curve.png",
+    ):
         assert (run / f).is_file(), f
     lines = (run / "metrics.csv").read_text().splitlines()
     assert lines[0] == "episode,steps,return,success,collision,wall_s"
@@ -106,8 +128,9 @@ def test_train_eval_plot_round_trip(tmp_path):
 
     # the same seed gives the same metrics (wall-clock column aside) and the same weights
     run_b = tmp_path / "run_b"
-    r4 = run_cli("train", "single", "--scenario", "fig10d", "--episodes", "400", "--seed", "1", "--out", str(run_b),
-                 "--quiet")
+    r4 = run_cli(
+        "train", "single", "--scenario", "fig10d", "--episodes", "400", "--seed", "1", "--out", str(run_b), "--quiet"
+    )
     assert r4.returncode == 0
 
     def strip_wall(p):

@@ -28,8 +28,11 @@ def test_double_dqn_target_uses_online_argmax():
 
 def random_batch(rng, n=64, d=3, k=13):
     return Batch(
-        rng.random((n, d), dtype=np.float32), rng.integers(0, k, n), (rng.normal(size=n) * 5).astype(np.float32),
-        rng.random((n, d), dtype=np.float32), (rng.random(n) < 0.2).astype(np.float32),
+        rng.random((n, d), dtype=np.float32),
+        rng.integers(0, k, n),
+        (rng.normal(size=n) * 5).astype(np.float32),
+        rng.random((n, d), dtype=np.float32),
+        (rng.random(n) < 0.2).astype(np.float32),
     )
 
 
@@ -44,8 +47,10 @@ def test_update_matches_torch_autograd_and_rmsprop(loss, clip):
         b = random_batch(rng)
         our_loss = agent.update(b)
         with torch.no_grad():
-            y = torch.from_numpy(b.reward) + 0.9 * (1 - torch.from_numpy(b.terminated)) * tgt(
-                torch.from_numpy(b.next_obs)).max(1).values
+            y = (
+                torch.from_numpy(b.reward)
+                + 0.9 * (1 - torch.from_numpy(b.terminated)) * tgt(torch.from_numpy(b.next_obs)).max(1).values
+            )
         q = net(torch.from_numpy(b.obs)).gather(1, torch.from_numpy(b.action)[:, None]).squeeze(1)
         ref = ((q - y) ** 2).mean() if loss == "mse" else torch.nn.functional.smooth_l1_loss(q, y)
         opt.zero_grad()
@@ -118,7 +123,14 @@ def test_state_dict_round_trip_and_torch_twin():
 
 
 def test_config_validation():
-    for bad in ({"lr": -1.0}, {"lr": float("nan")}, {"gamma": 1.5}, {"batch_size": 0}, {"loss": "l3"},
-                {"hidden": (0, 3)}, {"max_grad_norm": -1.0}):
+    for bad in (
+        {"lr": -1.0},
+        {"lr": float("nan")},
+        {"gamma": 1.5},
+        {"batch_size": 0},
+        {"loss": "l3"},
+        {"hidden": (0, 3)},
+        {"max_grad_norm": -1.0},
+    ):
         with pytest.raises(ValueError):
             DQNConfig(**bad)

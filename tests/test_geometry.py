@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from reference import blocked_exact, blocked_sampled, segment_touches_square
 
+from reference import blocked_exact, blocked_sampled, segment_touches_square
 from usvnav.maps import CollisionRaster, OccupancyGrid, segment_hits_box
 from usvnav.maps.geometry import reachable_mask
 
@@ -126,14 +126,19 @@ def test_safety_window_matches_brute_force(seed, half):
     occ = rng.random((h, w)) < 0.03
     occ[0, 0] = False
     raster = CollisionRaster.build(OccupancyGrid(occ), safety_half=half)
-    xs = rng.uniform(0, w, 200)
-    ys = rng.uniform(0, h, 200)
-    padded = np.pad(occ, half, constant_values=True)
-    want = []
+    xs = rng.uniform(-3, w + 3, 200)
+    ys = rng.uniform(-3, h + 3, 200)
+    pad = half + 5
+    padded = np.pad(occ, pad, constant_values=True)
+    want_count, want_unsafe = [], []
     for x, y in zip(xs, ys):
-        ix, iy = int(x), int(y)
-        want.append(bool(padded[iy : iy + 2 * half + 1, ix : ix + 2 * half + 1].any()))
-    assert raster.unsafe(xs, ys).tolist() == want
+        ix, iy = int(np.floor(x)) + pad, int(np.floor(y)) + pad
+        window = padded[iy - half : iy + half + 1, ix - half : ix + half + 1]
+        want_count.append(int(window.sum()))
+        off_map = not (0 <= x < w and 0 <= y < h)
+        want_unsafe.append(off_map or bool(window.any()))
+    assert raster.window_count(xs, ys).tolist() == want_count
+    assert raster.unsafe(xs, ys).tolist() == want_unsafe
 
 
 def test_clearance_is_close_to_brute_force():

@@ -95,8 +95,9 @@ def test_kinematics_and_wrap():
 
 
 def test_truncation_is_not_termination():
-    core = make_core(1, map=open_water(), start=(50.0, 100.0, math.pi / 2), goal=(400.0, 100.0),
-                     max_episode_steps=3, autoreset=False)
+    core = make_core(
+        1, map=open_water(), start=(50.0, 100.0, math.pi / 2), goal=(400.0, 100.0), max_episode_steps=3, autoreset=False
+    )
     core.reset_envs(np.arange(1), start=(50.0, 100.0, 0.0))
     for _ in range(2):
         out = core.step(np.array([6]))

@@ -147,8 +147,15 @@ def _train_config(args: argparse.Namespace) -> Any:
     if args.mode is not None:
         raise CliError("--mode applies to 'train formation' only")
     return resolve_config(
-        args.kind, args.preset, map=map_name, speed=speed, episodes=args.episodes, seed=args.seed,
-        num_envs=args.envs, updates_per_step=args.updates_per_step, random_start=args.random_start or None,
+        args.kind,
+        args.preset,
+        map=map_name,
+        speed=speed,
+        episodes=args.episodes,
+        seed=args.seed,
+        num_envs=args.envs,
+        updates_per_step=args.updates_per_step,
+        random_start=args.random_start or None,
     )
 
 
@@ -198,8 +205,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     plot_trajectories(grid, result, plot_path)
     m = result["metrics"]
     outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
-    print(f"{outcome}: {result['steps']} steps, path {m['path_length_px']:.1f} px, "
-          f"min clearance {m['min_clearance_px']:.1f} px")
+    print(
+        f"{outcome}: {result['steps']} steps, path {m['path_length_px']:.1f} px, "
+        f"min clearance {m['min_clearance_px']:.1f} px"
+    )
     print(f"wrote {json_path} and {plot_path}")
     return 0 if result["success"] else 1
 
@@ -233,9 +242,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
         import shutil
 
         shutil.rmtree(run)  # the demo's own output, recreated each time
-    ns = argparse.Namespace(kind="single", scenario="fig10d", map=None, preset=None, mode=None, speed=None,
-                            episodes=None, seed=args.seed, envs=None, updates_per_step=None, random_start=False,
-                            out=run, quiet=False)
+    ns = argparse.Namespace(
+        kind="single",
+        scenario="fig10d",
+        map=None,
+        preset=None,
+        mode=None,
+        speed=None,
+        episodes=None,
+        seed=args.seed,
+        envs=None,
+        updates_per_step=None,
+        random_start=False,
+        out=run,
+        quiet=False,
+    )
     print("training a single USV on the complex map at 50 px/step (paper Fig. 10d) from scratch ...")
     cmd_train(ns)
     print(f"figures: {run / 'trajectory.png'}, {run / 'training_curve.png'}, {out}/map-*.png")
@@ -251,8 +272,16 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("usvnav: interrupted", file=sys.stderr)
         return 130
-    except (CliError, MapError, ValueError, FileExistsError, FileNotFoundError, IsADirectoryError,
-            NotADirectoryError, PermissionError) as exc:
+    except (
+        CliError,
+        MapError,
+        ValueError,
+        FileExistsError,
+        FileNotFoundError,
+        IsADirectoryError,
+        NotADirectoryError,
+        PermissionError,
+    ) as exc:
         if os.environ.get("USVNAV_DEBUG"):
             raise
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__

@@ -106,7 +106,9 @@ def evaluate_run(run_dir: str | Path) -> tuple[dict[str, Any], OccupancyGrid]:
         "collision": collision,
         "steps": steps,
         "vessels": [{"name": "usv", "path": [[float(v) for v in p] for p in path]}],
-        "metrics": {**path_metrics(grid, path, core.raster),
-                    "heading_changes_deg": [((a + 180) % 360) - 180 for a in actions]},
+        "metrics": {
+            **path_metrics(grid, path, core.raster),
+            "heading_changes_deg": [((a + 180) % 360) - 180 for a in actions],
+        },
     }
     return result, grid

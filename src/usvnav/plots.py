@@ -36,13 +36,30 @@ def _save(fig: Any, path: str | Path) -> None:
     atomic_write_bytes(Path(path), buf.getvalue())
 
 
-def draw_map(ax: Axes, grid: OccupancyGrid, goal: Sequence[float] | None = None, goal_half: float | None = None) -> None:
+def draw_map(
+    ax: Axes, grid: OccupancyGrid, goal: Sequence[float] | None = None, goal_half: float | None = None
+) -> None:
     """Obstacles black on white, y up (``origin="lower"``), goal area yellow with the goal point a red square."""
-    ax.imshow(grid.occ, origin="lower", cmap=_MAP_CMAP, vmin=0, vmax=1, interpolation="nearest",
-              extent=(0, grid.width, 0, grid.height))
+    ax.imshow(
+        grid.occ,
+        origin="lower",
+        cmap=_MAP_CMAP,
+        vmin=0,
+        vmax=1,
+        interpolation="nearest",
+        extent=(0, grid.width, 0, grid.height),
+    )
     if goal is not None and goal_half is not None:
-        ax.add_patch(plt.Rectangle((goal[0] - goal_half, goal[1] - goal_half), 2 * goal_half, 2 * goal_half,
-                                   color="yellow", alpha=0.9, zorder=2))
+        ax.add_patch(
+            plt.Rectangle(
+                (goal[0] - goal_half, goal[1] - goal_half),
+                2 * goal_half,
+                2 * goal_half,
+                color="yellow",
+                alpha=0.9,
+                zorder=2,
+            )
+        )
         ax.plot(goal[0], goal[1], "s", color="red", markersize=6, zorder=3)
     ax.set_xlim(0, grid.width)
     ax.set_ylim(0, grid.height)
@@ -72,8 +89,7 @@ def plot_trajectories(grid: OccupancyGrid, rollout: dict[str, Any], path: str | 
         p = np.asarray(v["path"], dtype=float)
         colour = VESSEL_COLOURS[i % len(VESSEL_COLOURS)]
         ax.plot(p[:, 0], p[:, 1], "-", color="black" if single else colour, linewidth=1.2, zorder=4)
-        ax.plot(p[:, 0], p[:, 1], "o", color="red" if single else colour, markersize=3.5, zorder=5,
-                label=v.get("name"))
+        ax.plot(p[:, 0], p[:, 1], "o", color="red" if single else colour, markersize=3.5, zorder=5, label=v.get("name"))
     if not single:
         ax.legend(loc="upper right", fontsize=8)
     outcome = "success" if rollout.get("success") else ("collision" if rollout.get("collision") else "no arrival")
@@ -99,7 +115,9 @@ def moving_average(x: np.ndarray, window: int) -> np.ndarray:
     return result
 
 
-def plot_training_curve(metrics_csv: str | Path, path: str | Path, window: int = 1000, title: str | None = None) -> None:
+def plot_training_curve(
+    metrics_csv: str | Path, path: str | Path, window: int = 1000, title: str | None = None
+) -> None:
     """Episode return and its moving average (paper Fig. 11: window 1000 episodes), plus the success rate."""
     m = read_metrics(metrics_csv)
     fig, ax = plt.subplots(figsize=(7, 4))

@@ -89,8 +89,9 @@ class TrainConfig:
             raise ValueError(f"epsilon must be a number in [0, 1], got {self.epsilon!r}")
         if self.epsilon_start is not None and not (0.0 <= self.epsilon_start <= 1.0):
             raise ValueError(f"epsilon_start must be in [0, 1], got {self.epsilon_start!r}")
-        if isinstance(self.speed, bool) or not (isinstance(self.speed, int | float) and math.isfinite(self.speed)
-                                                and self.speed > 0):
+        if isinstance(self.speed, bool) or not (
+            isinstance(self.speed, int | float) and math.isfinite(self.speed) and self.speed > 0
+        ):
             raise ValueError(f"speed must be a positive number of px per step, got {self.speed!r}")
 
     @property
@@ -99,8 +100,9 @@ class TrainConfig:
         return self.dqn.batch_size * self.updates_per_step / self.num_envs
 
     def env_config(self) -> SingleUSVConfig:
-        return SingleUSVConfig(speed=float(self.speed), max_steps=self.max_steps, rewards=self.rewards,
-                               random_start=self.random_start)
+        return SingleUSVConfig(
+            speed=float(self.speed), max_steps=self.max_steps, rewards=self.rewards, random_start=self.random_start
+        )
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -192,8 +194,13 @@ class _Progress:
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
             self._bar = Progress(
-                TextColumn("[bold]train"), BarColumn(), TextColumn("{task.completed}/{task.total} ep"),
-                TextColumn("{task.fields[stats]}"), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+                TextColumn("[bold]train"),
+                BarColumn(),
+                TextColumn("{task.completed}/{task.total} ep"),
+                TextColumn("{task.fields[stats]}"),
+                TimeElapsedColumn(),
+                TextColumn("ETA"),
+                TimeRemainingColumn(),
                 transient=False,
             )
             self._bar.start()
@@ -288,8 +295,16 @@ def train(cfg: TrainConfig, out_dir: str | Path, progress: bool = True) -> Train
                     if episodes >= cfg.episodes:
                         break
                     episodes += 1
-                    writer.writerow((episodes, int(ep_len[i]), f"{ep_return[i]:.6g}", int(step.success[i]),
-                                     int(step.collision[i]), f"{wall:.3f}"))
+                    writer.writerow(
+                        (
+                            episodes,
+                            int(ep_len[i]),
+                            f"{ep_return[i]:.6g}",
+                            int(step.success[i]),
+                            int(step.collision[i]),
+                            f"{wall:.3f}",
+                        )
+                    )
                     recent_ret.append(float(ep_return[i]))
                     recent_succ.append(float(step.success[i]))
                 ep_return[done] = 0.0
@@ -304,8 +319,16 @@ def train(cfg: TrainConfig, out_dir: str | Path, progress: bool = True) -> Train
             if env_steps >= next_eval:
                 next_eval += cfg.eval_every
                 ok, hit, n, path = greedy_rollout(eval_core, agent)
-                evals.append({"env_steps": env_steps, "episodes": episodes, "wall_s": time.perf_counter() - t0,
-                              "success": ok, "collision": hit, "steps": n})
+                evals.append(
+                    {
+                        "env_steps": env_steps,
+                        "episodes": episodes,
+                        "wall_s": time.perf_counter() - t0,
+                        "success": ok,
+                        "collision": hit,
+                        "steps": n,
+                    }
+                )
                 if ok:
                     best_policy = agent.online.state_dict()
                     first_solved = first_solved if first_solved is not None else env_steps
@@ -317,8 +340,11 @@ def train(cfg: TrainConfig, out_dir: str | Path, progress: bool = True) -> Train
                 rate = env_steps / max(time.perf_counter() - t0, 1e-9)
                 mean_ret = float(np.mean(recent_ret)) if recent_ret else float("nan")
                 succ = float(np.mean(recent_succ)) if recent_succ else 0.0
-                bar.update(episodes, f"{rate:,.0f} steps/s  return(1k) {mean_ret:.2f}  success(1k) {succ:.0%}  "
-                                     f"greedy {'ok' if ok else 'x'} ({streak})")
+                bar.update(
+                    episodes,
+                    f"{rate:,.0f} steps/s  return(1k) {mean_ret:.2f}  success(1k) {succ:.0%}  "
+                    f"greedy {'ok' if ok else 'x'} ({streak})",
+                )
                 if cfg.solved_evals and streak >= cfg.solved_evals:
                     solved = True
                     break
@@ -329,8 +355,17 @@ def train(cfg: TrainConfig, out_dir: str | Path, progress: bool = True) -> Train
     wall = time.perf_counter() - t0
     policy = agent.online.state_dict() if solved or best_policy is None else best_policy
     save_policy(out, policy, cfg, agent, env_steps, episodes)
-    summary = TrainSummary(solved, episodes, env_steps, agent.updates, wall, env_steps / max(wall, 1e-9),
-                           cfg.replay_ratio, first_solved, evals)
+    summary = TrainSummary(
+        solved,
+        episodes,
+        env_steps,
+        agent.updates,
+        wall,
+        env_steps / max(wall, 1e-9),
+        cfg.replay_ratio,
+        first_solved,
+        evals,
+    )
     atomic_write_bytes(out / "summary.json", (json.dumps(asdict(summary), indent=2) + "\n").encode())
     return summary
 
@@ -353,7 +388,8 @@ def save_policy(
         "episodes": episodes,
         "updates": agent.updates,
     }
-    blob = save({k: np.ascontiguousarray(v) for k, v in tensors.items()},
-                metadata={k: json.dumps(v) for k, v in meta.items()})
+    blob = save(
+        {k: np.ascontiguousarray(v) for k, v in tensors.items()}, metadata={k: json.dumps(v) for k, v in meta.items()}
+    )
     atomic_write_bytes(out / "policy.safetensors", blob)
     atomic_write_bytes(out / "policy.json", (json.dumps(meta, indent=2) + "\n").encode())

@@ -44,11 +44,15 @@ class ReplayMemory:
     ) -> None:
         """Append a batch of N transitions (wrapping around, oldest overwritten first)."""
         n = len(action)
-        if n > self.capacity:  # only the newest `capacity` transitions can be kept
-            obs, action, reward, next_obs, terminated = (
-                a[-self.capacity :] for a in (obs, action, reward, next_obs, terminated)
-            )
-            n = self.capacity
+        keep = slice(max(n - self.capacity, 0), n)  # only the newest `capacity` transitions can be kept
+        n = min(n, self.capacity)
+        obs, action, reward, next_obs, terminated = (
+            obs[keep],
+            action[keep],
+            reward[keep],
+            next_obs[keep],
+            terminated[keep],
+        )
         idx = (self.pos + np.arange(n)) % self.capacity
         self.obs[idx] = obs
         self.action[idx] = action
@@ -68,8 +72,11 @@ class ReplayMemory:
         """Arrays for a checkpoint (only the filled part)."""
         n = self.size
         return {
-            "obs": self.obs[:n], "next_obs": self.next_obs[:n], "action": self.action[:n],
-            "reward": self.reward[:n], "terminated": self.terminated[:n],
+            "obs": self.obs[:n],
+            "next_obs": self.next_obs[:n],
+            "action": self.action[:n],
+            "reward": self.reward[:n],
+            "terminated": self.terminated[:n],
             "pos_size": np.array([self.pos, self.size], np.int64),
         }
 

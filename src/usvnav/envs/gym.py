@@ -64,7 +64,9 @@ def make_core(
     """Build the batched core from the keyword arguments the registered envs accept."""
     grid = _resolve_map(map)
     config = SingleUSVConfig(
-        speed=float(speed), max_steps=int(max_episode_steps), rewards=_resolve_rewards(rewards),
+        speed=float(speed),
+        max_steps=int(max_episode_steps),
+        rewards=_resolve_rewards(rewards),
         random_start=bool(random_start),
     )
     return SingleUSVCore(grid, num_envs, config, _scenario(grid, start, goal, goal_half), autoreset=autoreset)
@@ -129,7 +131,7 @@ class SingleUSVEnv(gym.Env[NDArray[np.float32], np.int64]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.core = make_core(1, autoreset=False, **kwargs)
-        self.observation_space, self.action_space = _spaces()
+        self.observation_space, self.action_space = _spaces()  # type: ignore[assignment]
         self.render_mode = render_mode
         self._trail: list[tuple[float, float]] = []
 
@@ -198,7 +200,7 @@ class SingleUSVVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArr
         self.core.reset_envs(np.arange(self.num_envs))
         return self.core.observe(), {}
 
-    def step(
+    def step(  # type: ignore[override]
         self, actions: NDArray[np.int64]
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         out = self.core.step(np.asarray(actions, np.int64))

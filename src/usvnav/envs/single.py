@@ -130,7 +130,7 @@ class SingleUSVCore:
         if start is not None:
             x, y, phi = (float(v) for v in start)
             check_scenario(self.grid, Scenario((x, y, phi), self.scenario.goal, self.scenario.goal_half))
-            self.x[idx], self.y[idx], self.phi[idx] = x, y, wrap_angle(np.float64(phi))
+            self.x[idx], self.y[idx], self.phi[idx] = x, y, wrap_angle(np.array(phi))
         elif self.config.random_start:
             cells = self.rng.choice(self._random_start_cells(), size=n)
             iy, ix = np.divmod(cells, self.grid.width)
@@ -146,11 +146,25 @@ class SingleUSVCore:
         return self._normalise(self.x, self.y, self.phi)
 
     def _normalise(self, x: FloatArray, y: FloatArray, phi: FloatArray) -> NDArray[np.float32]:
-        obs = np.stack([x, y, phi], axis=1) * self._scale
-        np.clip(obs, (0.0, 0.0, -1.0), (1.0, 1.0, 1.0), out=obs)
-        return obs.astype(np.float32)
+        obs = np.empty((x.size, OBS_DIM), np.float32)
+        np.multiply(x, self._scale[0], out=obs[:, 0], casting="same_kind")
+        np.multiply(y, self._scale[1], out=obs[:, 1], casting="same_kind")
+        np.multiply(phi, self._scale[2], out=obs[:, 2], casting="same_kind")
+        np.clip(obs[:, :2], 0.0, 1.0, out=obs[:, :2])  # off-map end states of collisions stay in the box
+        return obs
 
     # ------------------------------------------------------------------ step
+    def _entered_goal(self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray) -> BoolArray:
+        """Segments that meet the goal square; only those ending near it need the slab test."""
+        gx, gy = self.scenario.goal
+        h = self.scenario.goal_half
+        reach = h + self.config.speed + 1.0
+        out = np.zeros(x0.shape, np.bool_)
+        near = np.flatnonzero((np.abs(x1 - gx) <= reach) & (np.abs(y1 - gy) <= reach))
+        if near.size:
+            out[near] = segment_hits_box(x0[near], y0[near], x1[near], y1[near], gx, gy, h)
+        return out
+
     def step(self, actions: NDArray[np.integer]) -> StepBatch:
         """Advance all N vessels by one action each (indices into :data:`SINGLE_ACTIONS_DEG`)."""
         a = np.asarray(actions)
@@ -164,9 +178,8 @@ class SingleUSVCore:
         dphi = SINGLE_ACTIONS_RAD[a]
         x, y, phi = self.x, self.y, self.phi
         x1, y1, phi1 = advance(x, y, phi, dphi, cfg.speed)
-        collision = self.raster.segment_blocked(x, y, x1, y1)
-        success = segment_hits_box(x, y, x1, y1, gx, gy, self.scenario.goal_half) & ~collision
-        unsafe = self.raster.unsafe(x1, y1)
+        collision, unsafe = self.raster.move_checks(x, y, x1, y1)
+        success = self._entered_goal(x, y, x1, y1) & ~collision
         phi_ref = np.arctan2(gy - y, gx - x) if rc.arrival_heading is None else np.full_like(x, rc.arrival_heading)
         terms = {
             "terminal": R.terminal_term(success, rc),

@@ -183,9 +183,7 @@ def check_scenario(grid: OccupancyGrid, scenario: Scenario, margin: int = 0) -> 
     labels, navigable = reachable_mask(grid.occ, margin)
     sx_i, sy_i = int(x), int(y)
     if not navigable[sy_i, sx_i]:
-        raise MapError(
-            f"start ({x:g}, {y:g}) is within {margin} px of land or the map edge in map {grid.name!r}"
-        )
+        raise MapError(f"start ({x:g}, {y:g}) is within {margin} px of land or the map edge in map {grid.name!r}")
     start_label = labels[sy_i, sx_i]
     y0, y1 = max(int(math.floor(gy - h)), 0), min(int(math.floor(gy + h)) + 1, grid.height)
     x0, x1 = max(int(math.floor(gx - h)), 0), min(int(math.floor(gx + h)) + 1, grid.width)

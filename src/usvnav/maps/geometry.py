@@ -19,6 +19,7 @@ The safety test counts obstacle cells in a square window with a summed-area tabl
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,7 @@ EPS = 1e-9
 """Tolerance (px) on coordinates in the closed-square tests."""
 
 _PAD = 2
+_RASTERS: weakref.WeakKeyDictionary[OccupancyGrid, dict[int, CollisionRaster]] = weakref.WeakKeyDictionary()
 _PREFILTER_SAMPLES = 5
 
 FloatArray = NDArray[np.float64]
@@ -57,11 +59,20 @@ class CollisionRaster:
     _sat: NDArray[np.int32]
     _lower_bound: FloatArray  # padded, per cell: a lower bound on the distance from any point in it to obstacles
     _edt_idx: NDArray[np.intp]  # nearest obstacle cell (padded indices) of every padded cell
+    _unsafe_flat: NDArray[np.bool_]  # padded, raveled: the safety window of this cell holds an obstacle
 
     @staticmethod
     def build(grid: OccupancyGrid, safety_half: int = 10) -> CollisionRaster:
+        """The tables of ``grid``; built once per (grid, safety_half) and shared (grids are immutable)."""
         if safety_half < 0:
             raise ValueError(f"safety_half must be >= 0, got {safety_half}")
+        per_grid = _RASTERS.setdefault(grid, {})
+        if safety_half not in per_grid:
+            per_grid[safety_half] = CollisionRaster._build(grid, safety_half)
+        return per_grid[safety_half]
+
+    @staticmethod
+    def _build(grid: OccupancyGrid, safety_half: int) -> CollisionRaster:
         occ = grid.occ
         h, w = occ.shape
         padded = np.pad(occ, _PAD, constant_values=True)
@@ -73,7 +84,14 @@ class CollisionRaster:
         # least that minus sqrt(2) away from every point of every obstacle square (triangle inequality).
         edt, idx = ndimage.distance_transform_edt(~padded, return_indices=True)
         lower = edt - math.sqrt(2.0) - 1e-6
-        return CollisionRaster(w, h, safety_half, flat, padded.shape[1], padded.shape[0], sat, lower, idx)
+        # The summed-area table answered for every cell at once: a query is then a single gather.
+        k = 2 * safety_half + 1
+        counts = sat[k:, k:] - sat[:-k, k:] - sat[k:, :-k] + sat[:-k, :-k]
+        unsafe = np.ones_like(padded)
+        unsafe[_PAD : _PAD + h, _PAD : _PAD + w] = counts > 0
+        return CollisionRaster(
+            w, h, safety_half, flat, padded.shape[1], padded.shape[0], sat, lower, idx, unsafe.ravel()
+        )
 
     # ------------------------------------------------------------------ points
     def _cell(self, x: FloatArray, y: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -81,6 +99,16 @@ class CollisionRaster:
         ix = np.clip(np.floor(x), -_PAD, self.width + _PAD - 1).astype(np.intp) + _PAD
         iy = np.clip(np.floor(y), -_PAD, self.height + _PAD - 1).astype(np.intp) + _PAD
         return iy, ix
+
+    def _index(self, x: FloatArray, y: FloatArray) -> NDArray[np.intp]:
+        """Flat index into the padded tables of the cell containing each (finite) point."""
+        ix = np.clip(np.floor(x), -_PAD, self.width + _PAD - 1).astype(np.intp)
+        iy = np.clip(np.floor(y), -_PAD, self.height + _PAD - 1).astype(np.intp)
+        iy += _PAD
+        iy *= self._wp
+        iy += ix
+        iy += _PAD
+        return iy
 
     def point_blocked(self, x: FloatArray, y: FloatArray) -> BoolArray:
         """True where the point is in an obstacle cell or off the map (half-open cells, SPEC 1)."""
@@ -90,15 +118,46 @@ class CollisionRaster:
         blocked: BoolArray = self._flat[iy * self._wp + ix]
         return blocked | ~np.isfinite(x) | ~np.isfinite(y)
 
-    def unsafe(self, x: FloatArray, y: FloatArray) -> BoolArray:
-        """True where any obstacle (or off-map) cell lies in the safety window centred on the point's cell."""
+    def window_count(self, x: FloatArray, y: FloatArray) -> NDArray[np.int32]:
+        """Obstacle and off-map cells in the safety window centred on each point's cell (summed-area table)."""
         s = self.safety_half
-        ix = np.clip(np.floor(np.nan_to_num(x, nan=-1.0)), 0, self.width - 1).astype(np.intp)
-        iy = np.clip(np.floor(np.nan_to_num(y, nan=-1.0)), 0, self.height - 1).astype(np.intp)
-        sat = self._sat
         k = 2 * s + 1
-        count = sat[iy + k, ix + k] - sat[iy, ix + k] - sat[iy + k, ix] + sat[iy, ix]
-        return count > 0
+        ix = np.clip(np.floor(np.nan_to_num(x, nan=-1e9)), -k - 1, self.width + k).astype(np.intp)
+        iy = np.clip(np.floor(np.nan_to_num(y, nan=-1e9)), -k - 1, self.height + k).astype(np.intp)
+        sat = self._sat
+        # Window rows iy - s .. iy + s are padded rows iy .. iy + 2s, i.e. SAT rows iy .. iy + k (end exclusive);
+        # the part of the window beyond the padded table is off the map and counts as obstacle.
+        lo_y = np.clip(iy, 0, sat.shape[0] - 1)
+        lo_x = np.clip(ix, 0, sat.shape[1] - 1)
+        hi_y = np.clip(iy + k, 0, sat.shape[0] - 1)
+        hi_x = np.clip(ix + k, 0, sat.shape[1] - 1)
+        inside = sat[hi_y, hi_x] - sat[lo_y, hi_x] - sat[hi_y, lo_x] + sat[lo_y, lo_x]
+        area_outside = k * k - (hi_y - lo_y) * (hi_x - lo_x)
+        result: NDArray[np.int32] = (inside + area_outside).astype(np.int32)
+        return result
+
+    def unsafe(self, x: FloatArray, y: FloatArray) -> BoolArray:
+        """True where any obstacle (or off-map) cell lies in the safety window centred on the point's cell.
+
+        O(1) per query: one gather from a table built with the summed-area table. Points off the map are unsafe.
+        """
+        x = np.asarray(x, np.float64)
+        y = np.asarray(y, np.float64)
+        i = self._index(np.nan_to_num(x, nan=-1e9), np.nan_to_num(y, nan=-1e9))
+        result: BoolArray = self._unsafe_flat[i]
+        return result
+
+    def move_checks(
+        self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray
+    ) -> tuple[BoolArray, BoolArray]:
+        """``(segment_blocked, unsafe at the end point)`` for N finite moves, sharing the end-point lookup.
+
+        The hot path of the environments.
+        """
+        i1 = self._index(x1, y1)
+        end_blocked = self._flat[i1]
+        unsafe: BoolArray = self._unsafe_flat[i1]
+        return self._blocked(x0, y0, x1, y1, i1, end_blocked), unsafe
 
     def clearance(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Distance (px) from each point to the nearest obstacle or off-map square, 0 inside one.
@@ -129,11 +188,34 @@ class CollisionRaster:
         finite = np.isfinite(x0) & np.isfinite(y0) & np.isfinite(x1) & np.isfinite(y1)
         out[~finite] = True
         todo = np.flatnonzero(finite)
-        if prefilter and todo.size:
-            free = self._provably_free(x0[todo], y0[todo], x1[todo], y1[todo])
-            todo = todo[~free]
+        if todo.size == 0:
+            return out
+        a, b, c, d = x0[todo], y0[todo], x1[todo], y1[todo]
+        if prefilter:
+            i1 = self._index(c, d)
+            out[todo] = self._blocked(a, b, c, d, i1, self._flat[i1])
+        else:
+            out[todo] = self._traverse(a, b, c, d)
+        return out
+
+    def _blocked(
+        self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray, i1: NDArray[np.intp], end: BoolArray
+    ) -> BoolArray:
+        """Exact answer, cheapest test first: end point in an obstacle; two obstacle-free disks around the end
+        points covering the segment; a chain of such disks; the full traversal for what is left."""
+        lb = self._lower_bound.ravel()
+        lb0 = lb[self._index(x0, y0)]
+        lb1 = lb[i1]
+        length = np.hypot(x1 - x0, y1 - y0)
+        free = (lb0 > 0) & (lb1 > 0) & (lb0 + lb1 > length)
+        out = end.copy()
+        todo = np.flatnonzero(~free & ~end)
         if todo.size:
-            out[todo] = self._traverse(x0[todo], y0[todo], x1[todo], y1[todo])
+            a, b, c, d = x0[todo], y0[todo], x1[todo], y1[todo]
+            chain_free = self._provably_free(a, b, c, d)
+            rest = np.flatnonzero(~chain_free)
+            if rest.size:
+                out[todo[rest]] = self._traverse(a[rest], b[rest], c[rest], d[rest])
         return out
 
     def _provably_free(self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray) -> BoolArray:
@@ -146,7 +228,7 @@ class CollisionRaster:
         lb = self._lower_bound[iy, ix]
         spacing = np.hypot(x1 - x0, y1 - y0) / (k - 1)
         covered = (lb[:, :-1] + lb[:, 1:] > spacing[:, None]) & (lb[:, :-1] > 0) & (lb[:, 1:] > 0)
-        result: BoolArray = covered.all(axis=1)
+        result: BoolArray = np.asarray(covered.all(axis=1))
         return result
 
     def _traverse(self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray) -> BoolArray:

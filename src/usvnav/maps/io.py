@@ -80,7 +80,6 @@ def save_npy(grid: OccupancyGrid, path: str | Path) -> None:
 
 
 def _image_to_occ(img: Any, where: str) -> NDArray[np.bool_]:
-    from PIL import Image
 
     if img.mode in ("RGBA", "LA", "PA") or (img.mode == "P" and "transparency" in img.info):
         img = img.convert("RGBA")
