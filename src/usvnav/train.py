@@ -43,7 +43,7 @@ class TrainConfig:
     """Surge speed in px per step."""
     preset: str = "usvnav"
     """The preset the values came from ("usvnav" = the defaults here)."""
-    episodes: int = 20_000
+    episodes: int = 40_000
     """Episode budget; training stops earlier once solved (see ``solved_evals``)."""
     seed: int = 0
     """Seed of every random number in the run."""
@@ -158,7 +158,7 @@ def resolve_config(
     else:
         # usvnav defaults: the paper's network for this speed, tuned loop settings (see dqn/presets.py).
         paper = preset(paper_preset_for(kind, speed) or "table1-50px")
-        dq = dict(paper["dqn"], lr=1e-2, double_dqn=True)
+        dq = dict(paper["dqn"], lr=1e-2, double_dqn=True, target_update=500)
         base = replace(TrainConfig(), preset="usvnav", dqn=DQNConfig(**dq))
     dqn_over = {k: overrides.pop(k) for k in list(overrides) if k in {f.name for f in fields(DQNConfig)}}
     if dqn_over:
@@ -235,8 +235,13 @@ class TrainSummary:
     evals: list[dict[str, Any]]
 
 
-def train(cfg: TrainConfig, out_dir: str | Path, progress: bool = True) -> TrainSummary:
-    """Train a DQN policy and write the run directory (config, metrics, policy, figures)."""
+def train(
+    cfg: TrainConfig, out_dir: str | Path, progress: bool = True, max_env_steps: int | None = None
+) -> TrainSummary:
+    """Train a DQN policy and write the run directory (config, metrics, policy, figures).
+
+    ``max_env_steps`` caps the run in env steps as well as episodes (benchmarks give learners equal budgets).
+    """
     out = Path(out_dir)
     if (out / "config.json").exists():
         raise FileExistsError(f"run directory {out} already holds a run (config.json); choose another --out")
@@ -273,7 +278,7 @@ def train(cfg: TrainConfig, out_dir: str | Path, progress: bool = True) -> Train
     t0 = time.perf_counter()
     solved = False
     try:
-        while episodes < cfg.episodes:
+        while episodes < cfg.episodes and (max_env_steps is None or env_steps < max_env_steps):
             # ---- collect: one batched forward pass, one batched env step
             eps = cfg.epsilon
             if cfg.epsilon_start is not None and cfg.epsilon_decay_steps > 0:

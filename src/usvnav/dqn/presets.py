@@ -3,8 +3,9 @@
 A preset is a dict of :class:`usvnav.train.TrainConfig` fields (``dqn`` holds :class:`DQNConfig` fields). The
 paper presets copy the tables and run Algorithm 2 literally: one vessel, one gradient update of 64 transitions
 per environment step (a replay ratio of 64 sample-gradients per env step). The ``usvnav`` defaults keep the
-paper's network, gamma, epsilon, batch and memory but step 32 vessels in lockstep with 4 updates per vector step
-(replay ratio 8), a smaller learning rate that suits it, and Double DQN; see the README for measured effects.
+paper's network (chosen by speed), gamma, epsilon, batch and memory, but step 32 vessels in lockstep with 4
+updates per vector step (replay ratio 8), use lr 0.01, copy the target network every 500 updates instead of
+3000, and use the Double DQN target; ``benchmarks/scenarios.py`` measures the effect (README).
 """
 
 from __future__ import annotations

@@ -1,0 +1,76 @@
+"""Train the paper's single-USV scenarios from scratch and tabulate time-to-solve (README table).
+
+Each (scenario, seed) runs ``usvnav.train.train`` with the default budget, then the greedy evaluation of
+``usvnav eval``. Runs go two at a time (one per core; each run is single-threaded). Usage::
+
+    python benchmarks/scenarios.py                       # Fig. 10 a-d, seed 0
+    python benchmarks/scenarios.py --seeds 0,1,2 --set lr=0.01 --set target_update=500
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from usvnav.scenarios import SCENARIOS
+
+
+def run_one(job: tuple[str, int, dict[str, Any], str]) -> dict[str, Any]:
+    from usvnav.evaluate import evaluate_run
+    from usvnav.train import resolve_config, train
+
+    name, seed, overrides, root = job
+    sc = SCENARIOS[name]
+    cfg = resolve_config(sc.kind, overrides.pop("preset", None), map=sc.map, speed=sc.speed, seed=seed, **overrides)
+    out = Path(root) / f"{name}-seed{seed}"
+    summary = train(cfg, out, progress=False)
+    result, _ = evaluate_run(out)
+    return {
+        "scenario": name, "figure": sc.figure, "map": sc.map, "speed": sc.speed, "seed": seed,
+        "solved": summary.solved, "wall_s": summary.wall_s, "env_steps": summary.env_steps,
+        "episodes": summary.episodes, "env_steps_per_s": summary.env_steps_per_s,
+        "eval_success": result["success"], "eval_collision": result["collision"], "steps": result["steps"],
+        "path_px": result["metrics"]["path_length_px"], "clearance_px": result["metrics"]["min_clearance_px"],
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenarios", default="fig10a,fig10b,fig10c,fig10d")
+    ap.add_argument("--seeds", default="0")
+    ap.add_argument("--set", action="append", default=[], help="override, e.g. lr=0.01 or hidden=(32,32)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", help="keep the run directories here (default: a temporary folder)")
+    ap.add_argument("--json", help="also write the rows as JSON")
+    args = ap.parse_args()
+    overrides = {}
+    for item in args.set:
+        k, v = item.split("=", 1)
+        try:
+            overrides[k] = ast.literal_eval(v)
+        except (ValueError, SyntaxError):
+            overrides[k] = v
+    root = args.out or tempfile.mkdtemp(prefix="usvnav-scenarios-")
+    jobs = [(s, int(seed), dict(overrides), root) for s in args.scenarios.split(",") for seed in args.seeds.split(",")]
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        rows = list(pool.map(run_one, jobs))
+    print(f"overrides: {overrides or 'none (defaults)'}")
+    print("| scenario | map | px/step | seed | solved | greedy eval | wall s | env steps | episodes | path px |")
+    print("|---|---|---:|---:|---|---|---:|---:|---:|---:|")
+    for r in rows:
+        ev = "success" if r["eval_success"] else ("collision" if r["eval_collision"] else "no arrival")
+        print(f"| {r['figure']} | {r['map']} | {r['speed']:g} | {r['seed']} | {'yes' if r['solved'] else 'no'} | "
+              f"{ev} | {r['wall_s']:.1f} | {r['env_steps']:,} | {r['episodes']:,} | {r['path_px']:.0f} |")
+    n_ok = sum(r["eval_success"] for r in rows)
+    print(f"\n{n_ok}/{len(rows)} greedy evaluations reach the goal collision-free")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
