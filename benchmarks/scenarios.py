@@ -31,11 +31,21 @@ def run_one(job: tuple[str, int, dict[str, Any], str]) -> dict[str, Any]:
     summary = train(cfg, out, progress=False)
     result, _ = evaluate_run(out)
     return {
-        "scenario": name, "figure": sc.figure, "map": sc.map, "speed": sc.speed, "seed": seed,
-        "solved": summary.solved, "wall_s": summary.wall_s, "env_steps": summary.env_steps,
-        "episodes": summary.episodes, "env_steps_per_s": summary.env_steps_per_s,
-        "eval_success": result["success"], "eval_collision": result["collision"], "steps": result["steps"],
-        "path_px": result["metrics"]["path_length_px"], "clearance_px": result["metrics"]["min_clearance_px"],
+        "scenario": name,
+        "figure": sc.figure,
+        "map": sc.map,
+        "speed": sc.speed,
+        "seed": seed,
+        "solved": summary.solved,
+        "wall_s": summary.wall_s,
+        "env_steps": summary.env_steps,
+        "episodes": summary.episodes,
+        "env_steps_per_s": summary.env_steps_per_s,
+        "eval_success": result["success"],
+        "eval_collision": result["collision"],
+        "steps": result["steps"],
+        "path_px": result["metrics"]["path_length_px"],
+        "clearance_px": result["metrics"]["min_clearance_px"],
     }
 
 
@@ -64,8 +74,10 @@ def main() -> None:
     print("|---|---|---:|---:|---|---|---:|---:|---:|---:|")
     for r in rows:
         ev = "success" if r["eval_success"] else ("collision" if r["eval_collision"] else "no arrival")
-        print(f"| {r['figure']} | {r['map']} | {r['speed']:g} | {r['seed']} | {'yes' if r['solved'] else 'no'} | "
-              f"{ev} | {r['wall_s']:.1f} | {r['env_steps']:,} | {r['episodes']:,} | {r['path_px']:.0f} |")
+        print(
+            f"| {r['figure']} | {r['map']} | {r['speed']:g} | {r['seed']} | {'yes' if r['solved'] else 'no'} | "
+            f"{ev} | {r['wall_s']:.1f} | {r['env_steps']:,} | {r['episodes']:,} | {r['path_px']:.0f} |"
+        )
     n_ok = sum(r["eval_success"] for r in rows)
     print(f"\n{n_ok}/{len(rows)} greedy evaluations reach the goal collision-free")
     if args.json:

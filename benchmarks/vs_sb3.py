@@ -74,12 +74,28 @@ def sb3_run(scenario: str, seed: int, budget: int, eval_every: int, solved_evals
             return True
 
     model = DQN(
-        "MlpPolicy", env, learning_rate=dq["lr"], buffer_size=p["memory"], learning_starts=100,
-        batch_size=dq["batch_size"], gamma=dq["gamma"], train_freq=1, gradient_steps=1,
-        target_update_interval=dq["target_update"], exploration_fraction=1e-9, exploration_initial_eps=p["epsilon"],
-        exploration_final_eps=p["epsilon"], max_grad_norm=1e10, seed=seed, device="cpu",
-        policy_kwargs={"net_arch": list(dq["hidden"]), "activation_fn": torch.nn.ReLU,
-                       "optimizer_class": torch.optim.RMSprop, "optimizer_kwargs": {"alpha": 0.99, "eps": 1e-8}},
+        "MlpPolicy",
+        env,
+        learning_rate=dq["lr"],
+        buffer_size=p["memory"],
+        learning_starts=100,
+        batch_size=dq["batch_size"],
+        gamma=dq["gamma"],
+        train_freq=1,
+        gradient_steps=1,
+        target_update_interval=dq["target_update"],
+        exploration_fraction=1e-9,
+        exploration_initial_eps=p["epsilon"],
+        exploration_final_eps=p["epsilon"],
+        max_grad_norm=1e10,
+        seed=seed,
+        device="cpu",
+        policy_kwargs={
+            "net_arch": list(dq["hidden"]),
+            "activation_fn": torch.nn.ReLU,
+            "optimizer_class": torch.optim.RMSprop,
+            "optimizer_kwargs": {"alpha": 0.99, "eps": 1e-8},
+        },
     )
     cb = Evaluate()
     t0 = time.perf_counter()
@@ -87,8 +103,13 @@ def sb3_run(scenario: str, seed: int, budget: int, eval_every: int, solved_evals
     wall = time.perf_counter() - t0
     steps = model.num_timesteps
     return {
-        "learner": "sb3", "seed": seed, "solved": cb.solved_at is not None, "env_steps": steps, "wall_s": wall,
-        "env_steps_per_s": steps / wall, "replay_ratio": 64.0,
+        "learner": "sb3",
+        "seed": seed,
+        "solved": cb.solved_at is not None,
+        "env_steps": steps,
+        "wall_s": wall,
+        "env_steps_per_s": steps / wall,
+        "replay_ratio": 64.0,
         "solve_wall_s": cb.solved_at[1] if cb.solved_at else None,
         "solve_env_steps": cb.solved_at[0] if cb.solved_at else None,
     }
@@ -103,19 +124,35 @@ def usvnav_run(
     sc = get_scenario(scenario)
     if variant == "paper":
         name = "table1-50px" if sc.speed >= 40 else "table1-30px"
-        cfg = resolve_config("single", name, map=sc.map, speed=sc.speed, seed=seed, loss="huber",
-                             eval_every=eval_every, solved_evals=solved_evals, max_steps=150)
+        cfg = resolve_config(
+            "single",
+            name,
+            map=sc.map,
+            speed=sc.speed,
+            seed=seed,
+            loss="huber",
+            eval_every=eval_every,
+            solved_evals=solved_evals,
+            max_steps=150,
+        )
     else:
-        cfg = resolve_config("single", None, map=sc.map, speed=sc.speed, seed=seed, eval_every=eval_every,
-                             solved_evals=solved_evals)
+        cfg = resolve_config(
+            "single", None, map=sc.map, speed=sc.speed, seed=seed, eval_every=eval_every, solved_evals=solved_evals
+        )
     out = Path(tempfile.mkdtemp(prefix=f"usvnav-{variant}-"))
     t0 = time.perf_counter()
     s = train(cfg, out, progress=False, max_env_steps=budget_steps)
     wall = time.perf_counter() - t0
     return {
-        "learner": f"usvnav-{variant}", "seed": seed, "solved": s.solved, "env_steps": s.env_steps, "wall_s": wall,
-        "env_steps_per_s": s.env_steps_per_s, "replay_ratio": cfg.replay_ratio,
-        "solve_wall_s": wall if s.solved else None, "solve_env_steps": s.env_steps if s.solved else None,
+        "learner": f"usvnav-{variant}",
+        "seed": seed,
+        "solved": s.solved,
+        "env_steps": s.env_steps,
+        "wall_s": wall,
+        "env_steps_per_s": s.env_steps_per_s,
+        "replay_ratio": cfg.replay_ratio,
+        "solve_wall_s": wall if s.solved else None,
+        "solve_env_steps": s.env_steps if s.solved else None,
     }
 
 
@@ -136,16 +173,26 @@ def main() -> None:
     rows: list[dict[str, Any]] = []
     for seed in seeds:
         for variant in ("default", "paper"):
-            rows.append(usvnav_run(args.scenario, seed, variant, args.eval_every, args.solved_evals,
-                                   args.sb3_budget if variant == "paper" else None))
+            rows.append(
+                usvnav_run(
+                    args.scenario,
+                    seed,
+                    variant,
+                    args.eval_every,
+                    args.solved_evals,
+                    args.sb3_budget if variant == "paper" else None,
+                )
+            )
             print(json.dumps(rows[-1]), flush=True)
         rows.append(sb3_run(args.scenario, seed, args.sb3_budget, args.eval_every, args.solved_evals))
         print(json.dumps(rows[-1]), flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
 
-    print(f"\nscenario {args.scenario}, seeds {seeds}, evaluation every {args.eval_every} env steps, "
-          f"solved = {args.solved_evals} consecutive greedy successes, SB3 budget {args.sb3_budget:,} env steps")
+    print(
+        f"\nscenario {args.scenario}, seeds {seeds}, evaluation every {args.eval_every} env steps, "
+        f"solved = {args.solved_evals} consecutive greedy successes, SB3 budget {args.sb3_budget:,} env steps"
+    )
     print("| learner | replay ratio | env steps/s (mean) | solved | time to solve s (median) | env steps to solve |")
     print("|---|---:|---:|---:|---:|---:|")
     summary: dict[str, dict[str, Any]] = {}
@@ -158,14 +205,18 @@ def main() -> None:
         n_solved = sum(r["solved"] for r in rs)
         summary[learner] = {"sps": sps, "tts": tts, "all_solved": n_solved == len(rs)}
         bound = "" if n_solved == len(rs) else " (>= : unsolved runs count their full time)"
-        print(f"| {learner} | {rs[0]['replay_ratio']:g} | {sps:,.0f} | {n_solved}/{len(rs)} | {tts:,.1f}{bound} | "
-              f"{fmt(float(np.median(steps)) if steps else None)} |")
+        print(
+            f"| {learner} | {rs[0]['replay_ratio']:g} | {sps:,.0f} | {n_solved}/{len(rs)} | {tts:,.1f}{bound} | "
+            f"{fmt(float(np.median(steps)) if steps else None)} |"
+        )
     sb3 = summary["sb3"]
     for learner in ("usvnav-default", "usvnav-paper"):
         u = summary[learner]
         qual = "" if sb3["all_solved"] else " (lower bound: SB3 did not always solve)"
-        print(f"{learner}: {u['sps'] / sb3['sps']:.1f}x SB3 env steps/s; "
-              f"{sb3['tts'] / u['tts']:.1f}x faster to solve{qual}")
+        print(
+            f"{learner}: {u['sps'] / sb3['sps']:.1f}x SB3 env steps/s; "
+            f"{sb3['tts'] / u['tts']:.1f}x faster to solve{qual}"
+        )
 
 
 if __name__ == "__main__":

@@ -79,7 +79,15 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--envs", type=_positive_int, help="vessels stepped in lockstep (default 32)")
     t.add_argument("--updates-per-step", type=_positive_int, help="gradient updates per vector step")
     t.add_argument("--random-start", action="store_true", help="train from random safe starts")
-    t.add_argument("--out", required=True, type=Path, help="run directory to create")
+    t.add_argument("--out", type=Path, help="run directory to create")
+    t.add_argument("--resume", type=Path, metavar="RUN", help="continue an interrupted run from its checkpoint")
+    t.add_argument(
+        "--checkpoint-every",
+        type=_positive_float,
+        default=60.0,
+        metavar="SECONDS",
+        help="checkpoint interval in seconds (default 60)",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress display")
 
     e = sub.add_parser("eval", help="greedy rollout of a trained run from its scenario start")
@@ -172,15 +180,44 @@ def _finish_run(run: Path, quiet: bool = False) -> dict[str, Any]:
     return result
 
 
+def _resume_config(args: argparse.Namespace) -> Any:
+    from dataclasses import replace
+
+    from usvnav.evaluate import load_config
+
+    fixed = ("scenario", "map", "preset", "mode", "speed", "envs", "updates_per_step")
+    given = [f"--{k.replace('_', '-')}" for k in fixed if getattr(args, k) is not None]
+    if args.random_start or args.out is not None or given:
+        raise CliError(f"--resume continues the run with its own config; drop {', '.join(given) or '--out'}")
+    cfg = load_config(args.resume)
+    if cfg.kind != args.kind:
+        raise CliError(f"run {args.resume} is a {cfg.kind} run, not {args.kind}")
+    if args.episodes is not None:
+        cfg = replace(cfg, episodes=args.episodes)
+    return cfg
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from usvnav.maps import load_map
-    from usvnav.train import train
+    from usvnav.train import TrainingInterrupted, train
 
-    cfg = _train_config(args)
-    load_map(cfg.map)  # fail before creating anything
-    if (args.out / "config.json").exists():
-        raise CliError(f"run directory {args.out} already holds a run; choose another --out")
-    summary = train(cfg, args.out, progress=not args.quiet)
+    if args.resume is not None:
+        cfg, run = _resume_config(args), args.resume
+    else:
+        if args.out is None:
+            raise CliError("--out RUN_DIR is required (or --resume RUN to continue a run)")
+        cfg, run = _train_config(args), args.out
+        load_map(cfg.map)  # fail before creating anything
+        if (run / "config.json").exists():
+            raise CliError(f"run directory {run} already holds a run; choose another --out or use --resume")
+    try:
+        summary = train(
+            cfg, run, progress=not args.quiet, resume=args.resume is not None, checkpoint_every_s=args.checkpoint_every
+        )
+    except TrainingInterrupted as exc:
+        print(f"usvnav: {exc}; continue with: usvnav train {cfg.kind} --resume {run}", file=sys.stderr)
+        return 130
+    args.out = run
     result = _finish_run(args.out)
     verdict = "solved" if summary.solved else "not solved within the budget"
     print(
@@ -242,20 +279,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         import shutil
 
         shutil.rmtree(run)  # the demo's own output, recreated each time
-    ns = argparse.Namespace(
-        kind="single",
-        scenario="fig10d",
-        map=None,
-        preset=None,
-        mode=None,
-        speed=None,
-        episodes=None,
-        seed=args.seed,
-        envs=None,
-        updates_per_step=None,
-        random_start=False,
-        out=run,
-        quiet=False,
+    ns = build_parser().parse_args(
+        ["train", "single", "--scenario", "fig10d", "--seed", str(args.seed), "--out", str(run)]
     )
     print("training a single USV on the complex map at 50 px/step (paper Fig. 10d) from scratch ...")
     cmd_train(ns)

@@ -9,9 +9,10 @@ each vector step, so the replay ratio (sample-gradients per env step) is
 from __future__ import annotations
 
 import csv
-import io
+import dataclasses
 import json
 import math
+import os
 import sys
 import time
 from collections import deque
@@ -110,34 +111,66 @@ class TrainConfig:
         return d
 
     @staticmethod
-    def from_json(d: dict[str, Any]) -> TrainConfig:
+    def from_json(d: Any) -> TrainConfig:
         """Rebuild from ``config.json``; unknown keys or bad values raise ValueError naming them."""
-        if not isinstance(d, dict):
-            raise ValueError("config must be a JSON object")
-        d = dict(d)
-        known = {f.name for f in fields(TrainConfig)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"config has unknown key(s) {sorted(unknown)}")
-        d["rewards"] = _sub(SingleRewardConfig, d.get("rewards", {}), "rewards")
-        dq = dict(d.get("dqn", {}))
-        if "hidden" in dq:
-            dq["hidden"] = tuple(dq["hidden"]) if isinstance(dq["hidden"], list | tuple) else dq["hidden"]
-        d["dqn"] = _sub(DQNConfig, dq, "dqn")
-        try:
-            return TrainConfig(**d)
-        except TypeError as exc:
-            raise ValueError(f"config: {exc}") from None
+        cfg: TrainConfig = from_dict(TrainConfig, d, "config")
+        return cfg
 
 
-def _sub(cls: Any, d: Any, where: str) -> Any:
+def _coerce(value: Any, tp: Any, where: str) -> Any:
+    """Check one JSON value against a field's annotation (the dataclass validates ranges afterwards)."""
+    import types
+    import typing
+
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _coerce(value, inner, where)
+    if dataclasses.is_dataclass(tp):
+        return from_dict(tp, value, where)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"{where} must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{where} must be an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise ValueError(f"{where} must be a finite number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{where} must be a string, got {value!r}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list | tuple) or len(value) != len(args):
+            raise ValueError(f"{where} must be a list of {len(args)} values, got {value!r}")
+        return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+    raise TypeError(f"no JSON rule for {tp!r}")  # pragma: no cover - a field type this module does not use
+
+
+def from_dict(cls: Any, d: Any, where: str) -> Any:
+    """Build a frozen config dataclass from parsed JSON, naming the first bad key or value."""
+    import typing
+
     if not isinstance(d, dict):
-        raise ValueError(f"config {where!r} must be an object")
-    known = {f.name for f in fields(cls)}
-    unknown = set(d) - known
+        raise ValueError(f"{where} must be a JSON object, got {type(d).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(d) - names, key=str)
     if unknown:
-        raise ValueError(f"config {where!r} has unknown key(s) {sorted(unknown)}")
-    return cls(**d)
+        raise ValueError(f"{where} has unknown key(s) {unknown}")
+    kwargs = {k: _coerce(v, hints[k], f"{where}.{k}") for k, v in d.items()}
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
 
 
 def resolve_config(
@@ -235,100 +268,175 @@ class TrainSummary:
     evals: list[dict[str, Any]]
 
 
-def train(
-    cfg: TrainConfig, out_dir: str | Path, progress: bool = True, max_env_steps: int | None = None
-) -> TrainSummary:
-    """Train a DQN policy and write the run directory (config, metrics, policy, figures).
+@dataclass
+class LoopState:
+    """Counters of a training run that a checkpoint must carry (besides arrays and generator states)."""
 
-    ``max_env_steps`` caps the run in env steps as well as episodes (benchmarks give learners equal budgets).
+    episodes: int = 0
+    env_steps: int = 0
+    streak: int = 0
+    next_eval: int = 0
+    evals: list[dict[str, Any]] = field(default_factory=list)
+    first_solved: int | None = None
+    solved: bool = False
+    wall_before_s: float = 0.0
+    """Wall time spent by earlier processes of this run (a resumed run's clock continues)."""
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C / SIGTERM during training: a checkpoint was written and the run can be resumed."""
+
+
+def _install_stop_handlers() -> tuple[dict[str, bool], Any]:
+    """SIGINT and SIGTERM set a flag the loop checks, so the loop stops between steps, never mid-write."""
+    import signal
+    import threading
+
+    flag = {"stop": False}
+    if threading.current_thread() is not threading.main_thread():
+        return flag, None
+
+    def handler(signum: int, frame: Any) -> None:
+        flag["stop"] = True
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    return flag, previous
+
+
+def _restore_handlers(previous: Any) -> None:
+    import signal
+
+    if previous:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+
+
+def train(
+    cfg: TrainConfig,
+    out_dir: str | Path,
+    progress: bool = True,
+    max_env_steps: int | None = None,
+    resume: bool = False,
+    checkpoint_every_s: float = 60.0,
+) -> TrainSummary:
+    """Train a DQN policy and write the run directory (config, metrics, policy, checkpoint, summary).
+
+    ``resume=True`` continues the run in ``out_dir`` from its checkpoint (``cfg`` must be the run's config, with
+    at most a larger ``episodes`` budget). A checkpoint is written every ``checkpoint_every_s`` seconds, at the
+    end, and on Ctrl-C or SIGTERM (then :class:`TrainingInterrupted` is raised). ``max_env_steps`` caps the run
+    in env steps as well as episodes (benchmarks give learners equal budgets).
     """
+    from usvnav import checkpoint as ckpt
+
     out = Path(out_dir)
-    if (out / "config.json").exists():
+    if not resume and (out / "config.json").exists():
         raise FileExistsError(f"run directory {out} already holds a run (config.json); choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
     grid = load_map(cfg.map)
     env_cfg = cfg.env_config()
     core = SingleUSVCore(grid, cfg.num_envs, env_cfg)
     eval_core = SingleUSVCore(grid, 1, replace(env_cfg, random_start=False), autoreset=False)
-    atomic_write_bytes(out / "config.json", (json.dumps(cfg.to_json(), indent=2) + "\n").encode())
 
     seeds = np.random.SeedSequence(cfg.seed).spawn(3)
     rng_agent, rng_act, rng_replay = (np.random.default_rng(s) for s in seeds)
     agent = DQNAgent(OBS_DIM, SINGLE_ACTIONS_DEG.size, cfg.dqn, rng_agent)
     memory = ReplayMemory(cfg.memory, OBS_DIM)
-    obs = core.reset(seed=cfg.seed)
-
     ep_return = np.zeros(cfg.num_envs)
     ep_len = np.zeros(cfg.num_envs, np.int64)
+    best_policy: dict[str, np.ndarray] | None = None
+    metrics_path = out / "metrics.csv"
+    if resume:
+        loaded = ckpt.load_checkpoint(out, cfg, agent, memory, core, {"act": rng_act, "replay": rng_replay})
+        state, obs, best_policy = loaded.state, loaded.obs, loaded.best_policy
+        ep_return[...], ep_len[...] = loaded.ep_return, loaded.ep_len
+        ckpt.truncate_metrics(metrics_path, state.episodes)
+        metrics_file = open(metrics_path, "a", newline="")  # noqa: SIM115 - closed in finally
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(out / "config.json", (json.dumps(cfg.to_json(), indent=2) + "\n").encode())
+        obs = core.reset(seed=cfg.seed)
+        state = LoopState(next_eval=cfg.eval_every)
+        metrics_file = open(metrics_path, "w", newline="")  # noqa: SIM115 - closed in finally
+        csv.writer(metrics_file).writerow(METRICS_COLUMNS)
+    writer = csv.writer(metrics_file)
     recent_ret: deque[float] = deque(maxlen=1000)
     recent_succ: deque[float] = deque(maxlen=1000)
-    metrics_buf = io.StringIO()
-    writer = csv.writer(metrics_buf)
-    writer.writerow(METRICS_COLUMNS)
-    metrics_path = out / "metrics.csv"
-    metrics_file = open(metrics_path, "w", newline="")  # noqa: SIM115 - closed in finally
 
-    episodes = env_steps = 0
-    streak = 0
-    evals: list[dict[str, Any]] = []
-    first_solved: int | None = None
-    best_policy: dict[str, np.ndarray] | None = None
-    next_eval = cfg.eval_every
+    def save_checkpoint() -> None:
+        metrics_file.flush()
+        os.fsync(metrics_file.fileno())  # the checkpoint never counts rows that are not on disk
+        state.wall_before_s = wall_now()
+        ckpt.save_checkpoint(
+            out, state, agent, memory, core, {"act": rng_act, "replay": rng_replay}, obs, ep_return, ep_len, best_policy
+        )
+        save_policy(out, best_or_current(), cfg, agent, state.env_steps, state.episodes)
+
+    def best_or_current() -> dict[str, np.ndarray]:
+        return agent.online.state_dict() if state.solved or best_policy is None else best_policy
+
+    t_start = time.perf_counter()
+    wall_offset = state.wall_before_s
+
+    def wall_now() -> float:
+        return wall_offset + time.perf_counter() - t_start
+
+    stop, previous_handlers = _install_stop_handlers()
     bar = _Progress(cfg.episodes, progress)
-    t0 = time.perf_counter()
-    solved = False
+    bar.update(state.episodes, "starting" if not resume else f"resumed at episode {state.episodes}")
+    last_ckpt = time.perf_counter()
+    steps_at_start = state.env_steps
     try:
-        while episodes < cfg.episodes and (max_env_steps is None or env_steps < max_env_steps):
+        while (
+            not state.solved
+            and state.episodes < cfg.episodes
+            and (max_env_steps is None or state.env_steps < max_env_steps)
+        ):
             # ---- collect: one batched forward pass, one batched env step
             eps = cfg.epsilon
             if cfg.epsilon_start is not None and cfg.epsilon_decay_steps > 0:
-                frac = min(env_steps / cfg.epsilon_decay_steps, 1.0)
+                frac = min(state.env_steps / cfg.epsilon_decay_steps, 1.0)
                 eps = cfg.epsilon_start + frac * (cfg.epsilon - cfg.epsilon_start)
             actions = agent.act(obs, eps, rng_act)
             step = core.step(actions)
             memory.add(obs, actions, step.reward, step.final_obs, step.terminated)
             obs = step.obs
-            env_steps += cfg.num_envs
+            state.env_steps += cfg.num_envs
             ep_return += step.reward
             ep_len += 1
 
             # ---- log finished episodes
             done = np.flatnonzero(step.terminated | step.truncated)
             if done.size:
-                wall = time.perf_counter() - t0
-                for i in done:
-                    if episodes >= cfg.episodes:
-                        break
-                    episodes += 1
-                    writer.writerow(
-                        (
-                            episodes,
-                            int(ep_len[i]),
-                            f"{ep_return[i]:.6g}",
-                            int(step.success[i]),
-                            int(step.collision[i]),
-                            f"{wall:.3f}",
-                        )
+                wall_text = f"{wall_now():.3f}"
+                for i in done[: max(cfg.episodes - state.episodes, 0)]:
+                    state.episodes += 1
+                    row = (
+                        state.episodes,
+                        int(ep_len[i]),
+                        f"{ep_return[i]:.6g}",
+                        int(step.success[i]),
+                        int(step.collision[i]),
+                        wall_text,
                     )
+                    writer.writerow(row)
                     recent_ret.append(float(ep_return[i]))
                     recent_succ.append(float(step.success[i]))
                 ep_return[done] = 0.0
                 ep_len[done] = 0
 
             # ---- learn
-            if env_steps >= cfg.learning_starts:
+            if state.env_steps >= cfg.learning_starts:
                 for _ in range(cfg.updates_per_step):
                     agent.update(memory.sample(cfg.dqn.batch_size, rng_replay))
 
             # ---- evaluate greedily from the scenario start
-            if env_steps >= next_eval:
-                next_eval += cfg.eval_every
-                ok, hit, n, path = greedy_rollout(eval_core, agent)
-                evals.append(
+            if state.env_steps >= state.next_eval:
+                state.next_eval += cfg.eval_every
+                ok, hit, n, _ = greedy_rollout(eval_core, agent)
+                state.evals.append(
                     {
-                        "env_steps": env_steps,
-                        "episodes": episodes,
-                        "wall_s": time.perf_counter() - t0,
+                        "env_steps": state.env_steps,
+                        "episodes": state.episodes,
+                        "wall_s": wall_now(),
                         "success": ok,
                         "collision": hit,
                         "steps": n,
@@ -336,40 +444,41 @@ def train(
                 )
                 if ok:
                     best_policy = agent.online.state_dict()
-                    first_solved = first_solved if first_solved is not None else env_steps
-                streak = streak + 1 if ok else 0
-                metrics_file.write(metrics_buf.getvalue())
-                metrics_file.flush()
-                metrics_buf.seek(0)
-                metrics_buf.truncate()
-                rate = env_steps / max(time.perf_counter() - t0, 1e-9)
+                    if state.first_solved is None:
+                        state.first_solved = state.env_steps
+                state.streak = state.streak + 1 if ok else 0
+                state.solved = bool(cfg.solved_evals) and state.streak >= cfg.solved_evals
+                rate = (state.env_steps - steps_at_start) / max(time.perf_counter() - t_start, 1e-9)
                 mean_ret = float(np.mean(recent_ret)) if recent_ret else float("nan")
                 succ = float(np.mean(recent_succ)) if recent_succ else 0.0
                 bar.update(
-                    episodes,
-                    f"{rate:,.0f} steps/s  return(1k) {mean_ret:.2f}  success(1k) {succ:.0%}  "
-                    f"greedy {'ok' if ok else 'x'} ({streak})",
+                    state.episodes,
+                    f"{rate:,.0f} steps/s  return(1k) {mean_ret:.2f}  "
+                    f"success(1k) {succ:.0%}  greedy {'ok' if ok else 'x'} ({state.streak})",
                 )
-                if cfg.solved_evals and streak >= cfg.solved_evals:
-                    solved = True
-                    break
+
+            if stop["stop"]:
+                save_checkpoint()
+                raise TrainingInterrupted(f"training interrupted at episode {state.episodes}; checkpoint written")
+            if time.perf_counter() - last_ckpt > checkpoint_every_s:
+                save_checkpoint()
+                last_ckpt = time.perf_counter()
+        save_checkpoint()
     finally:
-        metrics_file.write(metrics_buf.getvalue())
         metrics_file.close()
         bar.close()
-    wall = time.perf_counter() - t0
-    policy = agent.online.state_dict() if solved or best_policy is None else best_policy
-    save_policy(out, policy, cfg, agent, env_steps, episodes)
+        _restore_handlers(previous_handlers)
+    wall = wall_now()
     summary = TrainSummary(
-        solved,
-        episodes,
-        env_steps,
+        state.solved,
+        state.episodes,
+        state.env_steps,
         agent.updates,
         wall,
-        env_steps / max(wall, 1e-9),
+        (state.env_steps - steps_at_start) / max(time.perf_counter() - t_start, 1e-9),
         cfg.replay_ratio,
-        first_solved,
-        evals,
+        state.first_solved,
+        state.evals,
     )
     atomic_write_bytes(out / "summary.json", (json.dumps(asdict(summary), indent=2) + "\n").encode())
     return summary
@@ -393,8 +502,10 @@ def save_policy(
         "episodes": episodes,
         "updates": agent.updates,
     }
+    # One metadata key: safetensors stores its metadata map in arbitrary order, so several keys would make two
+    # identical policies differ byte for byte.
     blob = save(
-        {k: np.ascontiguousarray(v) for k, v in tensors.items()}, metadata={k: json.dumps(v) for k, v in meta.items()}
+        {k: np.ascontiguousarray(v) for k, v in tensors.items()}, metadata={"usvnav": json.dumps(meta, sort_keys=True)}
     )
     atomic_write_bytes(out / "policy.safetensors", blob)
     atomic_write_bytes(out / "policy.json", (json.dumps(meta, indent=2) + "\n").encode())

@@ -1,0 +1,133 @@
+"""Training checkpoints: one safetensors file, written atomically, never pickle.
+
+``RUN/checkpoint.safetensors`` holds every array a resumed run needs (online and target networks, RMSProp state,
+the filled part of the replay memory, the N vessels' states and episode accumulators, the current observations,
+the best greedy policy so far) and, in its string metadata, a JSON document with the loop counters, the greedy
+evaluation history and the numpy bit-generator states. Because it is one file replaced by rename, a kill at any
+moment leaves either the previous checkpoint or the new one.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from usvnav.maps.io import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from usvnav.dqn import DQNAgent, ReplayMemory
+    from usvnav.envs.single import SingleUSVCore
+    from usvnav.train import LoopState, TrainConfig
+
+FORMAT = "usvnav-checkpoint-1"
+FILENAME = "checkpoint.safetensors"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, unreadable or does not match the run's config."""
+
+
+class Loaded(NamedTuple):
+    state: LoopState
+    obs: NDArray[np.float32]
+    ep_return: NDArray[np.float64]
+    ep_len: NDArray[np.int64]
+    best_policy: dict[str, NDArray[np.float32]] | None
+
+
+def save_checkpoint(
+    run: Path,
+    state: LoopState,
+    agent: DQNAgent,
+    memory: ReplayMemory,
+    core: SingleUSVCore,
+    rngs: dict[str, np.random.Generator],
+    obs: NDArray[np.float32],
+    ep_return: NDArray[np.float64],
+    ep_len: NDArray[np.int64],
+    best_policy: dict[str, NDArray[np.float32]] | None,
+) -> None:
+    from safetensors.numpy import save
+
+    tensors: dict[str, NDArray[Any]] = dict(agent.tensors())
+    tensors.update({f"replay.{k}": v for k, v in memory.state().items()})
+    tensors.update({"env.x": core.x, "env.y": core.y, "env.phi": core.phi, "env.steps": core.steps})
+    tensors.update({"loop.obs": obs, "loop.ep_return": ep_return, "loop.ep_len": ep_len})
+    if best_policy is not None:
+        tensors.update({f"best.{k}": v for k, v in best_policy.items()})
+    meta = {
+        "format": FORMAT,
+        "state": asdict(state),
+        "rng": {name: g.bit_generator.state for name, g in rngs.items()} | {"env": core.rng.bit_generator.state},
+    }
+    blob = save({k: np.ascontiguousarray(v) for k, v in tensors.items()}, metadata={"usvnav": json.dumps(meta)})
+    atomic_write_bytes(run / FILENAME, blob)
+
+
+def read_checkpoint(run: Path) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+    """The tensors and the metadata of a run's checkpoint; :class:`CheckpointError` if unusable."""
+    from safetensors import SafetensorError, safe_open
+
+    path = Path(run) / FILENAME
+    if not path.is_file():
+        raise CheckpointError(f"{path} not found: the run has no checkpoint to resume from")
+    try:
+        with safe_open(str(path), framework="numpy") as f:
+            raw_meta = (f.metadata() or {}).get("usvnav")
+            tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 - safe_open has no __iter__
+        meta = json.loads(raw_meta) if raw_meta else None
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise CheckpointError(f"{path}: not a readable checkpoint ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not a {FORMAT} file")
+    return tensors, meta
+
+
+def load_checkpoint(
+    run: Path,
+    cfg: TrainConfig,
+    agent: DQNAgent,
+    memory: ReplayMemory,
+    core: SingleUSVCore,
+    rngs: dict[str, np.random.Generator],
+) -> Loaded:
+    """Restore a checkpoint into freshly built objects of the same config; mismatches are clear errors."""
+    from usvnav.train import LoopState
+
+    tensors, meta = read_checkpoint(run)
+    where = Path(run) / FILENAME
+    try:
+        agent.load_tensors(tensors)
+        memory.load_state({k[len("replay.") :]: v for k, v in tensors.items() if k.startswith("replay.")})
+        n = core.num_envs
+        for key in ("env.x", "env.y", "env.phi", "env.steps", "loop.obs", "loop.ep_return", "loop.ep_len"):
+            if key not in tensors or tensors[key].shape[0] != n:
+                raise ValueError(f"tensor {key!r} does not match num_envs = {n}")
+        core.x[...], core.y[...], core.phi[...] = tensors["env.x"], tensors["env.y"], tensors["env.phi"]
+        core.steps[...] = tensors["env.steps"]
+        if tensors["loop.obs"].shape != (n, agent.obs_dim):
+            raise ValueError(f"observations have shape {tensors['loop.obs'].shape}, expected ({n}, {agent.obs_dim})")
+        for name, g in rngs.items():
+            g.bit_generator.state = meta["rng"][name]
+        core.rng.bit_generator.state = meta["rng"]["env"]
+        state = LoopState(**meta["state"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{where}: does not match the run's config ({exc})") from None
+    best = {k[len("best.") :]: v for k, v in tensors.items() if k.startswith("best.")} or None
+    return Loaded(state, tensors["loop.obs"], tensors["loop.ep_return"], tensors["loop.ep_len"], best)
+
+
+def truncate_metrics(path: Path, episodes: int) -> None:
+    """Keep the header and the first ``episodes`` rows of ``metrics.csv`` (rows past the checkpoint are redone)."""
+    if not path.is_file():
+        raise CheckpointError(f"{path} not found: cannot resume a run without its metrics")
+    lines = path.read_bytes().split(b"\n")
+    complete = lines[:-1]  # the piece after the last newline is empty or a row cut short by a kill
+    if len(complete) < episodes + 1:
+        raise CheckpointError(f"{path} has {len(complete) - 1} episode rows, the checkpoint expects {episodes}")
+    atomic_write_bytes(path, b"\n".join(complete[: episodes + 1]) + b"\n")
