@@ -26,11 +26,21 @@ def run_one(job: tuple[str, int, dict[str, Any], str]) -> dict[str, Any]:
 
     name, seed, overrides, root = job
     sc = SCENARIOS[name]
-    cfg = resolve_config(sc.kind, overrides.pop("preset", None), map=sc.map, speed=sc.speed, seed=seed, **overrides)
+    cfg = resolve_config(
+        sc.kind, overrides.pop("preset", None), map=sc.map, speed=sc.speed, seed=seed, mode=sc.mode, **overrides
+    )
     out = Path(root) / f"{name}-seed{seed}"
     summary = train(cfg, out, progress=False)
     result, _ = evaluate_run(out)
+    m = result["metrics"]
+    formation = {
+        "in_shape": m.get("fraction_steps_all_pairs_in_range"),
+        "min_vessel_px": m.get("min_inter_vessel_distance_px"),
+        "mode": sc.mode,
+        "eval_solved": m["solved"],
+    }
     return {
+        **formation,
         "scenario": name,
         "figure": sc.figure,
         "map": sc.map,
@@ -70,16 +80,25 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         rows = list(pool.map(run_one, jobs))
     print(f"overrides: {overrides or 'none (defaults)'}")
-    print("| scenario | map | px/step | seed | solved | greedy eval | wall s | env steps | episodes | path px |")
-    print("|---|---|---:|---:|---|---|---:|---:|---:|---:|")
+    print(
+        "| scenario | map | mode | px/step | seed | solved | greedy eval | wall s | env steps | episodes | "
+        "leader path px | min clearance px | steps in shape | min vessel gap px |"
+    )
+    print("|---|---|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         ev = "success" if r["eval_success"] else ("collision" if r["eval_collision"] else "no arrival")
+        shape = "-" if r["in_shape"] is None else f"{r['in_shape']:.0%}"
+        gap = "-" if r["min_vessel_px"] is None else f"{r['min_vessel_px']:.0f}"
         print(
-            f"| {r['figure']} | {r['map']} | {r['speed']:g} | {r['seed']} | {'yes' if r['solved'] else 'no'} | "
-            f"{ev} | {r['wall_s']:.1f} | {r['env_steps']:,} | {r['episodes']:,} | {r['path_px']:.0f} |"
+            f"| {r['figure']} | {r['map']} | {r['mode'] or 'single'} | {r['speed']:g} | {r['seed']} | "
+            f"{'yes' if r['solved'] else 'no'} | {ev} | {r['wall_s']:.1f} | {r['env_steps']:,} | "
+            f"{r['episodes']:,} | {r['path_px']:.0f} | {r['clearance_px']:.1f} | {shape} | {gap} |"
         )
-    n_ok = sum(r["eval_success"] for r in rows)
-    print(f"\n{n_ok}/{len(rows)} greedy evaluations reach the goal collision-free")
+    n_ok = sum(r["eval_solved"] for r in rows)
+    print(
+        f"\n{n_ok}/{len(rows)} greedy evaluations solve the task (goal reached collision-free; a fixed "
+        "formation also in shape on at least 90% of steps)"
+    )
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
 

@@ -118,7 +118,7 @@ def test_train_eval_plot_round_trip(tmp_path):
     assert r3.returncode in (0, 1), r3.stderr
 
     # save/load reproduces the actions exactly
-    agent = load_agent(run, cfg)
+    agent = load_agent(run, cfg, 3, 13)
     obs = np.random.default_rng(0).random((256, 3), dtype=np.float32)
     from usvnav.dqn import MLP
 

@@ -21,8 +21,7 @@ from usvnav.maps.io import atomic_write_bytes
 
 if TYPE_CHECKING:
     from usvnav.dqn import DQNAgent, ReplayMemory
-    from usvnav.envs.single import SingleUSVCore
-    from usvnav.train import LoopState, TrainConfig
+    from usvnav.train import Core, LoopState, TrainConfig
 
 FORMAT = "usvnav-checkpoint-1"
 FILENAME = "checkpoint.safetensors"
@@ -45,7 +44,7 @@ def save_checkpoint(
     state: LoopState,
     agent: DQNAgent,
     memory: ReplayMemory,
-    core: SingleUSVCore,
+    core: Core,
     rngs: dict[str, np.random.Generator],
     obs: NDArray[np.float32],
     ep_return: NDArray[np.float64],
@@ -93,7 +92,7 @@ def load_checkpoint(
     cfg: TrainConfig,
     agent: DQNAgent,
     memory: ReplayMemory,
-    core: SingleUSVCore,
+    core: Core,
     rngs: dict[str, np.random.Generator],
 ) -> Loaded:
     """Restore a checkpoint into freshly built objects of the same config; mismatches are clear errors."""

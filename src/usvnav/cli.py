@@ -146,19 +146,22 @@ def _train_config(args: argparse.Namespace) -> Any:
     from usvnav.scenarios import scenario
     from usvnav.train import resolve_config
 
-    if args.kind == "formation":
-        raise CliError("formation training is not implemented yet (tracked in issue 4); use 'train single'")
-    map_name, speed = args.map, args.speed
+    map_name, speed, mode = args.map, args.speed, args.mode
     if args.scenario:
         sc = scenario(args.scenario)
-        map_name, speed = sc.map, speed or sc.speed
-    if args.mode is not None:
+        if sc.kind != args.kind:
+            raise CliError(f"scenario {args.scenario} is a {sc.kind} scenario, not {args.kind}")
+        if mode is not None and sc.mode is not None and mode != sc.mode:
+            raise CliError(f"scenario {args.scenario} is {sc.mode}-shape; drop --mode {mode}")
+        map_name, speed, mode = sc.map, speed or sc.speed, mode or sc.mode
+    if mode is not None and args.kind != "formation":
         raise CliError("--mode applies to 'train formation' only")
     return resolve_config(
         args.kind,
         args.preset,
         map=map_name,
         speed=speed,
+        mode=mode,
         episodes=args.episodes,
         seed=args.seed,
         num_envs=args.envs,

@@ -4,18 +4,18 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from usvnav.dqn import DQNAgent
-from usvnav.envs.single import OBS_DIM, SINGLE_ACTIONS_DEG, SingleUSVCore
+from usvnav.envs.formation import JOINT_TABLE, VESSEL_ACTIONS_DEG, VESSEL_NAMES, FormationCore, pair_distances
+from usvnav.envs.single import SINGLE_ACTIONS_DEG
 from usvnav.maps import load_map
 from usvnav.maps.geometry import CollisionRaster
 from usvnav.maps.grid import MapError, OccupancyGrid
-from usvnav.train import TrainConfig, greedy_rollout
+from usvnav.train import TrainConfig, greedy_rollout, rollout_solves
 
 
 class RunError(ValueError):
@@ -38,7 +38,7 @@ def load_config(run_dir: str | Path) -> TrainConfig:
         raise RunError(f"{path}: {exc}") from None
 
 
-def load_agent(run_dir: str | Path, cfg: TrainConfig) -> DQNAgent:
+def load_agent(run_dir: str | Path, cfg: TrainConfig, obs_dim: int, n_actions: int) -> DQNAgent:
     """The trained online network of a run, from ``policy.safetensors`` (safetensors only, never pickle)."""
     from safetensors import SafetensorError
     from safetensors.numpy import load_file
@@ -50,7 +50,7 @@ def load_agent(run_dir: str | Path, cfg: TrainConfig) -> DQNAgent:
         tensors = load_file(str(path))
     except (SafetensorError, OSError, ValueError) as exc:
         raise RunError(f"{path}: not a readable safetensors file ({exc})") from None
-    agent = DQNAgent(OBS_DIM, SINGLE_ACTIONS_DEG.size, cfg.dqn, np.random.default_rng(0))
+    agent = DQNAgent(obs_dim, n_actions, cfg.dqn, np.random.default_rng(0))
     try:
         agent.online.load_state_dict(tensors)
     except ValueError as exc:
@@ -85,6 +85,40 @@ def path_metrics(grid: OccupancyGrid, path: np.ndarray, raster: CollisionRaster 
     }
 
 
+def formation_metrics(path: np.ndarray, core: FormationCore) -> dict[str, Any]:
+    """Formation metrics of SPEC 4 from a (T + 1, 3, 3) path: pair distances against their ranges."""
+    d = pair_distances(path[:, :, 0], path[:, :, 1])
+    lo, hi = core._lo, core._hi
+    excess = np.maximum(lo - d, 0.0) + np.maximum(d - hi, 0.0)
+    in_range = excess == 0.0
+    names = ("leader-follower_1", "leader-follower_2", "follower_1-follower_2")
+    return {
+        "pair_distance_px": {n: [float(v) for v in d[:, k]] for k, n in enumerate(names)},
+        "pair_range_px": {n: [float(lo[k]), float(hi[k])] for k, n in enumerate(names)},
+        "pair_mean_range_error_px": {n: float(excess[:, k].mean()) for k, n in enumerate(names)},
+        "pair_fraction_in_range": {n: float(in_range[:, k].mean()) for k, n in enumerate(names)},
+        "fraction_steps_all_pairs_in_range": float(in_range.all(axis=1).mean()),
+        "min_inter_vessel_distance_px": float(d.min()),
+    }
+
+
+def joint_action_rows(actions: np.ndarray) -> list[dict[str, Any]]:
+    """The paper's Table 3: per step, the joint action (0-based, and the paper's 1-based number) and the three
+    heading changes in degrees."""
+    rows = []
+    for t, a in enumerate(actions):
+        per = VESSEL_ACTIONS_DEG[JOINT_TABLE[int(a)]]
+        rows.append(
+            {
+                "step": t + 1,
+                "joint_action": int(a),
+                "paper_index": int(a) + 1,
+                **{f"{n}_deg": float(v) for n, v in zip(VESSEL_NAMES, per)},
+            }
+        )
+    return rows
+
+
 def evaluate_run(run_dir: str | Path) -> tuple[dict[str, Any], OccupancyGrid]:
     """Greedy rollout from the scenario start of a trained run. Returns the eval JSON dict and the map."""
     cfg = load_config(run_dir)
@@ -92,23 +126,38 @@ def evaluate_run(run_dir: str | Path) -> tuple[dict[str, Any], OccupancyGrid]:
         grid = load_map(cfg.map)
     except MapError as exc:
         raise RunError(f"{Path(run_dir) / 'config.json'}: map {cfg.map!r}: {exc}") from None
-    agent = load_agent(run_dir, cfg)
-    core = SingleUSVCore(grid, 1, replace(cfg.env_config(), random_start=False), autoreset=False)
-    success, collision, steps, path = greedy_rollout(core, agent)
-    actions = [int(round(math.degrees(d))) for d in np.diff(path[:, 2])]
+    core = cfg.make_core(grid, 1, evaluation=True)
+    agent = load_agent(run_dir, cfg, core.obs_dim, core.n_actions)
+    ro = greedy_rollout(core, agent)
     s = core.scenario
+    vessels = [
+        {"name": name, "path": [[float(v) for v in p] for p in ro.path[:, k]]}
+        for k, name in enumerate(core.vessel_names)
+    ]
+    metrics: dict[str, Any] = {
+        **path_metrics(grid, ro.path[:, 0], core.raster),
+        "solved": rollout_solves(cfg, core, ro),
+    }
+    if isinstance(core, FormationCore):
+        metrics["vessels"] = {
+            name: path_metrics(grid, ro.path[:, k], core.raster) for k, name in enumerate(core.vessel_names)
+        }
+        metrics["min_clearance_px"] = min(m["min_clearance_px"] for m in metrics["vessels"].values())
+        metrics.update(formation_metrics(ro.path, core))
+        metrics["joint_actions"] = joint_action_rows(ro.actions)
+    else:
+        metrics["heading_changes_deg"] = [float(SINGLE_ACTIONS_DEG[a]) for a in ro.actions]
     result: dict[str, Any] = {
         "map": cfg.map,
+        "kind": cfg.kind,
+        "mode": cfg.mode if cfg.kind == "formation" else None,
         "goal": [s.goal[0], s.goal[1]],
         "goal_half": s.goal_half,
         "speed": cfg.speed,
-        "success": success,
-        "collision": collision,
-        "steps": steps,
-        "vessels": [{"name": "usv", "path": [[float(v) for v in p] for p in path]}],
-        "metrics": {
-            **path_metrics(grid, path, core.raster),
-            "heading_changes_deg": [((a + 180) % 360) - 180 for a in actions],
-        },
+        "success": ro.success,
+        "collision": ro.collision,
+        "steps": ro.steps,
+        "vessels": vessels,
+        "metrics": metrics,
     }
     return result, grid

@@ -13,7 +13,14 @@ class NamedScenario:
     map: str
     speed: float
     description: str
+    mode: str | None = None
 
+
+FORMATION_SPEED = 30.0
+"""px/step of the formation scenarios. The paper's 50 px/step with turns of at most 10 deg/step means a turning
+radius of 286 px, over half the 500 px map: on the 3- and 5-obstacle maps no collision-free path exists for the
+rigid triangle at all (a breadth-first search over all heading sequences finds none, tests/test_formation.py),
+while at 30 px/step (radius 172 px) one does. The paper presets keep 50 px/step."""
 
 SCENARIOS: dict[str, NamedScenario] = {
     s.name: s
@@ -22,6 +29,19 @@ SCENARIOS: dict[str, NamedScenario] = {
         NamedScenario("fig10b", "Fig. 10(b)", "single", "intermediate", 30.0, "single USV, 3 obstacles, 30 px/step"),
         NamedScenario("fig10c", "Fig. 10(c)", "single", "complex", 30.0, "single USV, complex map, 30 px/step"),
         NamedScenario("fig10d", "Fig. 10(d)", "single", "complex", 50.0, "single USV, complex map, 50 px/step"),
+        *(
+            NamedScenario(
+                f"fig{fig}{letter}",
+                f"Fig. {fig}({letter})",
+                "formation",
+                m,
+                50.0,
+                f"formation, {mode} shape, map {m}",
+                mode,
+            )
+            for fig, mode in ((12, "fixed"), (14, "flexible"))
+            for letter, m in zip("abcd", ("simple", "intermediate", "complex", "dense"))
+        ),
     )
 }
 

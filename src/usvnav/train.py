@@ -18,16 +18,19 @@ import time
 from collections import deque
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from usvnav.dqn import DQNAgent, DQNConfig, ReplayMemory
 from usvnav.dqn.presets import paper_preset_for, preset
+from usvnav.envs.formation import FormationConfig, FormationCore, FormationRewardConfig, pair_distances
 from usvnav.envs.rewards import SingleRewardConfig
-from usvnav.envs.single import OBS_DIM, SINGLE_ACTIONS_DEG, SingleUSVConfig, SingleUSVCore
-from usvnav.maps import DEFAULT_MAP, load_map
+from usvnav.envs.single import SingleUSVConfig, SingleUSVCore
+from usvnav.maps import DEFAULT_MAP, OccupancyGrid, load_map
 from usvnav.maps.io import atomic_write_bytes
+
+Core = SingleUSVCore | FormationCore
 
 METRICS_COLUMNS = ("episode", "steps", "return", "success", "collision", "wall_s")
 
@@ -71,13 +74,23 @@ class TrainConfig:
     random_start: bool = False
     """Train from random safe starts instead of the scenario start."""
     rewards: SingleRewardConfig = field(default_factory=SingleRewardConfig)
-    """Reward coefficients."""
+    """Reward coefficients of the single USV."""
+    mode: str = "flexible"
+    """Formation shape mode, "fixed" or "flexible" (formations only)."""
+    formation_rewards: FormationRewardConfig = field(default_factory=FormationRewardConfig)
+    """Reward coefficients of the formation (formations only)."""
+    min_in_shape: float = 0.9
+    """Fixed-shape formations count as solved only with all pair distances in range on this fraction of steps."""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """Learner hyperparameters."""
 
     def __post_init__(self) -> None:
-        if self.kind != "single":
-            raise ValueError(f"kind must be 'single' (formations are not implemented yet), got {self.kind!r}")
+        if self.kind not in ("single", "formation"):
+            raise ValueError(f"kind must be 'single' or 'formation', got {self.kind!r}")
+        if self.mode not in ("fixed", "flexible"):
+            raise ValueError(f"mode must be 'fixed' or 'flexible', got {self.mode!r}")
+        if not 0.0 <= self.min_in_shape <= 1.0:
+            raise ValueError(f"min_in_shape must be in [0, 1], got {self.min_in_shape!r}")
         for name in ("episodes", "num_envs", "updates_per_step", "memory", "max_steps", "eval_every"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -100,10 +113,26 @@ class TrainConfig:
         """Sample-gradients per env step."""
         return self.dqn.batch_size * self.updates_per_step / self.num_envs
 
-    def env_config(self) -> SingleUSVConfig:
+    def env_config(self) -> SingleUSVConfig | FormationConfig:
+        if self.kind == "formation":
+            return FormationConfig(
+                mode=self.mode,
+                speed=float(self.speed),
+                max_steps=self.max_steps,
+                rewards=self.formation_rewards,
+                random_start=self.random_start,
+            )
         return SingleUSVConfig(
             speed=float(self.speed), max_steps=self.max_steps, rewards=self.rewards, random_start=self.random_start
         )
+
+    def make_core(self, grid: OccupancyGrid, num_envs: int, evaluation: bool = False) -> Core:
+        """The batched core of this run (``evaluation``: one env, scenario start, no auto-reset)."""
+        env_cfg = self.env_config()
+        if evaluation:
+            env_cfg = replace(env_cfg, random_start=False)
+        cls = FormationCore if self.kind == "formation" else SingleUSVCore
+        return cls(grid, num_envs, env_cfg, autoreset=not evaluation)  # type: ignore[arg-type]
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -180,19 +209,22 @@ def resolve_config(
 ) -> TrainConfig:
     """Defaults, then the preset, then explicit overrides (None values are ignored)."""
     overrides = {k: v for k, v in overrides.items() if v is not None}
-    speed = float(overrides.get("speed", TrainConfig.speed))
+    speed = float(overrides.get("speed", TrainConfig.speed if kind == "single" else 30.0))
     if preset_name and preset_name != "usvnav":
         p = preset(preset_name)
         if p["kind"] != kind:
             raise ValueError(f"preset {preset_name!r} is for {p['kind']}, not {kind}")
-        p.pop("mode", None)
+        if "mode" in p and overrides.get("mode", p["mode"]) != p["mode"]:
+            raise ValueError(f"preset {preset_name!r} is for the {p['mode']} shape, not {overrides['mode']}")
         dq = p.pop("dqn")
         base = replace(TrainConfig(), preset=preset_name, **p, dqn=DQNConfig(**dq), learning_starts=100)
     else:
         # usvnav defaults: the paper's network for this speed, tuned loop settings (see dqn/presets.py).
-        paper = preset(paper_preset_for(kind, speed) or "table1-50px")
+        paper = preset(paper_preset_for(kind, speed, overrides.get("mode", "flexible")) or "table1-50px")
         dq = dict(paper["dqn"], lr=1e-2, double_dqn=True, target_update=500)
         base = replace(TrainConfig(), preset="usvnav", dqn=DQNConfig(**dq))
+        if kind == "formation":  # 27 joint actions and 9 features: a larger memory and budget (Tables 2, 4)
+            base = replace(base, memory=100_000, episodes=200_000, speed=30.0)
     dqn_over = {k: overrides.pop(k) for k in list(overrides) if k in {f.name for f in fields(DQNConfig)}}
     if dqn_over:
         base = replace(base, dqn=replace(base.dqn, **dqn_over))
@@ -200,17 +232,51 @@ def resolve_config(
 
 
 # --------------------------------------------------------------------------- evaluation used during training
-def greedy_rollout(core: SingleUSVCore, agent: DQNAgent) -> tuple[bool, bool, int, np.ndarray]:
-    """Greedy episode from the scenario start on a 1-env core (no auto-reset). Returns success, collision,
-    steps and the path ``(steps + 1, 3)`` of ``(x, y, phi)``, start first."""
+class Rollout(NamedTuple):
+    """A greedy episode from the scenario start."""
+
+    success: bool
+    collision: bool
+    steps: int
+    path: np.ndarray
+    """(steps + 1, vessels, 3) poses ``(x, y, phi)``, start first."""
+    actions: np.ndarray
+    """(steps,) action indices taken."""
+
+    def in_shape_fraction(self, core: Core) -> float:
+        """Fraction of poses (start included) with every pair distance in range (formations; 1.0 otherwise)."""
+        if not isinstance(core, FormationCore):
+            return 1.0
+        d = pair_distances(self.path[:, :, 0], self.path[:, :, 1])
+        ok = (d >= core._lo) & (d <= core._hi)
+        return float(ok.all(axis=1).mean())
+
+
+def greedy_rollout(core: Core, agent: DQNAgent) -> Rollout:
+    """Greedy episode from the scenario start on a 1-env core (no auto-reset)."""
     core.reset_envs(np.arange(1), start=core.scenario.start)
-    path = [(core.x[0], core.y[0], core.phi[0])]
-    for t in range(core.config.max_steps):
-        out = core.step(agent.greedy(core.observe()))
-        path.append((core.x[0], core.y[0], core.phi[0]))
+
+    def pose() -> np.ndarray:
+        return np.stack([core.x[0], core.y[0], core.phi[0]], axis=-1).reshape(-1, 3)
+
+    path, actions = [pose()], []
+    out = None
+    for _ in range(core.config.max_steps):
+        a = agent.greedy(core.observe())
+        out = core.step(a)
+        path.append(pose())
+        actions.append(int(a[0]))
         if out.terminated[0] or out.truncated[0]:
-            return bool(out.success[0]), bool(out.collision[0]), t + 1, np.array(path)
-    return False, False, core.config.max_steps, np.array(path)  # pragma: no cover - truncation ends the loop
+            break
+    assert out is not None
+    return Rollout(bool(out.success[0]), bool(out.collision[0]), len(actions), np.array(path), np.array(actions))
+
+
+def rollout_solves(cfg: TrainConfig, core: Core, r: Rollout) -> bool:
+    """Goal reached collision-free; a fixed-shape formation must also have kept its shape."""
+    if not r.success:
+        return False
+    return not (cfg.kind == "formation" and cfg.mode == "fixed" and r.in_shape_fraction(core) < cfg.min_in_shape)
 
 
 # --------------------------------------------------------------------------------------------- progress
@@ -332,14 +398,13 @@ def train(
     if not resume and (out / "config.json").exists():
         raise FileExistsError(f"run directory {out} already holds a run (config.json); choose another --out")
     grid = load_map(cfg.map)
-    env_cfg = cfg.env_config()
-    core = SingleUSVCore(grid, cfg.num_envs, env_cfg)
-    eval_core = SingleUSVCore(grid, 1, replace(env_cfg, random_start=False), autoreset=False)
+    core = cfg.make_core(grid, cfg.num_envs)
+    eval_core = cfg.make_core(grid, 1, evaluation=True)
 
     seeds = np.random.SeedSequence(cfg.seed).spawn(3)
     rng_agent, rng_act, rng_replay = (np.random.default_rng(s) for s in seeds)
-    agent = DQNAgent(OBS_DIM, SINGLE_ACTIONS_DEG.size, cfg.dqn, rng_agent)
-    memory = ReplayMemory(cfg.memory, OBS_DIM)
+    agent = DQNAgent(core.obs_dim, core.n_actions, cfg.dqn, rng_agent)
+    memory = ReplayMemory(cfg.memory, core.obs_dim)
     ep_return = np.zeros(cfg.num_envs)
     ep_len = np.zeros(cfg.num_envs, np.int64)
     best_policy: dict[str, np.ndarray] | None = None
@@ -431,15 +496,18 @@ def train(
             # ---- evaluate greedily from the scenario start
             if state.env_steps >= state.next_eval:
                 state.next_eval += cfg.eval_every
-                ok, hit, n, _ = greedy_rollout(eval_core, agent)
+                ro = greedy_rollout(eval_core, agent)
+                ok = rollout_solves(cfg, eval_core, ro)
                 state.evals.append(
                     {
                         "env_steps": state.env_steps,
                         "episodes": state.episodes,
                         "wall_s": wall_now(),
-                        "success": ok,
-                        "collision": hit,
-                        "steps": n,
+                        "success": ro.success,
+                        "collision": ro.collision,
+                        "steps": ro.steps,
+                        "in_shape": ro.in_shape_fraction(eval_core),
+                        "solves": ok,
                     }
                 )
                 if ok:

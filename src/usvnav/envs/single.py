@@ -77,6 +77,10 @@ class SingleUSVCore:
     ``final_obs``). Randomness (random starts only) comes from the generator seeded in :meth:`reset`.
     """
 
+    vessel_names = ("usv",)
+    obs_dim = OBS_DIM
+    n_actions = int(SINGLE_ACTIONS_DEG.size)
+
     def __init__(
         self,
         grid: OccupancyGrid,
