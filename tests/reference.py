@@ -47,3 +47,36 @@ def blocked_sampled(occ: np.ndarray, x0, y0, x1, y1, samples_per_px: int = 64) -
     ix = np.clip(np.floor(xs).astype(int), 0, w - 1)
     iy = np.clip(np.floor(ys).astype(int), 0, h - 1)
     return bool((off | occ[iy, ix]).any())
+
+
+def rigid_formation_path_steps(grid, speed: float, offsets, max_steps: int = 60):
+    """Breadth-first search over every heading sequence of a rigid formation (all vessels turn together by
+    -10, 0 or +10 deg per step, the fixed-shape optimum): the fewest steps to the goal area, or None when no
+    collision-free sequence exists. States are merged on a 4 px / 5 deg lattice to keep the frontier small."""
+    from usvnav.maps.geometry import CollisionRaster, segment_hits_box
+
+    raster = CollisionRaster.build(grid)
+    pts = np.array([[0.0, 0.0], *offsets])
+    s = grid.scenario
+    frontier = np.array([[s.start[0], s.start[1], s.start[2]]])
+    turns = np.deg2rad([-10.0, 0.0, 10.0])
+    for t in range(max_steps):
+        phi = (frontier[:, 2:3] + turns).ravel()
+        x0, y0 = np.repeat(frontier[:, 0], 3), np.repeat(frontier[:, 1], 3)
+        x1, y1 = x0 + speed * np.cos(phi), y0 + speed * np.sin(phi)
+        ok = np.ones(x1.size, bool)
+        for ox, oy in pts:
+            blocked, _ = raster.move_checks(x0 + ox, y0 + oy, x1 + ox, y1 + oy)
+            ok &= ~blocked
+        if (segment_hits_box(x0, y0, x1, y1, s.goal[0], s.goal[1], s.goal_half) & ok).any():
+            return t + 1
+        frontier = np.stack([x1, y1, phi], 1)[ok]
+        if frontier.size == 0:
+            return None
+        key = (
+            np.round(frontier[:, 0] / 4).astype(np.int64) * 1_000_000
+            + np.round(frontier[:, 1] / 4).astype(np.int64) * 1000
+            + np.round(np.rad2deg(frontier[:, 2]) / 5).astype(np.int64)
+        )
+        frontier = frontier[np.unique(key, return_index=True)[1]]
+    return None

@@ -145,3 +145,40 @@ def test_train_eval_plot_round_trip(tmp_path):
     r5 = run_cli("train", "single", "--episodes", "5", "--out", str(run))
     assert r5.returncode == 2 and "already holds a run" in r5.stderr
     assert len((run / "metrics.csv").read_text().splitlines()) == 401
+
+
+@pytest.mark.slow
+def test_formation_train_eval_outputs(tmp_path):
+    run = tmp_path / "f"
+    r = run_cli("train", "formation", "--scenario", "fig14a", "--episodes", "300", "--out", str(run), "--quiet")
+    assert r.returncode == 0, r.stderr
+    ev = json.loads((run / "eval.json").read_text())
+    assert ev["kind"] == "formation" and ev["mode"] == "flexible"
+    assert [v["name"] for v in ev["vessels"]] == ["leader", "follower_1", "follower_2"]
+    m = ev["metrics"]
+    for key in (
+        "fraction_steps_all_pairs_in_range",
+        "min_inter_vessel_distance_px",
+        "pair_mean_range_error_px",
+        "joint_actions",
+        "path_length_px",
+        "min_clearance_px",
+    ):
+        assert key in m
+    assert len(m["joint_actions"]) == ev["steps"]
+    lines = (run / "actions.csv").read_text().splitlines()
+    assert lines[0] == "step,joint_action,paper_index,leader_deg,follower_1_deg,follower_2_deg"
+    assert len(lines) == ev["steps"] + 1
+    for f in ("trajectory.png", "pair_distances.png", "training_curve.png"):
+        assert (run / f).is_file()
+    meta = json.loads((run / "policy.json").read_text())
+    assert meta["network"] == [9, 20, 27, 27]
+
+
+def test_formation_cli_errors(tmp_path):
+    r = run_cli("train", "formation", "--scenario", "fig10a", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "single scenario" in r.stderr
+    r = run_cli("train", "single", "--mode", "fixed", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "--mode" in r.stderr
+    r = run_cli("train", "formation", "--preset", "table2-fixed", "--mode", "flexible", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "fixed shape" in r.stderr

@@ -179,8 +179,18 @@ def _finish_run(run: Path, quiet: bool = False) -> dict[str, Any]:
     result, grid = evaluate_run(run)
     atomic_write_bytes(run / "eval.json", (json.dumps(result, indent=1) + "\n").encode())
     plot_trajectories(grid, result, run / "trajectory.png")
+    _formation_outputs(result, run)
     plot_training_curve(run / "metrics.csv", run / "training_curve.png")
     return result
+
+
+def _formation_outputs(result: dict[str, Any], run: Path) -> None:
+    """Pair-distance figure and the joint-action table (paper Table 3) of a formation rollout."""
+    from usvnav.plots import plot_pair_distances, write_joint_actions_csv
+
+    if result.get("kind") == "formation":
+        plot_pair_distances(result, run / "pair_distances.png")
+        write_joint_actions_csv(result, run / "actions.csv")
 
 
 def _resume_config(args: argparse.Namespace) -> Any:
@@ -227,10 +237,24 @@ def cmd_train(args: argparse.Namespace) -> int:
         f"{verdict}: {summary.episodes} episodes, {summary.env_steps} env steps, {summary.wall_s:.1f} s "
         f"({summary.env_steps_per_s:,.0f} env steps/s, replay ratio {summary.replay_ratio:g})"
     )
-    outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
-    print(f"greedy rollout: {outcome} in {result['steps']} steps, path {result['metrics']['path_length_px']:.0f} px")
+    print(f"greedy rollout: {_describe(result)}")
     print(f"run directory: {args.out}")
     return 0
+
+
+def _describe(result: dict[str, Any]) -> str:
+    m = result["metrics"]
+    outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
+    text = (
+        f"{outcome} in {result['steps']} steps, leader path {m['path_length_px']:.1f} px "
+        f"({m['path_length_m']:.1f} m), min clearance {m['min_clearance_px']:.1f} px"
+    )
+    if result.get("kind") == "formation":
+        text += (
+            f", all pairs in range on {m['fraction_steps_all_pairs_in_range']:.0%} of steps, "
+            f"min vessel gap {m['min_inter_vessel_distance_px']:.1f} px"
+        )
+    return text
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
@@ -243,14 +267,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     atomic_write_bytes(json_path, (json.dumps(result, indent=1) + "\n").encode())
     plot_path = args.plot or args.run / "trajectory.png"
     plot_trajectories(grid, result, plot_path)
-    m = result["metrics"]
-    outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
-    print(
-        f"{outcome}: {result['steps']} steps, path {m['path_length_px']:.1f} px, "
-        f"min clearance {m['min_clearance_px']:.1f} px"
-    )
+    _formation_outputs(result, args.run)
+    print(_describe(result))
     print(f"wrote {json_path} and {plot_path}")
-    return 0 if result["success"] else 1
+    return 0 if result["metrics"]["solved"] else 1
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

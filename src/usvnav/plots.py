@@ -89,7 +89,17 @@ def plot_trajectories(grid: OccupancyGrid, rollout: dict[str, Any], path: str | 
         p = np.asarray(v["path"], dtype=float)
         colour = VESSEL_COLOURS[i % len(VESSEL_COLOURS)]
         ax.plot(p[:, 0], p[:, 1], "-", color="black" if single else colour, linewidth=1.2, zorder=4)
+        if not single:
+            ax.plot(p[-1, 0], p[-1, 1], "o", color=colour, markersize=6, markeredgecolor="black", zorder=6)
         ax.plot(p[:, 0], p[:, 1], "o", color="red" if single else colour, markersize=3.5, zorder=5, label=v.get("name"))
+    if len(vessels) == 3:
+        # The triangle every few steps (paper Fig. 12 / 14), thin grey.
+        paths = [np.asarray(v["path"], dtype=float) for v in vessels]
+        n = min(len(p) for p in paths)
+        every = max(n // 12, 1)
+        for t in range(0, n, every):
+            tri = np.array([p[t, :2] for p in paths] + [paths[0][t, :2]])
+            ax.plot(tri[:, 0], tri[:, 1], "-", color="0.45", linewidth=0.7, zorder=3)
     if not single:
         ax.legend(loc="upper right", fontsize=8)
     outcome = "success" if rollout.get("success") else ("collision" if rollout.get("collision") else "no arrival")
@@ -137,3 +147,32 @@ def plot_training_curve(
     ax.set_ylabel("return")
     ax.set_title(title or "training")
     _save(fig, path)
+
+
+def plot_pair_distances(rollout: dict[str, Any], path: str | Path, title: str | None = None) -> None:
+    """Formation pair distances over time against their allowed ranges (paper Fig. 13 / 15)."""
+    m = rollout["metrics"]
+    fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+    for ax, (name, d), colour in zip(axes, m["pair_distance_px"].items(), ("tab:red", "tab:purple", "tab:blue")):
+        lo, hi = m["pair_range_px"][name]
+        ax.axhspan(lo, hi, color="tab:green", alpha=0.15, label="allowed range")
+        ax.plot(np.arange(len(d)), d, "-o", color=colour, markersize=2.5, linewidth=1.2, label=name)
+        ax.set_ylabel("px")
+        ax.legend(loc="upper right", fontsize=7)
+    axes[-1].set_xlabel("step")
+    frac = m["fraction_steps_all_pairs_in_range"]
+    axes[0].set_title(title or f"pair distances ({rollout.get('mode')} shape): all in range on {frac:.0%} of steps")
+    _save(fig, path)
+
+
+def write_joint_actions_csv(rollout: dict[str, Any], path: str | Path) -> None:
+    """The per-step joint actions (paper Table 3) as CSV."""
+    import io
+
+    rows = rollout["metrics"]["joint_actions"]
+    buf = io.StringIO()
+    cols = ["step", "joint_action", "paper_index", "leader_deg", "follower_1_deg", "follower_2_deg"]
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_bytes(Path(path), buf.getvalue().encode())

@@ -35,7 +35,7 @@ SCENARIOS: dict[str, NamedScenario] = {
                 f"Fig. {fig}({letter})",
                 "formation",
                 m,
-                50.0,
+                FORMATION_SPEED,
                 f"formation, {mode} shape, map {m}",
                 mode,
             )

@@ -50,13 +50,14 @@ class FormationRewardConfig:
     Defaults respect both of the paper's orderings on a 500 x 500 px map, where the leader's L1 distance penalty
     is at most ``l_dist * (W + H) = 0.2``: fixed shape ``|obstacle| > |action| > |formation_distance| >
     |formation_position| > |distance|`` (eq. 16) and flexible shape without the action term (eq. 17). The
-    obstacle penalty (20, per vessel) exceeds the discounted sum of all other penalties at their worst
-    (about 1.55 per step, 15.5 over the ``1 / (1 - 0.9)`` horizon), so ending an episode by collision never pays.
+    obstacle penalty (30, per vessel) exceeds the discounted sum of all other penalties at their worst
+    (3 x 0.35 + 3 x 0.25 + 0.5 + 0.2 = 2.5 per step, 25 over the ``1 / (1 - 0.9)`` horizon), so ending an
+    episode by collision never pays.
     """
 
     terminal: float = 20.0
     """r_terminal when the leader enters the goal area."""
-    obstacle: float = -20.0
+    obstacle: float = -30.0
     """r_obstacle per colliding vessel and per pair closer than the minimum separation (stacked)."""
     l_dist: float = 2e-4
     """lambda_3distance (per px) of ``-lambda (|x0 - xg| + |y0 - yg|)`` (eq. 13, leader only)."""
@@ -83,8 +84,9 @@ class FormationConfig:
 
     mode: str = "flexible"
     """"fixed" (all six terms; keep the triangle) or "flexible" (no action term; the shape may vary)."""
-    speed: float = 50.0
-    """Surge speed of every vessel in px per step."""
+    speed: float = 30.0
+    """Surge speed of every vessel in px per step (the paper's 50 makes the 10 deg/step turns too wide for its
+    maps; see ``usvnav.scenarios.FORMATION_SPEED``)."""
     max_steps: int = 150
     """Episode truncation length in steps."""
     rewards: FormationRewardConfig = field(default_factory=FormationRewardConfig)

@@ -1,4 +1,5 @@
-"""Gymnasium wrappers over the batched core: ``usvnav/SingleUSV-v0`` and its native vector env."""
+"""Gymnasium wrappers over the batched cores: ``usvnav/SingleUSV-v0``, ``usvnav/FormationUSV-v0`` and their
+native vector envs. The physics lives in the cores; these classes only translate the API."""
 
 from __future__ import annotations
 
@@ -13,8 +14,9 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
+from usvnav.envs.formation import FormationConfig, FormationCore, FormationRewardConfig
 from usvnav.envs.rewards import SingleRewardConfig
-from usvnav.envs.single import OBS_DIM, SINGLE_ACTIONS_DEG, SingleUSVConfig, SingleUSVCore
+from usvnav.envs.single import OBS_DIM, SingleUSVConfig, SingleUSVCore
 from usvnav.maps import DEFAULT_MAP, OccupancyGrid, Scenario, load_map
 
 
@@ -22,16 +24,18 @@ def _resolve_map(map: str | Path | OccupancyGrid) -> OccupancyGrid:
     return map if isinstance(map, OccupancyGrid) else load_map(map)
 
 
-def _resolve_rewards(rewards: SingleRewardConfig | dict[str, Any] | None) -> SingleRewardConfig:
+def _resolve_rewards(rewards: Any, cls: Any = SingleRewardConfig) -> Any:
     if rewards is None:
-        return SingleRewardConfig()
-    if isinstance(rewards, SingleRewardConfig):
+        return cls()
+    if isinstance(rewards, cls):
         return rewards
-    known = {f.name for f in fields(SingleRewardConfig)}
+    if not isinstance(rewards, dict):
+        raise ValueError(f"rewards must be a {cls.__name__} or a dict of coefficients, got {type(rewards).__name__}")
+    known = {f.name for f in fields(cls)}
     unknown = set(rewards) - known
     if unknown:
         raise ValueError(f"unknown reward coefficient(s) {sorted(unknown)}; known: {sorted(known)}")
-    return SingleRewardConfig(**rewards)
+    return cls(**rewards)
 
 
 def _scenario(
@@ -72,12 +76,111 @@ def make_core(
     return SingleUSVCore(grid, num_envs, config, _scenario(grid, start, goal, goal_half), autoreset=autoreset)
 
 
-def _spaces() -> tuple[spaces.Box, spaces.Discrete]:
-    obs = spaces.Box(np.array([0.0, 0.0, -1.0], np.float32), np.array([1.0, 1.0, 1.0], np.float32), dtype=np.float32)
-    return obs, spaces.Discrete(SINGLE_ACTIONS_DEG.size)
+def make_formation_core(
+    num_envs: int,
+    map: str | Path | OccupancyGrid = DEFAULT_MAP,
+    mode: str = "flexible",
+    speed: float = 30.0,
+    max_episode_steps: int = 150,
+    rewards: FormationRewardConfig | dict[str, Any] | None = None,
+    ranges: tuple[tuple[float, float], ...] | None = None,
+    offsets: tuple[tuple[float, float], ...] | None = None,
+    min_separation: float | None = None,
+    start: tuple[float, float, float] | None = None,
+    goal: tuple[float, float] | None = None,
+    goal_half: float | None = None,
+    random_start: bool = False,
+    autoreset: bool = True,
+) -> FormationCore:
+    """Build the batched formation core from the keyword arguments ``usvnav/FormationUSV-v0`` accepts."""
+    grid = _resolve_map(map)
+    extra: dict[str, Any] = {}
+    if ranges is not None:
+        extra["ranges"] = tuple((float(lo), float(hi)) for lo, hi in ranges)
+    if offsets is not None:
+        extra["offsets"] = tuple((float(ox), float(oy)) for ox, oy in offsets)
+    if min_separation is not None:
+        extra["min_separation"] = float(min_separation)
+    config = FormationConfig(
+        mode=mode,
+        speed=float(speed),
+        max_steps=int(max_episode_steps),
+        rewards=_resolve_rewards(rewards, FormationRewardConfig),
+        random_start=bool(random_start),
+        **extra,
+    )
+    return FormationCore(grid, num_envs, config, _scenario(grid, start, goal, goal_half), autoreset=autoreset)
 
 
-class SingleUSVEnv(gym.Env[NDArray[np.float32], np.int64]):
+def _spaces(core: SingleUSVCore | FormationCore) -> tuple[spaces.Box, spaces.Discrete]:
+    """Observation box ``(x / W, y / H, phi / pi)`` per vessel and the core's discrete actions."""
+    v = len(core.vessel_names)
+    lo = np.tile(np.array([0.0, 0.0, -1.0], np.float32), v)
+    hi = np.tile(np.array([1.0, 1.0, 1.0], np.float32), v)
+    return spaces.Box(lo, hi, dtype=np.float32), spaces.Discrete(core.n_actions)
+
+
+class _CoreEnv(gym.Env[NDArray[np.float32], np.int64]):
+    """One episode of a batched core (N = 1, no auto-reset) behind the Gymnasium ``Env`` API."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    @staticmethod
+    def _make(num_envs: int, autoreset: bool, **kwargs: Any) -> SingleUSVCore | FormationCore:
+        raise NotImplementedError
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.core = self._make(1, False, **kwargs)
+        self.observation_space, self.action_space = _spaces(self.core)  # type: ignore[assignment]
+        self.render_mode = render_mode
+        self._trail: list[np.ndarray] = []
+
+    def _poses(self) -> np.ndarray:
+        return np.stack([self.core.x[0], self.core.y[0]], axis=-1).reshape(-1, 2)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        # The core's generator is the env's, so the only randomness is self.np_random.
+        self.core.rng = self.np_random
+        start = (options or {}).get("start")
+        self.core.reset_envs(np.arange(1), start=tuple(start) if start is not None else None)
+        self._trail = [self._poses()]
+        return self.core.observe()[0], {}
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
+        out = self.core.step(np.asarray([action], np.int64).reshape(1))
+        self._trail.append(self._poses())
+        info = {
+            "success": bool(out.success[0]),
+            "collision": bool(out.collision[0]),
+            "reward_terms": {k: float(v[0]) for k, v in out.terms.items()},
+        }
+        return out.obs[0], float(out.reward[0]), bool(out.terminated[0]), bool(out.truncated[0]), info
+
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+        if self.render_mode != "rgb_array":
+            return None
+        grid = self.core.grid
+        img = np.where(grid.occ[::-1, :, None], 0, 255).astype(np.uint8).repeat(3, axis=2)
+        s = self.core.scenario
+        h = grid.height
+        gx0, gx1 = int(max(s.goal[0] - s.goal_half, 0)), int(min(s.goal[0] + s.goal_half, grid.width - 1))
+        gy0, gy1 = int(max(s.goal[1] - s.goal_half, 0)), int(min(s.goal[1] + s.goal_half, h - 1))
+        img[h - 1 - gy1 : h - gy0, gx0 : gx1 + 1] = (255, 215, 0)
+        colours = ((220, 0, 0), (31, 119, 180), (230, 180, 0))
+        for poses in self._trail:
+            for k, (x, y) in enumerate(poses):
+                ix, iy = int(math.floor(x)), int(math.floor(y))
+                if 0 <= ix < grid.width and 0 <= iy < h:
+                    img[max(h - 1 - iy - 2, 0) : h - iy + 2, max(ix - 2, 0) : ix + 3] = colours[k % 3]
+        return img
+
+
+class SingleUSVEnv(_CoreEnv):
     """Single-USV path planning on a raster map (Zhou et al. 2019, section III-B).
 
     ## Description
@@ -125,56 +228,57 @@ class SingleUSVEnv(gym.Env[NDArray[np.float32], np.int64]):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
-
-    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
-        self.core = make_core(1, autoreset=False, **kwargs)
-        self.observation_space, self.action_space = _spaces()  # type: ignore[assignment]
-        self.render_mode = render_mode
-        self._trail: list[tuple[float, float]] = []
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        super().reset(seed=seed)
-        # The core's generator is derived from the env's, so the only randomness is self.np_random.
-        self.core.rng = self.np_random
-        start = (options or {}).get("start")
-        self.core.reset_envs(np.arange(1), start=tuple(start) if start is not None else None)
-        self._trail = [(float(self.core.x[0]), float(self.core.y[0]))]
-        return self.core.observe()[0], {}
-
-    def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
-        out = self.core.step(np.asarray([action], np.int64).reshape(1))
-        self._trail.append((float(self.core.x[0]), float(self.core.y[0])))
-        info = {
-            "success": bool(out.success[0]),
-            "collision": bool(out.collision[0]),
-            "reward_terms": {k: float(v[0]) for k, v in out.terms.items()},
-        }
-        return out.obs[0], float(out.reward[0]), bool(out.terminated[0]), bool(out.truncated[0]), info
-
-    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
-        if self.render_mode != "rgb_array":
-            return None
-        grid = self.core.grid
-        img = np.where(grid.occ[::-1, :, None], 0, 255).astype(np.uint8).repeat(3, axis=2)
-        s = self.core.scenario
-        h = grid.height
-        gx0, gx1 = int(max(s.goal[0] - s.goal_half, 0)), int(min(s.goal[0] + s.goal_half, grid.width - 1))
-        gy0, gy1 = int(max(s.goal[1] - s.goal_half, 0)), int(min(s.goal[1] + s.goal_half, h - 1))
-        img[h - 1 - gy1 : h - gy0, gx0 : gx1 + 1] = (255, 215, 0)
-        for x, y in self._trail:
-            ix, iy = int(math.floor(x)), int(math.floor(y))
-            if 0 <= ix < grid.width and 0 <= iy < h:
-                img[max(h - 1 - iy - 2, 0) : h - iy + 2, max(ix - 2, 0) : ix + 3] = (220, 0, 0)
-        return img
+    _make = staticmethod(lambda num_envs, autoreset, **kw: make_core(num_envs, autoreset=autoreset, **kw))
 
 
-class SingleUSVVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]):
-    """The native batched vector env of ``usvnav/SingleUSV-v0`` (same-step auto-reset).
+class FormationUSVEnv(_CoreEnv):
+    """Three-USV leader-follower formation path planning (Zhou et al. 2019, section III-C).
+
+    ## Description
+    A leader and two followers with a common constant surge speed ``v`` (px/step) are steered by one centralised
+    controller; the leader must reach the goal area while the formation keeps (``mode="fixed"``) or flexibly
+    varies (``mode="flexible"``) its triangle, without any vessel touching land, leaving the map, or coming
+    closer than ``min_separation`` to another vessel.
+
+    ## Action Space
+    ``Discrete(27)``: joint action ``9 * a_leader + 3 * a_follower1 + a_follower2``, each ``a`` in
+    ``{0: -10 deg, 1: 0 deg, 2: +10 deg}`` (0 = all turn clockwise, 13 = all straight on, 26 = all
+    anticlockwise; the paper's Table 3 numbers them 1..27).
+
+    ## Observation Space
+    ``Box(9,)`` float32: ``(x_i / W, y_i / H, phi_i / pi)`` for the leader, follower 1 and follower 2 (eq. 11).
+
+    ## Rewards
+    The sum of six terms in ``info["reward_terms"]`` (:class:`usvnav.envs.formation.FormationRewardConfig`):
+    ``terminal`` when the leader enters the goal area; ``obstacle`` per colliding vessel and per too-close pair
+    (stacked); ``distance`` ``-l (|x0 - xg| + |y0 - yg|)`` (eq. 13); ``formation_distance`` per pair outside its
+    range D1, D2, D3 (eq. 14); ``formation_position`` per broken orientation rule (eq. 15: follower 2 above the
+    leader and follower 1, leader right of follower 1); ``action`` when the next headings differ (fixed mode).
+
+    ## Starting State
+    The leader at the scenario start, the followers at ``offsets`` from it, all with the start heading;
+    ``options={"start": (x, y, phi)}`` moves the leader; the start triangle must obey the formation rules.
+
+    ## Episode End
+    ### Termination
+    The leader enters the goal area with no collision (``info["success"]``), or any collision.
+    ### Truncation
+    After ``max_episode_steps`` steps (default 150).
+
+    ## Arguments
+    ``map``, ``mode`` ("fixed" or "flexible", default "flexible"), ``speed`` (default 30), ``max_episode_steps``,
+    ``rewards``, ``ranges``, ``offsets``, ``min_separation``, ``start``, ``goal``, ``goal_half``,
+    ``random_start``, ``render_mode``.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    _make = staticmethod(lambda num_envs, autoreset, **kw: make_formation_core(num_envs, autoreset=autoreset, **kw))
+
+
+class _CoreVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]):
+    """A batched core behind Gymnasium's ``VectorEnv`` API (same-step auto-reset).
 
     When sub-env ``i`` ends, the returned observation is already the first of its next episode; the final
     observation is in ``info["final_obs"][i]`` (Gymnasium's ``AutoresetMode.SAME_STEP``). ``info`` also carries
@@ -182,11 +286,12 @@ class SingleUSVVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArr
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    _make: Any = None
 
     def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
-        self.core = make_core(num_envs, autoreset=True, **kwargs)
+        self.core = type(self)._make(num_envs, True, **kwargs)
         self.num_envs = num_envs
-        self.single_observation_space, self.single_action_space = _spaces()
+        self.single_observation_space, self.single_action_space = _spaces(self.core)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
 
@@ -212,4 +317,24 @@ class SingleUSVVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArr
         return out.obs, out.reward, out.terminated, out.truncated, info
 
 
-__all__ = ["OBS_DIM", "SingleUSVEnv", "SingleUSVVectorEnv", "make_core"]
+class SingleUSVVectorEnv(_CoreVectorEnv):
+    """The native batched vector env of ``usvnav/SingleUSV-v0``."""
+
+    _make = SingleUSVEnv._make
+
+
+class FormationUSVVectorEnv(_CoreVectorEnv):
+    """The native batched vector env of ``usvnav/FormationUSV-v0``."""
+
+    _make = FormationUSVEnv._make
+
+
+__all__ = [
+    "OBS_DIM",
+    "FormationUSVEnv",
+    "FormationUSVVectorEnv",
+    "SingleUSVEnv",
+    "SingleUSVVectorEnv",
+    "make_core",
+    "make_formation_core",
+]
