@@ -116,6 +116,10 @@ def test_state_dict_round_trip_and_torch_twin():
     np.testing.assert_array_equal(a.forward(x), b.forward(x))
     with torch.no_grad():
         np.testing.assert_allclose(to_torch(a)(torch.from_numpy(x)).numpy(), a.forward(x), atol=1e-6)
+    snapshot = a.state_dict()
+    a.flat += 1.0  # a snapshot is a copy: later updates do not reach it
+    np.testing.assert_array_equal(snapshot["0.bias"], b.state_dict()["0.bias"])
+    np.testing.assert_array_equal(snapshot["0.weight"], b.state_dict()["0.weight"])
     with pytest.raises(ValueError, match="shape"):
         MLP((3, 12, 13, 13)).load_state_dict(a.state_dict())
     with pytest.raises(ValueError, match="no tensor"):

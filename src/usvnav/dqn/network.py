@@ -102,11 +102,12 @@ class MLP:
         dh1.sum(axis=0, out=gb1)
 
     def state_dict(self, prefix: str = "") -> dict[str, F32]:
-        """Tensors named and laid out as ``nn.Sequential``'s ``state_dict`` (weights ``(out, in)``)."""
+        """Tensors named and laid out as ``nn.Sequential``'s ``state_dict`` (weights ``(out, in)``), copied."""
         out = {}
         for name, k in zip(LAYER_NAMES, range(0, len(self.params), 2)):
-            out[f"{prefix}{name}.weight"] = np.ascontiguousarray(self.params[k].T)
-            out[f"{prefix}{name}.bias"] = np.ascontiguousarray(self.params[k + 1])
+            # Copies, never views: a snapshot (the best policy so far) must not follow later updates.
+            out[f"{prefix}{name}.weight"] = self.params[k].T.copy()
+            out[f"{prefix}{name}.bias"] = self.params[k + 1].copy()
         return out
 
     def load_state_dict(self, tensors: dict[str, NDArray[np.float32]], prefix: str = "") -> None:

@@ -50,14 +50,16 @@ class FormationRewardConfig:
     Defaults respect both of the paper's orderings on a 500 x 500 px map, where the leader's L1 distance penalty
     is at most ``l_dist * (W + H) = 0.2``: fixed shape ``|obstacle| > |action| > |formation_distance| >
     |formation_position| > |distance|`` (eq. 16) and flexible shape without the action term (eq. 17). The
-    obstacle penalty (30, per vessel) exceeds the discounted sum of all other penalties at their worst
-    (3 x 0.35 + 3 x 0.25 + 0.5 + 0.2 = 2.5 per step, 25 over the ``1 / (1 - 0.9)`` horizon), so ending an
-    episode by collision never pays.
+    obstacle penalty (20 per vessel) exceeds the discounted sum of the shape penalties a formation meets in
+    practice (one or two broken pairs or rules per step: 0.6-1.2, 6-12 over the ``1 / (1 - 0.9)`` horizon); at
+    their theoretical worst (every pair and rule broken, 2.5 per step) it does not. A penalty of 30, which would
+    cover that worst case, trained markedly worse (fixed shape on the 1- and 3-obstacle maps unsolved after
+    200,000 episodes, against 40,000-70,000 with 20).
     """
 
     terminal: float = 20.0
     """r_terminal when the leader enters the goal area."""
-    obstacle: float = -30.0
+    obstacle: float = -20.0
     """r_obstacle per colliding vessel and per pair closer than the minimum separation (stacked)."""
     l_dist: float = 2e-4
     """lambda_3distance (per px) of ``-lambda (|x0 - xg| + |y0 - yg|)`` (eq. 13, leader only)."""
