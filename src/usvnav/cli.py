@@ -108,6 +108,16 @@ def build_parser() -> argparse.ArgumentParser:
     ms.add_argument("--npy", type=Path, help="write occ[iy, ix] (row 0 = south, True = obstacle) as .npy")
     ms.add_argument("--figure", type=Path, help="write a figure with the start and the goal area")
 
+    pn = sub.add_parser("plan", help="classical baseline: fast marching or 8-connected grid shortest path")
+    pn.add_argument("method", choices=["fmm", "astar"])
+    psrc = pn.add_mutually_exclusive_group()
+    psrc.add_argument("--scenario", choices=sorted(SCENARIOS), help="a paper experiment (sets map and speed)")
+    psrc.add_argument("--map", help="named map or a .png/.npy file (default: complex)")
+    pn.add_argument("--speed", type=_positive_float, help="step length for the feasibility count (px)")
+    pn.add_argument("--margin", type=int, default=2, help="inflate land by this many px before planning (default 2)")
+    pn.add_argument("--json", type=Path, help="write the path JSON (the shape of usvnav eval)")
+    pn.add_argument("--plot", type=Path, help="write the path figure")
+
     d = sub.add_parser("demo", help="train the default scenario (Fig. 10d) from scratch and write its figures")
     d.add_argument("--out", type=Path, default=Path("demo-out"))
     d.add_argument("--seed", type=_seed, default=0)
@@ -289,6 +299,40 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_plan(args: argparse.Namespace) -> int:
+    from usvnav.maps import DEFAULT_MAP, load_map
+    from usvnav.maps.io import atomic_write_bytes
+    from usvnav.planners import fmm_plan, grid_plan, plan_json
+    from usvnav.plots import plot_trajectories
+    from usvnav.scenarios import scenario
+
+    map_name, speed, max_turn = args.map or DEFAULT_MAP, args.speed, 60.0
+    if args.scenario:
+        sc = scenario(args.scenario)
+        map_name, speed = sc.map, speed or sc.speed
+        max_turn = 10.0 if sc.kind == "formation" else 60.0
+    if args.margin < 0:
+        raise CliError(f"--margin must be >= 0, got {args.margin}")
+    grid = load_map(map_name)
+    if grid.scenario is None:
+        raise CliError(f"map {map_name!r} has no start/goal scenario (add one in its sidecar JSON)")
+    plan = (fmm_plan if args.method == "fmm" else grid_plan)(grid, grid.scenario, margin=args.margin)
+    result = plan_json(grid, grid.scenario, plan, map_name, speed or 30.0, max_turn)
+    if args.json:
+        atomic_write_bytes(args.json, (json.dumps(result, indent=1) + "\n").encode())
+    if args.plot:
+        plot_trajectories(grid, result, args.plot, title=f"{map_name}: {args.method}")
+    m = result["metrics"]
+    outcome = "success" if result["success"] else ("collision" if result["collision"] else "no path")
+    print(
+        f"{args.method}: {outcome}, path {m['path_length_px']:.1f} px ({m['ratio_to_geodesic']:.3f} x geodesic "
+        f"{m['geodesic_px']:.1f} px), min clearance {m['min_clearance_px']:.1f} px, "
+        f"{m['infeasible_turns']} turns over {max_turn:g} deg at {result['speed']:g} px/step, "
+        f"planned in {m['planning_s'] * 1000:.0f} ms"
+    )
+    return 0 if result["success"] else 1
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from usvnav.maps import NAMED_MAPS, named_map
     from usvnav.plots import plot_map
@@ -314,7 +358,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    handlers = {"maps": cmd_maps, "train": cmd_train, "eval": cmd_eval, "plot": cmd_plot, "demo": cmd_demo}
+    handlers = {
+        "maps": cmd_maps,
+        "train": cmd_train,
+        "eval": cmd_eval,
+        "plot": cmd_plot,
+        "plan": cmd_plan,
+        "demo": cmd_demo,
+    }
     try:
         return handlers[args.command](args)
     except KeyboardInterrupt:
