@@ -1,10 +1,10 @@
 """usvnav DQN against Stable-Baselines3 DQN on the same scenario and hyperparameters, in one run.
 
-Both learners get the paper's Table 1 settings for the scenario (network, lr, gamma, fixed epsilon 0.1, memory,
-batch 64, target copy every C = 3000 updates, RMSProp) and the same greedy evaluation from the scenario start every
-``--eval-every`` env steps; "solved" means collision-free goal arrival in 3 consecutive evaluations. SB3 does one
-update of 64 per env step (replay ratio 64) with its fixed Huber loss, no gradient clipping (max_grad_norm huge)
-and learning_starts 100. usvnav runs twice:
+Both learners get the paper's settings for the scenario (Table 1; Table 2 or 4 for formations, at the
+scenario's speed): network, lr, gamma, fixed epsilon 0.1, memory, batch 64, target copy every C = 3000 updates,
+RMSProp; and the same greedy evaluation from the scenario start every ``--eval-every`` env steps; "solved" means
+collision-free goal arrival in 3 consecutive evaluations. SB3 does one update of 64 per env step (replay ratio 64)
+with its fixed Huber loss, no gradient clipping (max_grad_norm huge) and learning_starts 100. usvnav runs twice:
 
 * ``usvnav-paper``: the identical algorithm (1 vessel, 1 update of 64 per env step, Huber loss, plain DQN target),
   so the ratio measures implementation speed alone;
@@ -36,15 +36,16 @@ def sb3_run(scenario: str, seed: int, budget: int, eval_every: int, solved_evals
 
     import usvnav  # noqa: F401
     from usvnav.dqn.presets import paper_preset_for, preset
-    from usvnav.envs import SINGLE_ID
+    from usvnav.envs import FORMATION_ID, SINGLE_ID
     from usvnav.scenarios import scenario as get_scenario
 
     torch.set_num_threads(1)
     sc = get_scenario(scenario)
-    p = preset(paper_preset_for("single", sc.speed) or "table1-50px")
+    p = preset(paper_preset_for(sc.kind, sc.speed, sc.mode or "flexible") or "table1-50px")
     dq = p["dqn"]
-    env = gym.make(SINGLE_ID, map=sc.map, speed=sc.speed, max_episode_steps=150)
-    eval_env = gym.make(SINGLE_ID, map=sc.map, speed=sc.speed, max_episode_steps=150)
+    env_id, extra = (FORMATION_ID, {"mode": sc.mode}) if sc.kind == "formation" else (SINGLE_ID, {})
+    env = gym.make(env_id, map=sc.map, speed=sc.speed, max_episode_steps=150, **extra)
+    eval_env = gym.make(env_id, map=sc.map, speed=sc.speed, max_episode_steps=150, **extra)
 
     class Evaluate(BaseCallback):
         def __init__(self) -> None:
@@ -123,12 +124,15 @@ def usvnav_run(
 
     sc = get_scenario(scenario)
     if variant == "paper":
-        name = "table1-50px" if sc.speed >= 40 else "table1-30px"
+        from usvnav.dqn.presets import paper_preset_for
+
+        name = paper_preset_for(sc.kind, sc.speed, sc.mode or "flexible")
         cfg = resolve_config(
-            "single",
+            sc.kind,
             name,
             map=sc.map,
             speed=sc.speed,
+            mode=sc.mode,
             seed=seed,
             loss="huber",
             eval_every=eval_every,
@@ -137,7 +141,14 @@ def usvnav_run(
         )
     else:
         cfg = resolve_config(
-            "single", None, map=sc.map, speed=sc.speed, seed=seed, eval_every=eval_every, solved_evals=solved_evals
+            sc.kind,
+            None,
+            map=sc.map,
+            speed=sc.speed,
+            mode=sc.mode,
+            seed=seed,
+            eval_every=eval_every,
+            solved_evals=solved_evals,
         )
     out = Path(tempfile.mkdtemp(prefix=f"usvnav-{variant}-"))
     t0 = time.perf_counter()

@@ -182,3 +182,60 @@ def test_formation_cli_errors(tmp_path):
     assert r.returncode == 2 and "--mode" in r.stderr
     r = run_cli("train", "formation", "--preset", "table2-fixed", "--mode", "flexible", "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and "fixed shape" in r.stderr
+
+
+def test_tensorboard_option_without_the_extra_fails_before_writing(tmp_path):
+    import importlib.util
+
+    if importlib.util.find_spec("tensorboard") is not None:
+        r = run_cli(
+            "train",
+            "single",
+            "--scenario",
+            "fig10d",
+            "--episodes",
+            "50",
+            "--tensorboard",
+            "--quiet",
+            "--out",
+            str(tmp_path / "tb"),
+        )
+        assert r.returncode == 0 and any((tmp_path / "tb" / "tensorboard").iterdir())
+        return
+    r = run_cli("train", "single", "--scenario", "fig10d", "--tensorboard", "--out", str(tmp_path / "tb"))
+    assert r.returncode == 2 and "pip install" in r.stderr
+    assert not (tmp_path / "tb").exists()
+
+
+def test_init_from_checks_the_network_shape(tmp_path):
+    src = tmp_path / "src"
+    r = run_cli("train", "single", "--scenario", "fig10d", "--episodes", "50", "--quiet", "--out", str(src))
+    assert r.returncode == 0, r.stderr
+    r = run_cli(
+        "train",
+        "single",
+        "--scenario",
+        "fig10c",
+        "--episodes",
+        "50",
+        "--quiet",
+        "--init-from",
+        str(src),
+        "--out",
+        str(tmp_path / "dst"),
+    )  # 30 px/step uses the 12-13 network, src has 8-13
+    assert r.returncode == 2 and "--init-from" in r.stderr and "shape" in r.stderr
+    r = run_cli(
+        "train",
+        "single",
+        "--scenario",
+        "fig10d",
+        "--episodes",
+        "50",
+        "--quiet",
+        "--init-from",
+        str(src),
+        "--out",
+        str(tmp_path / "ok"),
+    )
+    assert r.returncode == 0, r.stderr

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from safetensors.numpy import load_file
 
 from usvnav.checkpoint import CheckpointError, read_checkpoint
-from usvnav.evaluate import RunError, load_config
+from usvnav.evaluate import RunError, load_agent, load_config
 from usvnav.maps import MapError, load_npy, load_png
 from usvnav.maps.io import read_sidecar
 from usvnav.train import TrainConfig
@@ -96,6 +96,31 @@ def test_sigint_writes_a_checkpoint_and_says_how_to_resume(tmp_path):
     assert meta["state"]["episodes"] == len(metrics_rows(run)) - 1
 
 
+@pytest.mark.slow
+def test_resume_with_a_config_that_does_not_match_the_checkpoint(tmp_path):
+    run = tmp_path / "run"
+    r = subprocess.run(
+        [sys.executable, "-m", "usvnav.cli", *TRAIN, "--episodes", "300", "--out", str(run)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    cfg = json.loads((run / "config.json").read_text())
+    cfg["dqn"]["hidden"] = [16, 16]
+    cfg["episodes"] = 600
+    (run / "config.json").write_text(json.dumps(cfg))
+    before = (run / "metrics.csv").read_text()
+    r = subprocess.run(
+        [sys.executable, "-m", "usvnav.cli", "train", "single", "--resume", str(run)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 2 and "does not match" in r.stderr and "Traceback" not in r.stderr
+    assert (run / "metrics.csv").read_text() == before  # nothing lost
+
+
 def test_resume_refuses_changed_settings_and_missing_checkpoint(tmp_path):
     r = subprocess.run(
         [sys.executable, "-m", "usvnav.cli", "train", "single", "--resume", str(tmp_path), "--speed", "30"],
@@ -136,6 +161,9 @@ def test_loaders_fed_random_bytes_fail_cleanly(tmp_path, data):
     (run / "config.json").write_bytes(data)
     with pytest.raises(RunError):
         load_config(run)
+    (run / "policy.safetensors").write_bytes(data)
+    with pytest.raises(RunError):
+        load_agent(run, TrainConfig(), 3, 13)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

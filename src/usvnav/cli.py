@@ -79,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--envs", type=_positive_int, help="vessels stepped in lockstep (default 32)")
     t.add_argument("--updates-per-step", type=_positive_int, help="gradient updates per vector step")
     t.add_argument("--random-start", action="store_true", help="train from random safe starts")
+    t.add_argument("--hidden", type=_positive_int, nargs=2, metavar=("H1", "H2"), help="hidden layer sizes")
+    t.add_argument("--lr", type=_positive_float, help="RMSProp learning rate")
+    t.add_argument("--init-from", type=Path, metavar="RUN", help="start from another run's policy (same network)")
     t.add_argument("--out", type=Path, help="run directory to create")
     t.add_argument("--resume", type=Path, metavar="RUN", help="continue an interrupted run from its checkpoint")
     t.add_argument(
@@ -89,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="checkpoint interval in seconds (default 60)",
     )
     t.add_argument("--quiet", action="store_true", help="no progress display")
+    t.add_argument("--tensorboard", action="store_true", help="also log scalars to RUN/tensorboard")
 
     e = sub.add_parser("eval", help="greedy rollout of a trained run from its scenario start")
     e.add_argument("run", type=Path)
@@ -177,6 +181,9 @@ def _train_config(args: argparse.Namespace) -> Any:
         num_envs=args.envs,
         updates_per_step=args.updates_per_step,
         random_start=args.random_start or None,
+        init_from=str(args.init_from) if args.init_from else None,
+        hidden=tuple(args.hidden) if args.hidden else None,
+        lr=args.lr,
     )
 
 
@@ -208,7 +215,7 @@ def _resume_config(args: argparse.Namespace) -> Any:
 
     from usvnav.evaluate import load_config
 
-    fixed = ("scenario", "map", "preset", "mode", "speed", "envs", "updates_per_step")
+    fixed = ("scenario", "map", "preset", "mode", "speed", "envs", "updates_per_step", "init_from", "hidden", "lr")
     given = [f"--{k.replace('_', '-')}" for k in fixed if getattr(args, k) is not None]
     if args.random_start or args.out is not None or given:
         raise CliError(f"--resume continues the run with its own config; drop {', '.join(given) or '--out'}")
@@ -235,7 +242,12 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise CliError(f"run directory {run} already holds a run; choose another --out or use --resume")
     try:
         summary = train(
-            cfg, run, progress=not args.quiet, resume=args.resume is not None, checkpoint_every_s=args.checkpoint_every
+            cfg,
+            run,
+            progress=not args.quiet,
+            resume=args.resume is not None,
+            checkpoint_every_s=args.checkpoint_every,
+            tensorboard=args.tensorboard,
         )
     except TrainingInterrupted as exc:
         print(f"usvnav: {exc}; continue with: usvnav train {cfg.kind} --resume {run}", file=sys.stderr)
@@ -255,9 +267,10 @@ def cmd_train(args: argparse.Namespace) -> int:
 def _describe(result: dict[str, Any]) -> str:
     m = result["metrics"]
     outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
+    metres = f" ({m['path_length_m']:.1f} m)" if result.get("metres_per_px", 1.0) != 1.0 else ""
     text = (
-        f"{outcome} in {result['steps']} steps, leader path {m['path_length_px']:.1f} px "
-        f"({m['path_length_m']:.1f} m), min clearance {m['min_clearance_px']:.1f} px"
+        f"{outcome} in {result['steps']} steps, leader path {m['path_length_px']:.1f} px{metres}, "
+        f"min clearance {m['min_clearance_px']:.1f} px"
     )
     if result.get("kind") == "formation":
         text += (
@@ -341,17 +354,28 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     for name in NAMED_MAPS:
         plot_map(named_map(name), out / f"map-{name}.png")
-    run = out / f"fig10d-seed{args.seed}"
-    if (run / "config.json").exists():
-        import shutil
+    import shutil
 
-        shutil.rmtree(run)  # the demo's own output, recreated each time
-    ns = build_parser().parse_args(
-        ["train", "single", "--scenario", "fig10d", "--seed", str(args.seed), "--out", str(run)]
-    )
+    run, frun = out / f"fig10d-seed{args.seed}", out / f"fig14a-seed{args.seed}"
+    for r in (run, frun):
+        if (r / "config.json").exists():
+            shutil.rmtree(r)  # the demo's own output, recreated each time
     print("training a single USV on the complex map at 50 px/step (paper Fig. 10d) from scratch ...")
-    cmd_train(ns)
-    print(f"figures: {run / 'trajectory.png'}, {run / 'training_curve.png'}, {out}/map-*.png")
+    cmd_train(
+        build_parser().parse_args(
+            ["train", "single", "--scenario", "fig10d", "--seed", str(args.seed), "--out", str(run)]
+        )
+    )
+    print("training a flexible three-USV formation on the simple map (paper Fig. 14a) from scratch ...")
+    cmd_train(
+        build_parser().parse_args(
+            ["train", "formation", "--scenario", "fig14a", "--seed", str(args.seed), "--out", str(frun)]
+        )
+    )
+    print(
+        f"figures: {run}/trajectory.png, {run}/training_curve.png, {frun}/trajectory.png, "
+        f"{frun}/pair_distances.png, {out}/map-*.png"
+    )
     return 0
 
 

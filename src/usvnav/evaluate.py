@@ -154,6 +154,7 @@ def evaluate_run(run_dir: str | Path) -> tuple[dict[str, Any], OccupancyGrid]:
         "goal": [s.goal[0], s.goal[1]],
         "goal_half": s.goal_half,
         "speed": cfg.speed,
+        "metres_per_px": grid.metres_per_px,
         "success": ro.success,
         "collision": ro.collision,
         "steps": ro.steps,

@@ -81,6 +81,9 @@ class TrainConfig:
     """Reward coefficients of the formation (formations only)."""
     min_in_shape: float = 0.9
     """Fixed-shape formations count as solved only with all pair distances in range on this fraction of steps."""
+    init_from: str | None = None
+    """Start from the policy of another run directory (same network shape), e.g. a flexible formation from a
+    fixed-shape one: a curriculum. None: random initialisation."""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """Learner hyperparameters."""
 
@@ -349,6 +352,31 @@ class LoopState:
     """Wall time spent by earlier processes of this run (a resumed run's clock continues)."""
 
 
+class _TensorBoard:
+    """Scalars for TensorBoard through ``torch.utils.tensorboard`` (optional extra)."""
+
+    @staticmethod
+    def check() -> None:
+        """Fail before anything is written when the optional dependency is missing."""
+        import importlib.util
+
+        if importlib.util.find_spec("tensorboard") is None:
+            raise ValueError("TensorBoard logging needs the tensorboard package: pip install 'usvnav[tensorboard]'")
+
+    def __init__(self, logdir: Path) -> None:
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.writer = SummaryWriter(log_dir=str(logdir))
+
+    def log(self, step: int, scalars: dict[str, float]) -> None:
+        for k, v in scalars.items():
+            if math.isfinite(v):
+                self.writer.add_scalar(k, v, step)
+
+    def close(self) -> None:
+        self.writer.close()
+
+
 class TrainingInterrupted(KeyboardInterrupt):
     """Ctrl-C / SIGTERM during training: a checkpoint was written and the run can be resumed."""
 
@@ -384,19 +412,23 @@ def train(
     max_env_steps: int | None = None,
     resume: bool = False,
     checkpoint_every_s: float = 60.0,
+    tensorboard: bool = False,
 ) -> TrainSummary:
     """Train a DQN policy and write the run directory (config, metrics, policy, checkpoint, summary).
 
     ``resume=True`` continues the run in ``out_dir`` from its checkpoint (``cfg`` must be the run's config, with
     at most a larger ``episodes`` budget). A checkpoint is written every ``checkpoint_every_s`` seconds, at the
     end, and on Ctrl-C or SIGTERM (then :class:`TrainingInterrupted` is raised). ``max_env_steps`` caps the run
-    in env steps as well as episodes (benchmarks give learners equal budgets).
+    in env steps as well as episodes (benchmarks give learners equal budgets). ``tensorboard=True`` also logs
+    the progress scalars to ``RUN/tensorboard`` (needs the ``tensorboard`` extra).
     """
     from usvnav import checkpoint as ckpt
 
     out = Path(out_dir)
     if not resume and (out / "config.json").exists():
         raise FileExistsError(f"run directory {out} already holds a run (config.json); choose another --out")
+    if tensorboard:
+        _TensorBoard.check()
     grid = load_map(cfg.map)
     core = cfg.make_core(grid, cfg.num_envs)
     eval_core = cfg.make_core(grid, 1, evaluation=True)
@@ -404,6 +436,8 @@ def train(
     seeds = np.random.SeedSequence(cfg.seed).spawn(3)
     rng_agent, rng_act, rng_replay = (np.random.default_rng(s) for s in seeds)
     agent = DQNAgent(core.obs_dim, core.n_actions, cfg.dqn, rng_agent)
+    if cfg.init_from is not None and not resume:
+        _init_from(agent, Path(cfg.init_from))
     memory = ReplayMemory(cfg.memory, core.obs_dim)
     ep_return = np.zeros(cfg.num_envs)
     ep_len = np.zeros(cfg.num_envs, np.int64)
@@ -438,6 +472,7 @@ def train(
     def best_or_current() -> dict[str, np.ndarray]:
         return agent.online.state_dict() if state.solved or best_policy is None else best_policy
 
+    tb = _TensorBoard(out / "tensorboard") if tensorboard else None
     t_start = time.perf_counter()
     wall_offset = state.wall_before_s
 
@@ -524,6 +559,19 @@ def train(
                     f"{rate:,.0f} steps/s  return(1k) {mean_ret:.2f}  "
                     f"success(1k) {succ:.0%}  greedy {'ok' if ok else 'x'} ({state.streak})",
                 )
+                if tb is not None:
+                    tb.log(
+                        state.env_steps,
+                        {
+                            "rollout/return_mean_1k": mean_ret,
+                            "rollout/success_rate_1k": succ,
+                            "train/env_steps_per_s": rate,
+                            "train/episodes": state.episodes,
+                            "eval/greedy_success": float(ro.success),
+                            "eval/greedy_solves": float(ok),
+                            "eval/in_shape": ro.in_shape_fraction(eval_core),
+                        },
+                    )
 
             if stop["stop"]:
                 save_checkpoint()
@@ -535,6 +583,8 @@ def train(
     finally:
         metrics_file.close()
         bar.close()
+        if tb is not None:
+            tb.close()
         _restore_handlers(previous_handlers)
     wall = wall_now()
     summary = TrainSummary(
@@ -550,6 +600,24 @@ def train(
     )
     atomic_write_bytes(out / "summary.json", (json.dumps(asdict(summary), indent=2) + "\n").encode())
     return summary
+
+
+def _init_from(agent: DQNAgent, run: Path) -> None:
+    """Online and target networks from another run's ``policy.safetensors``; clear errors on a mismatch."""
+    from safetensors import SafetensorError
+    from safetensors.numpy import load_file
+
+    path = run / "policy.safetensors"
+    if not path.is_file():
+        raise ValueError(f"--init-from {run}: {path} not found")
+    try:
+        tensors = load_file(str(path))
+        agent.online.load_state_dict(tensors)
+    except (SafetensorError, OSError) as exc:
+        raise ValueError(f"--init-from {run}: not a readable policy ({exc})") from None
+    except ValueError as exc:
+        raise ValueError(f"--init-from {run}: {exc}") from None
+    agent.sync_target()
 
 
 def save_policy(
