@@ -122,6 +122,13 @@ def build_parser() -> argparse.ArgumentParser:
     pn.add_argument("--json", type=Path, help="write the path JSON (the shape of usvnav eval)")
     pn.add_argument("--plot", type=Path, help="write the path figure")
 
+    rp = sub.add_parser("reproduce", help="every paper scenario with the baselines, as DIR/REPORT.md")
+    budget = rp.add_mutually_exclusive_group()
+    budget.add_argument("--quick", action="store_true", help="capped budgets, about 15 minutes on 2 cores (default)")
+    budget.add_argument("--full", action="store_true", help="the paper's episode budgets")
+    rp.add_argument("--out", type=Path, required=True, help="report folder (an interrupted report resumes)")
+    rp.add_argument("--seed", type=_seed, default=0)
+
     d = sub.add_parser("demo", help="train the default scenario (Fig. 10d) from scratch and write its figures")
     d.add_argument("--out", type=Path, default=Path("demo-out"))
     d.add_argument("--seed", type=_seed, default=0)
@@ -346,6 +353,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0 if result["success"] else 1
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from usvnav.reproduce import reproduce
+
+    def log(msg: str) -> None:
+        print(f"[reproduce] {msg}", flush=True)
+
+    report = reproduce(args.out, full=args.full, seed=args.seed, log=log)
+    print(f"wrote {report}")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from usvnav.maps import NAMED_MAPS, named_map
     from usvnav.plots import plot_map
@@ -388,6 +406,7 @@ def main(argv: list[str] | None = None) -> int:
         "eval": cmd_eval,
         "plot": cmd_plot,
         "plan": cmd_plan,
+        "reproduce": cmd_reproduce,
         "demo": cmd_demo,
     }
     try:

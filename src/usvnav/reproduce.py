@@ -1,0 +1,197 @@
+"""``usvnav reproduce``: the paper's experiments, with the classical baselines, as one report.
+
+Every scenario of :mod:`usvnav.scenarios` is trained (or skipped when its run is complete: an interrupted report
+resumes where it stopped, continuing a half-trained run from its checkpoint), evaluated greedily, and set beside
+the fast-marching and grid planners on the same map. ``OUT/REPORT.md`` has one table per paper figure; each row
+says what the paper reports and what usvnav measured. Figures go to ``OUT/figures``.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from usvnav.maps import named_map
+from usvnav.maps.io import atomic_write_bytes
+from usvnav.scenarios import SCENARIOS
+
+
+@dataclass(frozen=True)
+class Claim:
+    scenario: str
+    paper: str
+    """What the paper reports for it (qualitatively)."""
+
+
+FIGURES: dict[str, tuple[str, list[Claim]]] = {
+    "Fig. 10: single USV": (
+        "single",
+        [
+            Claim("fig10a", "reaches the goal collision-free (1 obstacle, 30 px/step)"),
+            Claim("fig10b", "reaches the goal collision-free (3 obstacles, 30 px/step)"),
+            Claim("fig10c", "reaches the goal collision-free (complex map, 30 px/step)"),
+            Claim("fig10d", "reaches the goal collision-free (complex map, 50 px/step)"),
+        ],
+    ),
+    "Fig. 12: formation, fixed shape": (
+        "formation",
+        [
+            Claim("fig12a", "succeeds, triangle kept"),
+            Claim("fig12b", "succeeds, triangle kept"),
+            Claim("fig12c", "succeeds, triangle kept"),
+            Claim("fig12d", "fails: the fixed shape collides on the dense map"),
+        ],
+    ),
+    "Fig. 14: formation, flexible shape": (
+        "formation",
+        [
+            Claim("fig14a", "succeeds, shorter path and larger clearance than the fixed shape"),
+            Claim("fig14b", "succeeds, shorter path and larger clearance than the fixed shape"),
+            Claim("fig14c", "succeeds, shorter path and larger clearance than the fixed shape"),
+            Claim("fig14d", "succeeds where the fixed shape collided (splits around the obstacle, re-forms)"),
+        ],
+    ),
+}
+NOT_AVAILABLE = {
+    "Fig. 16: Portsmouth harbour (flexible formation through the entrance)": "needs the harbour maps (issue 5)",
+    "Fig. 17: Plymouth, fixed vs flexible": "needs the harbour maps (issue 5)",
+}
+
+QUICK_EPISODES = {"single": 40_000, "formation": 100_000}
+FULL_EPISODES = {"single": 40_000, "fixed": 100_000, "flexible": 600_000}
+"""--full uses the paper's budgets (Tables 1, 2, 4); --quick caps formations at 100,000 episodes."""
+
+
+def _budget(kind: str, mode: str | None, full: bool) -> int:
+    if not full:
+        return QUICK_EPISODES[kind]
+    return FULL_EPISODES["single" if kind == "single" else (mode or "flexible")]
+
+
+def run_scenario(name: str, root: Path, full: bool, seed: int, log: Any) -> dict[str, Any]:
+    """Train (or resume, or reuse) one scenario and return its eval JSON."""
+    from usvnav.cli import _finish_run
+    from usvnav.evaluate import load_config
+    from usvnav.train import resolve_config, train
+
+    sc = SCENARIOS[name]
+    run = root / "runs" / name
+    if (run / "eval.json").is_file() and (run / "summary.json").is_file():
+        log(f"{name}: done earlier, reused")
+        return dict(json.loads((run / "eval.json").read_text()))
+    cfg = resolve_config(
+        sc.kind, None, map=sc.map, speed=sc.speed, mode=sc.mode, seed=seed, episodes=_budget(sc.kind, sc.mode, full)
+    )
+    t0 = time.perf_counter()
+    if (run / "checkpoint.safetensors").is_file():
+        log(f"{name}: resuming from its checkpoint")
+        train(replace(load_config(run), episodes=cfg.episodes), run, progress=True, resume=True)
+    else:
+        if run.exists():
+            shutil.rmtree(run)  # started but no checkpoint yet: nothing worth keeping
+        log(f"{name}: training ({sc.description}, budget {cfg.episodes:,} episodes)")
+        train(cfg, run, progress=True)
+    result = _finish_run(run)
+    log(f"{name}: {'success' if result['success'] else 'no success'} after {time.perf_counter() - t0:.0f} s")
+    return result
+
+
+def baseline(map_name: str, speed: float, max_turn: float, root: Path) -> dict[str, dict[str, Any]]:
+    from usvnav.planners import fmm_plan, grid_plan, plan_json
+    from usvnav.plots import plot_trajectories
+
+    grid = named_map(map_name)
+    scenario = grid.scenario
+    assert scenario is not None  # every named map has one
+    out = {}
+    for method, planner in (("fmm", fmm_plan), ("astar", grid_plan)):
+        r = plan_json(grid, scenario, planner(grid, scenario), map_name, speed, max_turn)
+        plot_trajectories(grid, r, root / "figures" / f"{method}-{map_name}.png", title=f"{map_name}: {method}")
+        out[method] = r
+    return out
+
+
+def _fmt_run(r: dict[str, Any], summary: dict[str, Any], geodesic: float) -> str:
+    m = r["metrics"]
+    outcome = "success" if r["success"] else ("collision" if r["collision"] else "no arrival")
+    shape = ""
+    if r.get("kind") == "formation":
+        shape = f", in shape {m['fraction_steps_all_pairs_in_range']:.0%} of steps"
+    return (
+        f"{outcome}, path {m['path_length_px']:.0f} px ({m['path_length_px'] / geodesic:.2f} x geodesic), "
+        f"clearance {m['min_clearance_px']:.1f} px{shape}; trained {summary['episodes']:,} episodes, "
+        f"{summary['wall_s']:.0f} s{'' if summary['solved'] else ' (budget used up)'}"
+    )
+
+
+def _verdict(name: str, r: dict[str, Any], results: dict[str, dict[str, Any]]) -> str:
+    """Does usvnav show what the paper reports for this scenario?"""
+    solved = bool(r["metrics"].get("solved", r["success"]))
+    if name == "fig12d":
+        return "matches (the fixed shape fails)" if not solved else "differs: the fixed shape succeeded"
+    if name.startswith("fig14"):
+        fixed = results.get("fig12" + name[-1])
+        if not solved:
+            return "falls short: no collision-free arrival"
+        if fixed is None or not fixed["success"]:
+            return "matches (the fixed shape did not arrive)"
+        shorter = r["metrics"]["path_length_px"] <= fixed["metrics"]["path_length_px"]
+        return "matches (path no longer than fixed)" if shorter else "partly: arrives, but a longer path than fixed"
+    return "matches" if solved else "falls short"
+
+
+def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) -> Path:
+    """Run everything and write ``out/REPORT.md``; returns its path."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "figures").mkdir(exist_ok=True)
+    t0 = time.perf_counter()
+    lines = [
+        f"# usvnav reproduction report ({'full' if full else 'quick'})",
+        "",
+        "Generated by `usvnav reproduce " + ("--full" if full else "--quick") + f" --out {out}` (seed {seed}). "
+        "Each row: what the paper reports, what usvnav measured (greedy rollout from the scenario start after "
+        "training from scratch), and the classical planners on the same map (fast marching with land inflated "
+        "by 2 px; the 8-connected grid shortest path). Geodesic = the fast-marching distance from the start to "
+        "the goal area. Formation scenarios run at 30 px/step (see the README).",
+        "",
+    ]
+    results: dict[str, dict[str, Any]] = {}
+    for title, (kind, claims) in FIGURES.items():
+        lines += [
+            f"## {title}",
+            "",
+            "| scenario | map | paper reports | usvnav | verdict | fast marching | grid path | figure |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for c in claims:
+            sc = SCENARIOS[c.scenario]
+            r = run_scenario(c.scenario, out, full, seed, log)
+            summary = json.loads((out / "runs" / c.scenario / "summary.json").read_text())
+            base = baseline(sc.map, sc.speed, 10.0 if kind == "formation" else 60.0, out)
+            geodesic = base["fmm"]["metrics"]["geodesic_px"]
+            fig = out / "figures" / f"{c.scenario}.png"
+            shutil.copyfile(out / "runs" / c.scenario / "trajectory.png", fig)
+            cells = []
+            for method in ("fmm", "astar"):
+                m = base[method]["metrics"]
+                cells.append(
+                    f"{'success' if base[method]['success'] else 'fail'}, {m['path_length_px']:.0f} px "
+                    f"({m['ratio_to_geodesic']:.3f} x), clearance {m['min_clearance_px']:.1f} px, "
+                    f"{m['infeasible_turns']} turns over the limit, {m['planning_s'] * 1000:.0f} ms"
+                )
+            results[c.scenario] = r
+            lines.append(
+                f"| {sc.figure} | {sc.map} | {c.paper} | {_fmt_run(r, summary, geodesic)} | "
+                f"{_verdict(c.scenario, r, results)} | {cells[0]} | {cells[1]} | [png](figures/{fig.name}) |"
+            )
+        lines.append("")
+    for title, why in NOT_AVAILABLE.items():
+        lines += [f"## {title}", "", f"Not run: {why}.", ""]
+    lines.append(f"Total wall time of this invocation: {time.perf_counter() - t0:.0f} s.")
+    report = out / "REPORT.md"
+    atomic_write_bytes(report, ("\n".join(lines) + "\n").encode())
+    return report
