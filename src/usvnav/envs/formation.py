@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.envs.kinematics import advance, wrap_angle
-from usvnav.envs.single import StepBatch
+from usvnav.envs.single import BatchedCore, StepBatch
 from usvnav.maps.generate import check_scenario
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
@@ -147,7 +147,7 @@ def pair_distances(x: FloatArray, y: FloatArray) -> FloatArray:
     return np.stack([np.hypot(x[:, i] - x[:, j], y[:, i] - y[:, j]) for i, j in PAIRS], axis=1)
 
 
-class FormationCore:
+class FormationCore(BatchedCore):
     """N formations of three vessels on one map, stepped together (struct of arrays of shape (N, 3))."""
 
     vessel_names = VESSEL_NAMES
@@ -162,25 +162,15 @@ class FormationCore:
         scenario: Scenario | None = None,
         autoreset: bool = True,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs}")
-        self.grid = grid
-        self.config = config or FormationConfig()
-        scenario = scenario or grid.scenario
-        if scenario is None:
-            raise MapError(f"map {grid.name!r} has no default start/goal; give a scenario")
-        self.scenario = scenario
-        self.num_envs = num_envs
-        self.autoreset = autoreset
+        super().__init__(grid, num_envs, config or FormationConfig(), scenario, autoreset)
+        self.config: FormationConfig
         self.raster = CollisionRaster.build(grid)
         self._lo = np.array([r[0] for r in self.config.ranges])
         self._hi = np.array([r[1] for r in self.config.ranges])
-        self.check_start(scenario.start)
+        self.check_start(self.scenario.start)
         self.x = np.zeros((num_envs, 3))
         self.y = np.zeros((num_envs, 3))
         self.phi = np.zeros((num_envs, 3))
-        self.steps = np.zeros(num_envs, np.int64)
-        self.rng = np.random.default_rng()
         self._start_cells: NDArray[np.intp] | None = None
 
     # ---------------------------------------------------------------- resets
@@ -211,12 +201,6 @@ class FormationCore:
             raise ValueError(f"start triangle breaks the formation ranges: {', '.join(bad)}")
         if broken_rules(x[None], y[None], self.config.position_rules)[0]:
             raise ValueError(f"start triangle breaks the formation position rules {self.config.position_rules}")
-
-    def reset(self, seed: int | None = None) -> NDArray[np.float32]:
-        if seed is not None:
-            self.rng = np.random.default_rng(seed)
-        self.reset_envs(np.arange(self.num_envs))
-        return self.observe()
 
     def _random_leader_starts(self, n: int) -> NDArray[np.float64]:
         if self._start_cells is None:
@@ -271,11 +255,7 @@ class FormationCore:
     # ------------------------------------------------------------------ step
     def step(self, actions: NDArray[np.integer]) -> StepBatch:
         """Advance all N formations by one joint action each (0..26)."""
-        a = np.asarray(actions)
-        if a.shape != (self.num_envs,):
-            raise ValueError(f"expected {self.num_envs} actions, got shape {a.shape}")
-        if a.size and (a.min() < 0 or a.max() >= N_JOINT):
-            raise ValueError(f"joint actions must be in 0..{N_JOINT - 1}")
+        a = self._check_actions(actions)
         cfg = self.config
         rc = cfg.rewards
         gx, gy = self.scenario.goal
@@ -300,21 +280,9 @@ class FormationCore:
             "formation_position": rc.formation_position * broken_rules(x1, y1, cfg.position_rules),
             "action": np.where(headings_differ, rc.action, 0.0) if cfg.mode == "fixed" else np.zeros(len(a)),
         }
-        reward = sum(terms.values())
+        reward = np.asarray(sum(terms.values()), np.float64)
         self.x, self.y, self.phi = x1, y1, phi1
-        self.steps += 1
-        terminated = success | collision
-        truncated = (self.steps >= cfg.max_steps) & ~terminated
-        final_obs = self.observe()
-        obs = final_obs
-        if self.autoreset:
-            done = np.flatnonzero(terminated | truncated)
-            if done.size:
-                self.reset_envs(done)
-                obs = self.observe()
-        return StepBatch(
-            obs, final_obs, np.asarray(reward, np.float64), terminated, truncated, success, collision, terms
-        )
+        return self._end_step(reward, success, collision, terms)
 
     def in_range(self) -> BoolArray:
         """(N, 3): which pair distances are inside their allowed range now."""

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,7 +69,69 @@ class StepBatch(NamedTuple):
     terms: dict[str, FloatArray]
 
 
-class SingleUSVCore:
+class BatchedCore:
+    """What every batched core shares: validation, the episode counters, seeding and the end of a step
+    (termination, truncation, same-step auto-reset). Subclasses own the state arrays and the physics."""
+
+    vessel_names: tuple[str, ...] = ()
+    obs_dim = 0
+    n_actions = 0
+
+    def __init__(
+        self, grid: OccupancyGrid, num_envs: int, config: Any, scenario: Scenario | None, autoreset: bool
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs}")
+        scenario = scenario or grid.scenario
+        if scenario is None:
+            raise MapError(f"map {grid.name!r} has no default start/goal; give a scenario")
+        self.grid = grid
+        self.config = config
+        self.scenario = scenario
+        self.num_envs = num_envs
+        self.autoreset = autoreset
+        self.steps = np.zeros(num_envs, np.int64)
+        self.rng = np.random.default_rng()
+
+    def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
+        raise NotImplementedError
+
+    def observe(self) -> NDArray[np.float32]:
+        raise NotImplementedError
+
+    def reset(self, seed: int | None = None) -> NDArray[np.float32]:
+        """Restart all N episodes; ``seed`` reseeds the generator behind random starts."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.reset_envs(np.arange(self.num_envs))
+        return self.observe()
+
+    def _check_actions(self, actions: NDArray[np.integer]) -> NDArray[np.integer]:
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs,):
+            raise ValueError(f"expected {self.num_envs} actions, got shape {a.shape}")
+        if a.size and (a.min() < 0 or a.max() >= self.n_actions):
+            raise ValueError(f"actions must be in 0..{self.n_actions - 1}")
+        return a
+
+    def _end_step(
+        self, reward: FloatArray, success: BoolArray, collision: BoolArray, terms: dict[str, FloatArray]
+    ) -> StepBatch:
+        """Count the step, decide termination and truncation, auto-reset finished episodes."""
+        self.steps += 1
+        terminated = success | collision
+        truncated = (self.steps >= self.config.max_steps) & ~terminated
+        final_obs = self.observe()
+        obs = final_obs
+        if self.autoreset:
+            done = np.flatnonzero(terminated | truncated)
+            if done.size:
+                self.reset_envs(done)
+                obs = self.observe()
+        return StepBatch(obs, final_obs, reward, terminated, truncated, success, collision, terms)
+
+
+class SingleUSVCore(BatchedCore):
     """N single-USV episodes on one map, stepped together.
 
     State is a struct of arrays (``x``, ``y``, ``phi``, ``steps``); ``step`` takes N action indices. With
@@ -89,24 +151,14 @@ class SingleUSVCore:
         scenario: Scenario | None = None,
         autoreset: bool = True,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs}")
-        self.grid = grid
-        self.config = config or SingleUSVConfig()
-        scenario = scenario or grid.scenario
-        if scenario is None:
-            raise MapError(f"map {grid.name!r} has no default start/goal; give a scenario")
-        check_scenario(grid, scenario)
-        self.scenario = scenario
-        self.num_envs = num_envs
-        self.autoreset = autoreset
+        super().__init__(grid, num_envs, config or SingleUSVConfig(), scenario, autoreset)
+        self.config: SingleUSVConfig
+        check_scenario(grid, self.scenario)
         self.raster = CollisionRaster.build(grid, self.config.safety_half)
         self._scale = np.array([1.0 / grid.width, 1.0 / grid.height, 1.0 / math.pi])
         self.x = np.zeros(num_envs)
         self.y = np.zeros(num_envs)
         self.phi = np.zeros(num_envs)
-        self.steps = np.zeros(num_envs, np.int64)
-        self.rng = np.random.default_rng()
         self._start_cells: NDArray[np.intp] | None = None
 
     # ---------------------------------------------------------------- resets
@@ -118,13 +170,6 @@ class SingleUSVCore:
             pool = navigable & (labels == goal_label) if goal_label else ~self.grid.occ
             self._start_cells = np.flatnonzero(pool)
         return self._start_cells
-
-    def reset(self, seed: int | None = None) -> NDArray[np.float32]:
-        """Restart all N episodes; ``seed`` reseeds the generator behind random starts."""
-        if seed is not None:
-            self.rng = np.random.default_rng(seed)
-        self.reset_envs(np.arange(self.num_envs))
-        return self.observe()
 
     def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
         """Restart the episodes ``idx`` at ``start``, the scenario start, or random starts (config)."""
@@ -171,11 +216,7 @@ class SingleUSVCore:
 
     def step(self, actions: NDArray[np.integer]) -> StepBatch:
         """Advance all N vessels by one action each (indices into :data:`SINGLE_ACTIONS_DEG`)."""
-        a = np.asarray(actions)
-        if a.shape != (self.num_envs,):
-            raise ValueError(f"expected {self.num_envs} actions, got shape {a.shape}")
-        if a.size and (a.min() < 0 or a.max() >= SINGLE_ACTIONS_RAD.size):
-            raise ValueError(f"actions must be in 0..{SINGLE_ACTIONS_RAD.size - 1}")
+        a = self._check_actions(actions)
         cfg = self.config
         rc = cfg.rewards
         gx, gy = self.scenario.goal
@@ -194,14 +235,4 @@ class SingleUSVCore:
         }
         reward = terms["terminal"] + terms["obstacle"] + terms["heading"] + terms["distance"] + terms["safety"]
         self.x, self.y, self.phi = x1, y1, phi1
-        self.steps += 1
-        terminated = success | collision
-        truncated = (self.steps >= cfg.max_steps) & ~terminated
-        final_obs = self.observe()
-        obs = final_obs
-        if self.autoreset:
-            done = np.flatnonzero(terminated | truncated)
-            if done.size:
-                self.reset_envs(done)
-                obs = self.observe()
-        return StepBatch(obs, final_obs, reward, terminated, truncated, success, collision, terms)
+        return self._end_step(reward, success, collision, terms)
