@@ -10,10 +10,14 @@ import usvnav.reproduce as rep
 @pytest.mark.slow
 def test_reproduce_subset_writes_report_and_resumes(tmp_path, monkeypatch):
     monkeypatch.setattr(rep, "QUICK_EPISODES", {"single": 300, "formation": 200})
-    monkeypatch.setattr(rep, "FIGURES", {
-        "Fig. 10: single USV": ("single", [rep.Claim("fig10d", "reaches the goal")]),
-        "Fig. 12: formation, fixed shape": ("formation", [rep.Claim("fig12d", "fails")]),
-    })
+    monkeypatch.setattr(
+        rep,
+        "FIGURES",
+        {
+            "Fig. 10: single USV": ("single", [rep.Claim("fig10d", "reaches the goal")]),
+            "Fig. 12: formation, fixed shape": ("formation", [rep.Claim("fig12d", "fails")]),
+        },
+    )
     logs: list[str] = []
     report = rep.reproduce(tmp_path, log=logs.append)
     text = report.read_text()

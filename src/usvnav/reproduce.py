@@ -61,9 +61,9 @@ NOT_AVAILABLE = {
     "Fig. 17: Plymouth, fixed vs flexible": "needs the harbour maps (issue 5)",
 }
 
-QUICK_EPISODES = {"single": 40_000, "formation": 100_000}
+QUICK_EPISODES = {"single": 40_000, "formation": 200_000}
 FULL_EPISODES = {"single": 40_000, "fixed": 100_000, "flexible": 600_000}
-"""--full uses the paper's budgets (Tables 1, 2, 4); --quick caps formations at 100,000 episodes."""
+"""--quick uses the usvnav default budgets (40,000 and 200,000 episodes); --full the paper's (Tables 1, 2, 4)."""
 
 
 def _budget(kind: str, mode: str | None, full: bool) -> int:
