@@ -79,6 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--envs", type=_positive_int, help="vessels stepped in lockstep (default 32)")
     t.add_argument("--updates-per-step", type=_positive_int, help="gradient updates per vector step")
     t.add_argument("--random-start", action="store_true", help="train from random safe starts")
+    t.add_argument("--safety-half", type=int, metavar="PX", help="safety square half-size in px (default 10)")
+    t.add_argument("--max-steps", type=_positive_int, help="episode truncation length (default 150)")
     t.add_argument("--hidden", type=_positive_int, nargs=2, metavar=("H1", "H2"), help="hidden layer sizes")
     t.add_argument("--lr", type=_positive_float, help="RMSProp learning rate")
     t.add_argument("--init-from", type=Path, metavar="RUN", help="start from another run's policy (same network)")
@@ -111,6 +113,27 @@ def build_parser() -> argparse.ArgumentParser:
     ms.add_argument("--png", type=Path, help="write the map as a north-up black/white PNG")
     ms.add_argument("--npy", type=Path, help="write occ[iy, ix] (row 0 = south, True = obstacle) as .npy")
     ms.add_argument("--figure", type=Path, help="write a figure with the start and the goal area")
+    mb = msub.add_parser("build", help="rasterise a real coastline (needs: pip install 'usvnav[harbour]')")
+    mb.add_argument("name", help="map name; a shipped preset (portsmouth, plymouth) is rebuilt from its own bbox")
+    mb.add_argument("--bbox", type=float, nargs=4, metavar=("LAT_MIN", "LAT_MAX", "LON_MIN", "LON_MAX"))
+    mb.add_argument("--size", type=int, default=None, help="pixels per side (default 500)")
+    mb.add_argument("--source", choices=["gshhg", "osm"], default=None, help="coastline data (default gshhg)")
+    mb.add_argument(
+        "--start",
+        type=float,
+        nargs=3,
+        metavar=("LAT", "LON", "BEARING"),
+        help="mission start (compass bearing in degrees)",
+    )
+    mb.add_argument("--goal", type=float, nargs=2, metavar=("LAT", "LON"), help="mission goal")
+    mb.add_argument("--goal-half-m", type=_positive_float, default=200.0, help="goal area half-size (m)")
+    mb.add_argument("--out", type=Path, default=Path("."), help="folder for NAME.png and NAME.json")
+
+    ex = sub.add_parser("export", help="georeferenced paths of a run: GeoJSON, QGC WPL 110 mission, CSV")
+    ex.add_argument("run", type=Path)
+    ex.add_argument("--geojson", type=Path)
+    ex.add_argument("--waypoints", type=Path, help="ArduPilot / QGroundControl mission (QGC WPL 110)")
+    ex.add_argument("--csv", type=Path)
 
     pn = sub.add_parser("plan", help="classical baseline: fast marching or 8-connected grid shortest path")
     pn.add_argument("method", choices=["fmm", "astar"])
@@ -141,9 +164,15 @@ def cmd_maps(args: argparse.Namespace) -> int:
     from usvnav.plots import plot_map
 
     if args.maps_command == "list":
+        from usvnav.maps.harbour import HARBOUR_PRESETS
+
         for name, spec in NAMED_MAPS.items():
             print(f"{name:14s} {spec.size} x {spec.size} px  {spec.description}")
+        for name, hp in HARBOUR_PRESETS.items():
+            print(f"{name:14s} {hp.size} x {hp.size} px  {hp.description} [{hp.source}, georeferenced]")
         return 0
+    if args.maps_command == "build":
+        return _maps_build(args)
     grid = load_map(args.name)
     if args.png:
         save_png(grid, args.png)
@@ -160,6 +189,45 @@ def cmd_maps(args: argparse.Namespace) -> int:
         print(f"{grid.name}: {grid.width} x {grid.height} px, {obstacles:.1%} obstacle, {grid.metres_per_px:g} m/px")
         if s:
             print(f"start {s.start[:2]} heading {math.degrees(s.start[2]):.0f} deg; goal {s.goal} +/- {s.goal_half:g}")
+    return 0
+
+
+def _maps_build(args: argparse.Namespace) -> int:
+    from usvnav.maps.harbour import HARBOUR_PRESETS, BBox, build_harbour, with_geo_scenario
+    from usvnav.maps.io import save_png
+
+    preset = HARBOUR_PRESETS.get(args.name)
+    if args.bbox is None and preset is None:
+        raise CliError(f"--bbox LAT_MIN LAT_MAX LON_MIN LON_MAX is required for a new map {args.name!r}")
+    bbox = BBox(*args.bbox) if args.bbox is not None else preset.bbox  # type: ignore[union-attr]
+    size = args.size or (preset.size if preset else 500)
+    source = args.source or (preset.source if preset else "gshhg")
+    grid = build_harbour(args.name, bbox, size, source)
+    start = tuple(args.start) if args.start else (preset.start if preset and args.bbox is None else None)
+    goal = tuple(args.goal) if args.goal else (preset.goal if preset and args.bbox is None else None)
+    if (start is None) != (goal is None):
+        raise CliError("give both --start and --goal, or neither")
+    if start is not None and goal is not None:
+        half = preset.goal_half_m if preset and args.bbox is None and not args.start else args.goal_half_m
+        grid = with_geo_scenario(grid, start, goal, half)  # type: ignore[arg-type]
+    out = args.out / f"{args.name}.png"
+    save_png(grid, out)
+    crs = (grid.georef or {}).get("crs")
+    print(
+        f"wrote {out} and {out.with_suffix('.json')} ({grid.metres_per_px:.2f} m/px, {crs}, {grid.occ.mean():.0%} land)"
+    )
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from usvnav.evaluate import evaluate_run
+    from usvnav.export import export
+
+    if not (args.geojson or args.waypoints or args.csv):
+        raise CliError("nothing to export: give --geojson, --waypoints and/or --csv")
+    result, grid = evaluate_run(args.run)
+    for path in export(result, grid.metres_per_px, args.geojson, args.waypoints, args.csv):
+        print(f"wrote {path}")
     return 0
 
 
@@ -190,6 +258,8 @@ def _train_config(args: argparse.Namespace) -> Any:
         random_start=args.random_start or None,
         init_from=str(args.init_from) if args.init_from else None,
         hidden=tuple(args.hidden) if args.hidden else None,
+        safety_half=args.safety_half,
+        max_steps=args.max_steps,
         lr=args.lr,
     )
 
@@ -222,7 +292,20 @@ def _resume_config(args: argparse.Namespace) -> Any:
 
     from usvnav.evaluate import load_config
 
-    fixed = ("scenario", "map", "preset", "mode", "speed", "envs", "updates_per_step", "init_from", "hidden", "lr")
+    fixed = (
+        "scenario",
+        "map",
+        "preset",
+        "mode",
+        "speed",
+        "envs",
+        "updates_per_step",
+        "init_from",
+        "hidden",
+        "lr",
+        "safety_half",
+        "max_steps",
+    )
     given = [f"--{k.replace('_', '-')}" for k in fixed if getattr(args, k) is not None]
     if args.random_start or args.out is not None or given:
         raise CliError(f"--resume continues the run with its own config; drop {', '.join(given) or '--out'}")
@@ -407,6 +490,7 @@ def main(argv: list[str] | None = None) -> int:
         "plot": cmd_plot,
         "plan": cmd_plan,
         "reproduce": cmd_reproduce,
+        "export": cmd_export,
         "demo": cmd_demo,
     }
     try:

@@ -161,4 +161,6 @@ def evaluate_run(run_dir: str | Path) -> tuple[dict[str, Any], OccupancyGrid]:
         "vessels": vessels,
         "metrics": metrics,
     }
-    return result, grid
+    from usvnav.export import add_lat_lon
+
+    return add_lat_lon(result, grid), grid

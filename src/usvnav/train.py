@@ -73,6 +73,8 @@ class TrainConfig:
     """Stop once this many consecutive greedy evaluations reach the goal collision-free (0: use the whole budget)."""
     random_start: bool = False
     """Train from random safe starts instead of the scenario start."""
+    safety_half: int = 10
+    """Half-size (px) of the single USV's safety square (10 = the paper's 21 x 21 px; smaller for coarse real maps)."""
     rewards: SingleRewardConfig = field(default_factory=SingleRewardConfig)
     """Reward coefficients of the single USV."""
     mode: str = "flexible"
@@ -126,7 +128,11 @@ class TrainConfig:
                 random_start=self.random_start,
             )
         return SingleUSVConfig(
-            speed=float(self.speed), max_steps=self.max_steps, rewards=self.rewards, random_start=self.random_start
+            speed=float(self.speed),
+            max_steps=self.max_steps,
+            rewards=self.rewards,
+            random_start=self.random_start,
+            safety_half=self.safety_half,
         )
 
     def make_core(self, grid: OccupancyGrid, num_envs: int, evaluation: bool = False) -> Core:

@@ -9,19 +9,37 @@ from usvnav.maps.geometry import CollisionRaster, in_box, segment_hits_box
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
 from usvnav.maps.io import load_map_file, load_npy, load_png, save_npy, save_png
 
+HARBOUR_NAMES = ("portsmouth", "plymouth")
+"""Shipped georeferenced harbour maps (PNG + sidecar in ``usvnav/maps/presets``; no extra needed to load)."""
+_HARBOUR_CACHE: dict[str, OccupancyGrid] = {}
+
+
+def harbour_map(name: str) -> OccupancyGrid:
+    """A shipped harbour preset (cached)."""
+    from importlib.resources import files
+
+    if name not in _HARBOUR_CACHE:
+        path = files("usvnav.maps") / "presets" / f"{name}.png"
+        _HARBOUR_CACHE[name] = load_png(Path(str(path)), name)
+    return _HARBOUR_CACHE[name]
+
 
 def load_map(name_or_path: str | Path) -> OccupancyGrid:
-    """A named map (``usvnav maps list``) or a ``.png`` / ``.npy`` file."""
+    """A named map (``usvnav maps list``), a harbour preset, or a ``.png`` / ``.npy`` file."""
     text = str(name_or_path)
     if text in NAMED_MAPS:
         return named_map(text)
+    if text in HARBOUR_NAMES:
+        return harbour_map(text)
     if text.lower().endswith((".png", ".npy")) or Path(text).exists():
         return load_map_file(text)
-    raise MapError(f"unknown map {text!r}: not a named map ({', '.join(NAMED_MAPS)}) nor a .png/.npy file")
+    known = ", ".join([*NAMED_MAPS, *HARBOUR_NAMES])
+    raise MapError(f"unknown map {text!r}: not a named map ({known}) nor a .png/.npy file")
 
 
 __all__ = [
     "DEFAULT_MAP",
+    "HARBOUR_NAMES",
     "NAMED_MAPS",
     "CollisionRaster",
     "MapError",
