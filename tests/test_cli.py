@@ -239,3 +239,16 @@ def test_init_from_checks_the_network_shape(tmp_path):
         str(tmp_path / "ok"),
     )
     assert r.returncode == 0, r.stderr
+
+
+def test_formation_clearance_is_the_closest_vessels_in_px_and_m(tmp_path):
+    from usvnav.evaluate import evaluate_run
+
+    run = tmp_path / "f"
+    r = run_cli("train", "formation", "--map", "plymouth", "--speed", "20", "--episodes", "100", "--quiet",
+                "--out", str(run))
+    assert r.returncode == 0, r.stderr
+    ev, grid = evaluate_run(run)
+    m = ev["metrics"]
+    assert m["min_clearance_px"] == min(v["min_clearance_px"] for v in m["vessels"].values())
+    assert m["min_clearance_m"] == pytest.approx(m["min_clearance_px"] * grid.metres_per_px)

@@ -142,7 +142,9 @@ def evaluate_run(run_dir: str | Path) -> tuple[dict[str, Any], OccupancyGrid]:
         metrics["vessels"] = {
             name: path_metrics(grid, ro.path[:, k], core.raster) for k, name in enumerate(core.vessel_names)
         }
+        # Clearance of the formation = of its closest vessel (the path length stays the leader's, SPEC 4).
         metrics["min_clearance_px"] = min(m["min_clearance_px"] for m in metrics["vessels"].values())
+        metrics["min_clearance_m"] = metrics["min_clearance_px"] * grid.metres_per_px
         metrics.update(formation_metrics(ro.path, core))
         metrics["joint_actions"] = joint_action_rows(ro.actions)
     else:
