@@ -27,7 +27,14 @@ def run_one(job: tuple[str, int, dict[str, Any], str]) -> dict[str, Any]:
     name, seed, overrides, root = job
     sc = SCENARIOS[name]
     cfg = resolve_config(
-        sc.kind, overrides.pop("preset", None), map=sc.map, speed=sc.speed, seed=seed, mode=sc.mode, **overrides
+        sc.kind,
+        overrides.pop("preset", None),
+        map=sc.map,
+        speed=sc.speed,
+        seed=seed,
+        mode=sc.mode,
+        random_start=sc.random_start or None,
+        **overrides,
     )
     out = Path(root) / f"{name}-seed{seed}"
     summary = train(cfg, out, progress=False)

@@ -245,8 +245,9 @@ def test_formation_clearance_is_the_closest_vessels_in_px_and_m(tmp_path):
     from usvnav.evaluate import evaluate_run
 
     run = tmp_path / "f"
-    r = run_cli("train", "formation", "--map", "plymouth", "--speed", "20", "--episodes", "100", "--quiet",
-                "--out", str(run))
+    r = run_cli(
+        "train", "formation", "--map", "plymouth", "--speed", "20", "--episodes", "100", "--quiet", "--out", str(run)
+    )
     assert r.returncode == 0, r.stderr
     ev, grid = evaluate_run(run)
     m = ev["metrics"]

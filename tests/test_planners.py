@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from usvnav.maps import OccupancyGrid, Scenario, named_map, random_map
+from usvnav.maps import OccupancyGrid, Scenario, load_map, named_map, random_map
 from usvnav.planners import feasibility, fmm_plan, grid_plan, plan_json, polyline_collides, resample
 
 
@@ -20,11 +20,16 @@ def length(points):
 MAPS = [named_map(n) for n in ("empty", "simple", "intermediate", "complex", "dense")] + [
     random_map(k, seed=s) for k, s in ((2, 1), (4, 2), (6, 3), (8, 4))
 ]
+HARBOURS = [load_map(n) for n in ("portsmouth", "plymouth")]
 
 
-@pytest.mark.parametrize("grid", MAPS, ids=lambda g: g.name)
-@pytest.mark.parametrize("margin", [2, 10])
+@pytest.mark.parametrize(
+    "grid, margin",
+    [(g, m) for g in MAPS for m in (2, 10)] + [(g, m) for g in HARBOURS for m in (2, 3)],
+    ids=lambda v: v.name if isinstance(v, OccupancyGrid) else str(v),
+)
 def test_fmm_path_is_geodesic_within_3_percent_and_never_collides(grid, margin):
+    # Harbour presets: 2-3 px (30-50 m) margins; their ~30 px entrance is closed by the synthetic maps' 10 px.
     plan = fmm_plan(grid, grid.scenario, margin=margin)
     assert plan.success and not plan.collision
     assert not polyline_collides(grid, plan.points)
@@ -32,7 +37,7 @@ def test_fmm_path_is_geodesic_within_3_percent_and_never_collides(grid, margin):
     assert length(plan.points) >= 0.99 * plan.geodesic_px
 
 
-@pytest.mark.parametrize("grid", MAPS[:5], ids=lambda g: g.name)
+@pytest.mark.parametrize("grid", MAPS[:5] + HARBOURS, ids=lambda g: g.name)
 def test_grid_path_is_collision_free_and_near_geodesic(grid):
     plan = grid_plan(grid, grid.scenario)
     assert plan.success and not plan.collision

@@ -23,7 +23,6 @@ def test_reproduce_subset_writes_report_and_resumes(tmp_path, monkeypatch):
     text = report.read_text()
     assert "| Fig. 10(d) | complex | reaches the goal |" in text
     assert "| Fig. 12(d) | dense | fails |" in text
-    assert "Fig. 16" in text and "issue 5" in text
     for f in ("fig10d.png", "fig12d.png", "fmm-complex.png", "astar-dense.png"):
         assert (tmp_path / "figures" / f).is_file()
     assert (tmp_path / "runs" / "fig12d" / "actions.csv").is_file()

@@ -243,6 +243,7 @@ def _train_config(args: argparse.Namespace) -> Any:
         if mode is not None and sc.mode is not None and mode != sc.mode:
             raise CliError(f"scenario {args.scenario} is {sc.mode}-shape; drop --mode {mode}")
         map_name, speed, mode = sc.map, speed or sc.speed, mode or sc.mode
+        args.random_start = args.random_start or sc.random_start
     if mode is not None and args.kind != "formation":
         raise CliError("--mode applies to 'train formation' only")
     return resolve_config(

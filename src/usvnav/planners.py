@@ -91,18 +91,37 @@ def fmm_plan(
     limit = max_len_factor * (geodesic if math.isfinite(geodesic) else grid.width + grid.height)
     length = 0.0
     gxc, gyc = scenario.goal
+    value = _bilinear(field, x, y)
     while not in_box(np.array(x), np.array(y), gxc, gyc, scenario.goal_half) and length < limit:
         vx, vy = _bilinear(grad_x, x, y), _bilinear(grad_y, x, y)
         n = math.hypot(vx, vy)
-        if n == 0.0 or not math.isfinite(n):
-            break
-        x, y = x - step_px * vx / n, y - step_px * vy / n
+        nx, ny = (x - step_px * vx / n, y - step_px * vy / n) if n > 0 and math.isfinite(n) else (x, y)
+        new_value = _bilinear(field, nx, ny)
+        if not new_value < value - 1e-9:
+            # The interpolated gradient can zig-zag in a passage one or two cells wide; step to the centre of
+            # the lowest neighbouring cell instead, which strictly descends the field.
+            nx, ny = _lowest_neighbour(field, x, y)
+            new_value = _bilinear(field, nx, ny)
+            if not new_value < value - 1e-9:
+                break
+        length += math.hypot(nx - x, ny - y)
+        x, y, value = nx, ny, new_value
         pts.append((x, y))
-        length += step_px
     points = np.array(pts)
     success = bool(in_box(np.array(x), np.array(y), gxc, gyc, scenario.goal_half))
     collision = polyline_collides(grid, points)
     return Plan("fmm", points, success and not collision, collision, geodesic, time.perf_counter() - t0)
+
+
+def _lowest_neighbour(field: NDArray[np.float64], x: float, y: float) -> tuple[float, float]:
+    """Centre of the cell with the lowest field value among the 3 x 3 cells around (x, y)."""
+    ix, iy = int(x), int(y)
+    y0, y1 = max(iy - 1, 0), min(iy + 2, field.shape[0])
+    x0, x1 = max(ix - 1, 0), min(ix + 2, field.shape[1])
+    block = field[y0:y1, x0:x1]
+    k = int(np.argmin(block))
+    by, bx = divmod(k, block.shape[1])
+    return x0 + bx + 0.5, y0 + by + 0.5
 
 
 def _geodesic_at(d: np.ma.MaskedArray, x: float, y: float) -> float:

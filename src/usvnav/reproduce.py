@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from usvnav.maps import named_map
+from usvnav.maps import load_map
 from usvnav.maps.io import atomic_write_bytes
 from usvnav.scenarios import SCENARIOS
 
@@ -56,10 +56,15 @@ FIGURES: dict[str, tuple[str, list[Claim]]] = {
         ],
     ),
 }
-NOT_AVAILABLE = {
-    "Fig. 16: Portsmouth harbour (flexible formation through the entrance)": "needs the harbour maps (issue 5)",
-    "Fig. 17: Plymouth, fixed vs flexible": "needs the harbour maps (issue 5)",
-}
+FIGURES["Figs. 16, 17: real harbours (formations from exploring starts)"] = (
+    "formation",
+    [
+        Claim("fig16", "the flexible formation passes the narrow Portsmouth entrance, shrinking and re-expanding"),
+        Claim("fig17a", "Plymouth, fixed shape: succeeds"),
+        Claim("fig17b", "Plymouth, flexible shape: succeeds with a shorter path and larger clearance than fixed"),
+    ],
+)
+NOT_AVAILABLE: dict[str, str] = {}
 
 QUICK_EPISODES = {"single": 40_000, "formation": 200_000}
 FULL_EPISODES = {"single": 40_000, "fixed": 100_000, "flexible": 600_000}
@@ -84,7 +89,14 @@ def run_scenario(name: str, root: Path, full: bool, seed: int, log: Any) -> dict
         log(f"{name}: done earlier, reused")
         return dict(json.loads((run / "eval.json").read_text()))
     cfg = resolve_config(
-        sc.kind, None, map=sc.map, speed=sc.speed, mode=sc.mode, seed=seed, episodes=_budget(sc.kind, sc.mode, full)
+        sc.kind,
+        None,
+        map=sc.map,
+        speed=sc.speed,
+        mode=sc.mode,
+        seed=seed,
+        episodes=_budget(sc.kind, sc.mode, full),
+        random_start=sc.random_start or None,
     )
     t0 = time.perf_counter()
     if (run / "checkpoint.safetensors").is_file():
@@ -104,7 +116,7 @@ def baseline(map_name: str, speed: float, max_turn: float, root: Path) -> dict[s
     from usvnav.planners import fmm_plan, grid_plan, plan_json
     from usvnav.plots import plot_trajectories
 
-    grid = named_map(map_name)
+    grid = load_map(map_name)
     scenario = grid.scenario
     assert scenario is not None  # every named map has one
     out = {}
@@ -133,13 +145,13 @@ def _verdict(name: str, r: dict[str, Any], results: dict[str, dict[str, Any]]) -
     solved = bool(r["metrics"].get("solved", r["success"]))
     if name == "fig12d":
         return "matches (the fixed shape fails)" if not solved else "differs: the fixed shape succeeded"
-    if name.startswith("fig14"):
-        fixed = results.get("fig12" + name[-1])
+    if name.startswith("fig14") or name == "fig17b":
+        fixed = results.get("fig17a" if name == "fig17b" else "fig12" + name[-1])
         if not solved:
             return "falls short: no collision-free arrival"
         if fixed is None or not fixed["success"]:
             return "matches (the fixed shape did not arrive)"
-        shorter = r["metrics"]["path_length_px"] <= fixed["metrics"]["path_length_px"]
+        shorter = r["metrics"]["path_length_px"] <= fixed["metrics"]["path_length_px"] * (1 + 1e-9)
         return "matches (path no longer than fixed)" if shorter else "partly: arrives, but a longer path than fixed"
     return "matches" if solved else "falls short"
 
@@ -191,7 +203,11 @@ def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) ->
         lines.append("")
     for title, why in NOT_AVAILABLE.items():
         lines += [f"## {title}", "", f"Not run: {why}.", ""]
-    lines.append(f"Total wall time of this invocation: {time.perf_counter() - t0:.0f} s.")
+    trained = sum(json.loads((out / "runs" / n / "summary.json").read_text())["wall_s"] for n in results)
+    lines.append(
+        f"Training wall time summed over the {len(results)} runs: {trained:.0f} s; this invocation "
+        f"(reusing finished runs): {time.perf_counter() - t0:.0f} s."
+    )
     report = out / "REPORT.md"
     atomic_write_bytes(report, ("\n".join(lines) + "\n").encode())
     return report

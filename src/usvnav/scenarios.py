@@ -14,6 +14,8 @@ class NamedScenario:
     speed: float
     description: str
     mode: str | None = None
+    random_start: bool = False
+    """Train from exploring starts (evaluation is always from the scenario start)."""
 
 
 FORMATION_SPEED = 30.0
@@ -41,6 +43,38 @@ SCENARIOS: dict[str, NamedScenario] = {
             )
             for fig, mode in ((12, "fixed"), (14, "flexible"))
             for letter, m in zip("abcd", ("simple", "intermediate", "complex", "dense"))
+        ),
+        # Real harbours (20 px = 260-320 m per step): from the scenario start alone the formations collide, so
+        # these train from exploring starts (README, docs/results/random_start_formation_runs.md).
+        NamedScenario(
+            "fig16",
+            "Fig. 16",
+            "formation",
+            "portsmouth",
+            20.0,
+            "flexible formation through the Portsmouth Harbour entrance",
+            "flexible",
+            random_start=True,
+        ),
+        NamedScenario(
+            "fig17a",
+            "Fig. 17 (fixed)",
+            "formation",
+            "plymouth",
+            20.0,
+            "fixed formation around the Plymouth breakwater",
+            "fixed",
+            random_start=True,
+        ),
+        NamedScenario(
+            "fig17b",
+            "Fig. 17 (flexible)",
+            "formation",
+            "plymouth",
+            20.0,
+            "flexible formation around the Plymouth breakwater",
+            "flexible",
+            random_start=True,
         ),
     )
 }
