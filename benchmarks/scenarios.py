@@ -22,20 +22,11 @@ from usvnav.scenarios import SCENARIOS
 
 def run_one(job: tuple[str, int, dict[str, Any], str]) -> dict[str, Any]:
     from usvnav.evaluate import evaluate_run
-    from usvnav.train import resolve_config, train
+    from usvnav.train import scenario_config, train
 
     name, seed, overrides, root = job
     sc = SCENARIOS[name]
-    cfg = resolve_config(
-        sc.kind,
-        overrides.pop("preset", None),
-        map=sc.map,
-        speed=sc.speed,
-        seed=seed,
-        mode=sc.mode,
-        random_start=sc.random_start or None,
-        **overrides,
-    )
+    cfg = scenario_config(name, overrides.pop("preset", None), seed=seed, **overrides)
     out = Path(root) / f"{name}-seed{seed}"
     summary = train(cfg, out, progress=False)
     result, _ = evaluate_run(out)

@@ -120,36 +120,17 @@ def usvnav_run(
     scenario: str, seed: int, variant: str, eval_every: int, solved_evals: int, budget_steps: int | None
 ) -> dict[str, Any]:
     from usvnav.scenarios import scenario as get_scenario
-    from usvnav.train import resolve_config, train
+    from usvnav.train import scenario_config, train
 
     sc = get_scenario(scenario)
+    common = {"seed": seed, "eval_every": eval_every, "solved_evals": solved_evals}
     if variant == "paper":
         from usvnav.dqn.presets import paper_preset_for
 
         name = paper_preset_for(sc.kind, sc.speed, sc.mode or "flexible")
-        cfg = resolve_config(
-            sc.kind,
-            name,
-            map=sc.map,
-            speed=sc.speed,
-            mode=sc.mode,
-            seed=seed,
-            loss="huber",
-            eval_every=eval_every,
-            solved_evals=solved_evals,
-            max_steps=150,
-        )
+        cfg = scenario_config(scenario, name, loss="huber", max_steps=150, **common)
     else:
-        cfg = resolve_config(
-            sc.kind,
-            None,
-            map=sc.map,
-            speed=sc.speed,
-            mode=sc.mode,
-            seed=seed,
-            eval_every=eval_every,
-            solved_evals=solved_evals,
-        )
+        cfg = scenario_config(scenario, None, **common)
     out = Path(tempfile.mkdtemp(prefix=f"usvnav-{variant}-"))
     t0 = time.perf_counter()
     s = train(cfg, out, progress=False, max_env_steps=budget_steps)

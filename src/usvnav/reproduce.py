@@ -81,23 +81,14 @@ def run_scenario(name: str, root: Path, full: bool, seed: int, log: Any) -> dict
     """Train (or resume, or reuse) one scenario and return its eval JSON."""
     from usvnav.cli import _finish_run
     from usvnav.evaluate import load_config
-    from usvnav.train import resolve_config, train
+    from usvnav.train import scenario_config, train
 
     sc = SCENARIOS[name]
     run = root / "runs" / name
     if (run / "eval.json").is_file() and (run / "summary.json").is_file():
         log(f"{name}: done earlier, reused")
         return dict(json.loads((run / "eval.json").read_text()))
-    cfg = resolve_config(
-        sc.kind,
-        None,
-        map=sc.map,
-        speed=sc.speed,
-        mode=sc.mode,
-        seed=seed,
-        episodes=_budget(sc.kind, sc.mode, full),
-        random_start=sc.random_start or None,
-    )
+    cfg = scenario_config(name, None, seed=seed, episodes=_budget(sc.kind, sc.mode, full))
     t0 = time.perf_counter()
     if (run / "checkpoint.safetensors").is_file():
         log(f"{name}: resuming from its checkpoint")

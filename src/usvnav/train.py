@@ -240,6 +240,15 @@ def resolve_config(
     return replace(base, kind=kind, **overrides)
 
 
+def scenario_config(name: str, preset_name: str | None = None, **overrides: Any) -> TrainConfig:
+    """The resolved config of a named paper scenario (map, kind, speed, mode, exploring starts) plus overrides."""
+    from usvnav.scenarios import scenario
+
+    sc = scenario(name)
+    base: dict[str, Any] = {"map": sc.map, "speed": sc.speed, "mode": sc.mode, "random_start": sc.random_start or None}
+    return resolve_config(sc.kind, preset_name, **{**base, **overrides})
+
+
 # --------------------------------------------------------------------------- evaluation used during training
 class Rollout(NamedTuple):
     """A greedy episode from the scenario start."""
