@@ -118,7 +118,24 @@ def baseline(map_name: str, speed: float, max_turn: float, root: Path) -> dict[s
     return out
 
 
-def _fmt_run(r: dict[str, Any], summary: dict[str, Any], geodesic: float) -> str:
+def decision_latency_s(run: Path) -> float:
+    """Seconds per greedy decision of a trained policy (one observation, one forward pass)."""
+    from usvnav.evaluate import load_agent, load_config
+
+    cfg = load_config(run)
+    core = cfg.make_core(load_map(cfg.map), 1, evaluation=True)
+    agent = load_agent(run, cfg, core.obs_dim, core.n_actions)
+    obs = core.observe()
+    for _ in range(50):
+        agent.greedy(obs)
+    n = 1000
+    t0 = time.perf_counter()
+    for _ in range(n):
+        agent.greedy(obs)
+    return (time.perf_counter() - t0) / n
+
+
+def _fmt_run(r: dict[str, Any], summary: dict[str, Any], geodesic: float, latency_s: float) -> str:
     m = r["metrics"]
     outcome = "success" if r["success"] else ("collision" if r["collision"] else "no arrival")
     shape = ""
@@ -127,7 +144,8 @@ def _fmt_run(r: dict[str, Any], summary: dict[str, Any], geodesic: float) -> str
     return (
         f"{outcome}, path {m['path_length_px']:.0f} px ({m['path_length_px'] / geodesic:.2f} x geodesic), "
         f"clearance {m['min_clearance_px']:.1f} px{shape}; trained {summary['episodes']:,} episodes, "
-        f"{summary['wall_s']:.0f} s{'' if summary['solved'] else ' (budget used up)'}"
+        f"{summary['wall_s']:.0f} s{'' if summary['solved'] else ' (budget used up)'}; "
+        f"{latency_s * 1e6:.0f} us per decision, every turn within the limit by construction"
     )
 
 
@@ -187,8 +205,9 @@ def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) ->
                     f"{m['infeasible_turns']} turns over the limit, {m['planning_s'] * 1000:.0f} ms"
                 )
             results[c.scenario] = r
+            measured = _fmt_run(r, summary, geodesic, decision_latency_s(out / "runs" / c.scenario))
             lines.append(
-                f"| {sc.figure} | {sc.map} | {c.paper} | {_fmt_run(r, summary, geodesic)} | "
+                f"| {sc.figure} | {sc.map} | {c.paper} | {measured} | "
                 f"{_verdict(c.scenario, r, results)} | {cells[0]} | {cells[1]} | [png](figures/{fig.name}) |"
             )
         lines.append("")
