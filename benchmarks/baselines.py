@@ -11,28 +11,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
-
-import numpy as np
 
 from usvnav.maps import named_map
 from usvnav.planners import fmm_plan, grid_plan, plan_json
+from usvnav.reproduce import decision_latency_s
 from usvnav.scenarios import SCENARIOS
-
-
-def decision_latency_s(run: Path) -> float:
-    from usvnav.evaluate import load_agent, load_config
-
-    cfg = load_config(run)
-    agent = load_agent(run, cfg, 3, 13)
-    obs = np.random.default_rng(0).random((1, 3), dtype=np.float32)
-    for _ in range(100):
-        agent.greedy(obs)
-    t0 = time.perf_counter()
-    for _ in range(2000):
-        agent.greedy(obs)
-    return (time.perf_counter() - t0) / 2000
 
 
 def main() -> None:

@@ -266,8 +266,7 @@ class Rollout(NamedTuple):
         if not isinstance(core, FormationCore):
             return 1.0
         d = pair_distances(self.path[:, :, 0], self.path[:, :, 1])
-        ok = (d >= core._lo) & (d <= core._hi)
-        return float(ok.all(axis=1).mean())
+        return float(core.pairs_in_range(d).all(axis=1).mean())
 
 
 def greedy_rollout(core: Core, agent: DQNAgent) -> Rollout:

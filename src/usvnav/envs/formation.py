@@ -270,7 +270,7 @@ class FormationCore(BatchedCore):
         collision = n_collisions > 0
         success = segment_hits_box(x[:, 0], y[:, 0], x1[:, 0], y1[:, 0], gx, gy, self.scenario.goal_half)
         success &= ~collision
-        out_of_range = ((d < self._lo) | (d > self._hi)).sum(axis=1)
+        out_of_range = (~self.pairs_in_range(d)).sum(axis=1)
         headings_differ = (np.abs(wrap_angle(phi1[:, 1:] - phi1[:, :1])) > 1e-9).any(axis=1)
         terms = {
             "terminal": np.where(success, rc.terminal, 0.0),
@@ -284,8 +284,7 @@ class FormationCore(BatchedCore):
         self.x, self.y, self.phi = x1, y1, phi1
         return self._end_step(reward, success, collision, terms)
 
-    def in_range(self) -> BoolArray:
-        """(N, 3): which pair distances are inside their allowed range now."""
-        d = pair_distances(self.x, self.y)
+    def pairs_in_range(self, d: FloatArray) -> BoolArray:
+        """Which pair distances ``d`` (..., 3) lie inside their allowed ranges D1, D2, D3."""
         result: BoolArray = (d >= self._lo) & (d <= self._hi)
         return result
