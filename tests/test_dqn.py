@@ -64,6 +64,44 @@ def test_update_matches_torch_autograd_and_rmsprop(loss, clip):
         np.testing.assert_allclose(ours[k], v.numpy(), atol=2e-6)
 
 
+def test_factored_head_matches_torch_autograd():
+    # Q(s, a) = Q_0(s, a_0) + Q_1(s, a_1) + Q_2(s, a_2) with a = 9 a_0 + 3 a_1 + a_2: 9 outputs, 27 joint actions,
+    # the Double-DQN target taken over the joint sums.
+    rng = np.random.default_rng(2)
+    agent = DQNAgent(9, 27, DQNConfig(hidden=(16, 16), lr=0.01, factored=3, double_dqn=True), rng)
+    assert agent.online.sizes[-1] == 9
+    net, tgt = to_torch(agent.online), to_torch(agent.target)
+    opt = torch.optim.RMSprop(net.parameters(), lr=0.01, alpha=0.99, eps=1e-8)
+
+    def joint(out):
+        return (out[:, 0:3, None, None] + out[:, None, 3:6, None] + out[:, None, None, 6:9]).reshape(-1, 27)
+
+    for _ in range(10):
+        b = random_batch(rng, d=9, k=27)
+        our_loss = agent.update(b)
+        with torch.no_grad():
+            nxt = torch.from_numpy(b.next_obs)
+            a_star = joint(net(nxt)).argmax(1, keepdim=True)
+            y = torch.from_numpy(b.reward) + 0.9 * (1 - torch.from_numpy(b.terminated)) * joint(tgt(nxt)).gather(
+                1, a_star
+            ).squeeze(1)
+        q = joint(net(torch.from_numpy(b.obs))).gather(1, torch.from_numpy(b.action)[:, None]).squeeze(1)
+        ref = ((q - y) ** 2).mean()
+        opt.zero_grad()
+        ref.backward()
+        opt.step()
+        assert our_loss == pytest.approx(ref.item(), rel=1e-4, abs=1e-6)
+    ours = agent.online.state_dict()
+    for k, v in net.state_dict().items():
+        np.testing.assert_allclose(ours[k], v.numpy(), atol=2e-6)
+    obs = rng.random((5, 9), dtype=np.float32)
+    q = joint(net(torch.from_numpy(obs))).detach().numpy()
+    np.testing.assert_allclose(agent.q_values(obs), q, atol=1e-5)
+    np.testing.assert_array_equal(agent.greedy(obs), q.argmax(1))
+    with pytest.raises(ValueError, match="equal per-vessel"):
+        DQNAgent(9, 26, DQNConfig(factored=3), rng)
+
+
 def test_target_network_syncs_every_c_updates():
     rng = np.random.default_rng(1)
     agent = DQNAgent(3, 13, DQNConfig(target_update=3, lr=0.05), rng)

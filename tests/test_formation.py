@@ -62,6 +62,7 @@ def test_rigid_straight_step_hand_computed():
             "formation_distance": 0.0,
             "formation_position": 0.0,
             "action": 0.0,
+            "progress": 0.0,  # off by default (the paper's MDP)
         }
     )
     assert float(out.reward[0]) == pytest.approx(-0.046)
@@ -100,6 +101,33 @@ def test_formation_position_rule_hand_computed():
     assert t["formation_distance"] == 0.0
     out, t = step_once(13, mode="flexible", **kw)
     assert t["formation_position"] == 0.0
+
+
+def test_progress_term_on_open_water_is_the_euclidean_gain():
+    # No obstacles: the geodesic distance from the leader's cell centre to the goal square [270, 290] x [10, 30]
+    # is Euclidean. Cell (100, 100) -> hypot(169.5, 70.5) = 183.577 px; after the 30 px step east cell (130, 100)
+    # -> hypot(139.5, 70.5) = 156.303 px; gain 27.274 px (fast marching is within 0.2 px of it).
+    out, t = step_once(13, rewards=FormationRewardConfig(progress=0.005))
+    assert t["progress"] == pytest.approx(0.005 * 27.274, abs=0.005 * 0.3)
+    assert float(out.reward[0]) == pytest.approx(-0.046 + t["progress"])
+
+
+def test_progress_term_follows_the_geodesic_not_the_straight_line():
+    # A wall at x = 200 from y = 0 to 250 separates the leader at (150, 60) from the goal at (280, 20): the way
+    # round is over the wall's north end. Heading north gains about 30 * cos(15 deg) ~ 29 px of geodesic although
+    # the L1 distance grows; heading south loses as much although the L1 distance shrinks.
+    rc = FormationRewardConfig(progress=0.005)
+    grid = water(wall=(200, 0, 250))
+    _, north = step_once(13, grid=grid, start=(150.0, 60.0, np.pi / 2), rewards=rc)
+    _, south = step_once(13, grid=grid, start=(150.0, 60.0, -np.pi / 2), rewards=rc)
+    assert north["distance"] < south["distance"]  # the paper's L1 term prefers south ...
+    assert 0.005 * 27 < north["progress"] <= 0.005 * 30  # ... the geodesic prefers north
+    assert -0.005 * 30 <= south["progress"] < -0.005 * 27
+
+
+def test_progress_coefficient_is_validated():
+    with pytest.raises(ValueError, match="progress"):
+        FormationRewardConfig(progress=-0.1)
 
 
 def test_obstacle_term_stacks_per_vessel():
@@ -188,6 +216,7 @@ def test_pettingzoo_view_assembles_the_joint_action():
         "formation_distance",
         "formation_position",
         "action",
+        "progress",
     }
 
 
@@ -207,3 +236,96 @@ def test_where_a_rigid_triangle_can_go(name, speed, feasible):
     # and cannot on the dense map (Fig. 12d); at the paper's 50 px/step and 10 deg/step it cannot even on 3 or 5.
     steps = rigid_formation_path_steps(named_map(name), speed, FormationConfig().offsets)
     assert (steps is not None) == feasible
+
+
+def test_exploring_starts_are_clear_of_land_and_head_towards_the_goal():
+    # Open water, goal square [270, 290] x [10, 30]: the geodesic runs straight to the square, so each start heads
+    # at the bearing of the square's nearest point, within the +- 30 deg spread (1 deg for the discrete gradient).
+    core = make_formation_core(
+        64, map=water(), start=(100.0, 100.0, 0.0), goal=GOAL, goal_half=10.0, speed=30.0, random_start=True
+    )
+    core.rng = np.random.default_rng(3)
+    core.reset_envs(np.arange(64))
+    lx, ly = core.x[:, 0], core.y[:, 0]
+    nx, ny = np.clip(lx, 270, 290), np.clip(ly, 10, 30)
+    far = np.hypot(nx - lx, ny - ly) > 20
+    bearing = np.arctan2(ny - ly, nx - lx)
+    off = np.degrees(np.abs((core.phi[:, 0] - bearing + np.pi) % (2 * np.pi) - np.pi))
+    assert far.sum() > 50 and off[far].max() <= 31.0
+    assert off[far].max() > 15.0  # the spread is used, not a constant heading
+    assert (core.phi == core.phi[:, :1]).all()
+    for v in range(3):  # every vessel 10 px clear of the map edge (the open map's only "land")
+        assert (core.x[:, v] > 10).all() and (core.x[:, v] < 290).all()
+        assert (core.y[:, v] > 10).all() and (core.y[:, v] < 290).all()
+
+
+def _shield_reference(core, x, y, phi, k):
+    """Brute force of the shield: enumerate every vessel's 3^k heading sequences one segment at a time."""
+    import itertools
+
+    cfg, (gx, gy), h = core.config, core.scenario.goal, core.scenario.goal_half
+    from usvnav.maps.geometry import segment_hits_box
+
+    def seq_ok(v, first):
+        for rest in itertools.product(range(3), repeat=k - 1):
+            px, py, ph, ok = x[v], y[v], phi[v], True
+            for a in (first, *rest):
+                ph = ph + np.deg2rad(VESSEL_ACTIONS_DEG[a])
+                qx, qy = px + cfg.speed * np.cos(ph), py + cfg.speed * np.sin(ph)
+                if core.raster.segment_blocked(np.array([px]), np.array([py]), np.array([qx]), np.array([qy]))[0]:
+                    ok = False
+                    break
+                if v == 0 and segment_hits_box(np.array(px), np.array(py), np.array(qx), np.array(qy), gx, gy, h):
+                    break  # the episode ends in the goal area
+                px, py = qx, qy
+            if ok:
+                return True
+        return False
+
+    safe = np.array([[seq_ok(v, a) for a in range(3)] for v in range(3)])
+    mask = np.zeros(27, bool)
+    for j, (a0, a1, a2) in enumerate(JOINT_TABLE):
+        ph = phi + np.deg2rad(VESSEL_ACTIONS_DEG[[a0, a1, a2]])
+        nx, ny = x + cfg.speed * np.cos(ph), y + cfg.speed * np.sin(ph)
+        apart = all(np.hypot(nx[i] - nx[m], ny[i] - ny[m]) >= cfg.min_separation for i, m in ((0, 1), (0, 2), (1, 2)))
+        mask[j] = apart and safe[0, a0] and safe[1, a1] and safe[2, a2]
+        # A step that takes the leader into the goal area ends the episode: allowed whenever it is clear itself.
+        clear = not core.raster.segment_blocked(x, y, nx, ny).any()
+        arrives = segment_hits_box(np.array(x[0]), np.array(y[0]), np.array(nx[0]), np.array(ny[0]), gx, gy, h)
+        mask[j] |= bool(apart and clear and arrives)
+    return mask if mask.any() else np.ones(27, bool)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_shield_mask_matches_brute_force(k):
+    core = make_formation_core(24, map="dense", speed=30.0, random_start=True)
+    core.rng = np.random.default_rng(k)
+    core.reset_envs(np.arange(24))
+    shielded = make_formation_core(1, map="dense", speed=30.0, autoreset=False)
+    object.__setattr__(shielded, "config", FormationConfig(speed=30.0, shield=k))
+    rng = np.random.default_rng(7)
+    # Random poses near obstacles: perturb the exploring starts' followers so they split up.
+    x = core.x + rng.uniform(-15, 15, core.x.shape)
+    y = core.y + rng.uniform(-15, 15, core.y.shape)
+    phi = core.phi + rng.uniform(-1.0, 1.0, core.phi.shape)
+    on_water = ~shielded.raster.point_blocked(x, y).any(axis=1)  # a live state never has a vessel on land
+    x, y, phi = x[on_water], y[on_water], phi[on_water]
+    assert len(x) >= 20
+    got = shielded.shield_mask(x, y, phi)
+    want = np.stack([_shield_reference(shielded, x[i], y[i], phi[i], k) for i in range(len(x))])
+    np.testing.assert_array_equal(got, want)
+    assert 0 < got.mean() < 1  # the sample holds both allowed and masked actions
+
+
+def test_shield_allows_everything_when_nothing_escapes():
+    # A wall 25 px ahead of the leader across its lane: whichever way it turns (+-10 deg) the leader hits it in
+    # this step, so no joint action is safe and the shield allows all 27 rather than none.
+    out, _ = step_once(13, grid=water(wall=(125, 60, 140)))
+    assert out.collision[0]
+    core = make_formation_core(
+        1, map=water(wall=(125, 60, 140)), start=(100.0, 100.0, 0.0), goal=GOAL, speed=30.0, autoreset=False
+    )
+    object.__setattr__(core, "config", FormationConfig(speed=30.0, shield=1))
+    core.reset_envs(np.arange(1), start=(100.0, 100.0, 0.0))
+    mask = core.shield_mask(core.x, core.y, core.phi)[0]
+    assert mask.all()  # nothing escapes: the shield falls back to allowing everything

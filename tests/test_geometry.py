@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from reference import blocked_exact, blocked_sampled, segment_touches_square
-from usvnav.maps import CollisionRaster, OccupancyGrid, segment_hits_box
+from usvnav.maps import CollisionRaster, MapError, OccupancyGrid, segment_hits_box
 from usvnav.maps.geometry import reachable_mask
 
 # Coordinates on a 1/16 px lattice: exact in binary floating point, and any genuine near miss of a grid corner
@@ -179,3 +179,69 @@ def test_reachable_mask_margin():
     assert labels[5, 5] == labels[5, 25]
     labels, nav = reachable_mask(occ, margin=3)
     assert labels[15, 5] != labels[15, 25] or not nav[15, 25]
+
+
+def test_start_pool_crosses_an_entrance_narrower_than_the_margin():
+    # Two basins joined by a 12 px gap in a wall at y in [95, 105): at a 10 px margin the gap is closed, so the
+    # pool comes from the largest margin that still joins the start's basin (south) to the goal's (north) ...
+    from usvnav.maps.geometry import start_pool
+
+    occ = np.zeros((200, 200), bool)
+    occ[95:105, :94] = True
+    occ[95:105, 106:] = True
+    pool, margin = start_pool(occ, start=(100.5, 30.5), goal=(100.5, 170.5), max_margin=10)
+    assert margin == 5  # a 12 px gap keeps cells 5 px clear of land on both sides of its centre line
+    # ... and keeps only cells 10 px clear of land: both basins are in, the gap itself and the shore are not.
+    assert pool[30, 100] and pool[170, 100]
+    assert not pool[100, 100] and not pool[88, 50] and not pool[5, 100]
+    labels, clear = reachable_mask(occ, 10)
+    np.testing.assert_array_equal(pool, clear)
+    occ[95:105, 94:106] = True  # closed: no margin joins them
+    with pytest.raises(MapError, match="not connected"):
+        start_pool(occ, start=(100.5, 30.5), goal=(100.5, 170.5), max_margin=10)
+
+
+def _first_hit(r, x, y, phi, max_range):
+    """Brute force: the shortest t at which the exact (closed-square) segment test blocks [0, t], by bisection."""
+    c, s = math.cos(phi), math.sin(phi)
+
+    def blocked(t):
+        return bool(r.segment_blocked(np.array([x]), np.array([y]), np.array([x + t * c]), np.array([y + t * s]))[0])
+
+    if not blocked(max_range):
+        return max_range
+    lo, hi = 0.0, max_range
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if blocked(mid) else (mid, hi)
+    return hi
+
+
+def test_ray_ranges_read_walls_and_open_water():
+    occ = np.zeros((200, 200), bool)
+    occ[:, 150:] = True  # land from x = 150
+    r = CollisionRaster.build(OccupancyGrid(occ, "shore"))
+    got = r.ray_ranges(
+        np.array([100.3, 100.3, 100.3]), np.array([80.0, 80.0, 80.0]), np.array([0.0, math.pi, 0.3]), 60.0
+    )
+    assert got[0] == pytest.approx(49.7, abs=2.0)  # straight at the shore 49.7 px away
+    assert got[1] == 60.0  # nothing within range astern
+    assert got[2] == pytest.approx(49.7 / math.cos(0.3), abs=2.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.floats(5, 195),
+    st.floats(5, 195),
+    st.floats(-math.pi, math.pi),
+    st.lists(st.tuples(st.integers(0, 190), st.integers(0, 190), st.integers(2, 30), st.integers(2, 30)), max_size=6),
+)
+def test_ray_ranges_never_read_far_past_the_first_obstacle(x, y, phi, boxes):
+    occ = np.zeros((200, 200), bool)
+    for bx, by, bw, bh in boxes:
+        occ[by : by + bh, bx : bx + bw] = True
+    r = CollisionRaster.build(OccupancyGrid(occ, "boxes"))
+    got = float(r.ray_ranges(np.array(x), np.array(y), np.array(phi), 80.0))
+    true = _first_hit(r, x, y, phi, 80.0)
+    assert 0.0 <= got <= 80.0
+    assert true - 2.0 - 1e-6 <= got <= true + 1e-6  # never past the first hit, at most one 2 px step short

@@ -109,6 +109,10 @@ def load_checkpoint(
                 raise ValueError(f"tensor {key!r} does not match num_envs = {n}")
         core.x[...], core.y[...], core.phi[...] = tensors["env.x"], tensors["env.y"], tensors["env.phi"]
         core.steps[...] = tensors["env.steps"]
+        from usvnav.envs.formation import FormationCore
+
+        if isinstance(core, FormationCore) and core.config.shield:
+            core.mask = core.shield_mask(core.x, core.y, core.phi)
         if tensors["loop.obs"].shape != (n, agent.obs_dim):
             raise ValueError(f"observations have shape {tensors['loop.obs'].shape}, expected ({n}, {agent.obs_dim})")
         for name, g in rngs.items():

@@ -29,6 +29,16 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
+def _non_negative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return v
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -83,6 +93,30 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--max-steps", type=_positive_int, help="episode truncation length (default 150)")
     t.add_argument("--hidden", type=_positive_int, nargs=2, metavar=("H1", "H2"), help="hidden layer sizes")
     t.add_argument("--lr", type=_positive_float, help="RMSProp learning rate")
+    t.add_argument(
+        "--shield",
+        type=int,
+        choices=range(0, 7),
+        metavar="STEPS",
+        help="formation safety shield: mask joint actions with no collision-free STEPS-step continuation (0 off)",
+    )
+    t.add_argument(
+        "--factored",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="formation Q-network with one output per vessel action, Q = sum of the three (default: the scenario's)",
+    )
+    t.add_argument(
+        "--observation",
+        choices=["paper", "sensors"],
+        help="formation state: the paper's 9 features (default) or those plus range sensors and guidance",
+    )
+    t.add_argument(
+        "--progress",
+        type=_non_negative_float,
+        metavar="PER_PX",
+        help="formation reward per px of geodesic progress of the leader (default: the scenario's, else 0)",
+    )
     t.add_argument("--init-from", type=Path, metavar="RUN", help="start from another run's policy (same network)")
     t.add_argument("--out", type=Path, help="run directory to create")
     t.add_argument("--resume", type=Path, metavar="RUN", help="continue an interrupted run from its checkpoint")
@@ -246,6 +280,9 @@ def _train_config(args: argparse.Namespace) -> Any:
         args.random_start = args.random_start or sc.random_start
     if mode is not None and args.kind != "formation":
         raise CliError("--mode applies to 'train formation' only")
+    for flag in ("progress", "observation", "factored", "shield"):
+        if getattr(args, flag) is not None and args.kind != "formation":
+            raise CliError(f"--{flag} applies to 'train formation' only")
     return resolve_config(
         args.kind,
         args.preset,
@@ -262,6 +299,10 @@ def _train_config(args: argparse.Namespace) -> Any:
         safety_half=args.safety_half,
         max_steps=args.max_steps,
         lr=args.lr,
+        progress=args.progress,
+        observation=args.observation,
+        factored=None if args.factored is None else (3 if args.factored else 0),
+        shield=args.shield,
     )
 
 
@@ -306,6 +347,10 @@ def _resume_config(args: argparse.Namespace) -> Any:
         "lr",
         "safety_half",
         "max_steps",
+        "progress",
+        "observation",
+        "factored",
+        "shield",
     )
     given = [f"--{k.replace('_', '-')}" for k in fixed if getattr(args, k) is not None]
     if args.random_start or args.out is not None or given:

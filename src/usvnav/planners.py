@@ -61,6 +61,21 @@ def geodesic_field(grid: OccupancyGrid, scenario: Scenario, margin: int = 0) -> 
     return np.ma.asarray(skfmm.distance(np.ma.MaskedArray(phi, blocked), dx=1.0))
 
 
+def geodesic_lookup(grid: OccupancyGrid, scenario: Scenario, margin: int = 2) -> NDArray[np.float32]:
+    """(H, W) geodesic distance (px) to the goal area for every cell, defined everywhere: 0 inside the goal area,
+    land (and water the march cannot reach) given the value of the nearest reached water cell. The table behind
+    the formation's ``progress`` reward term."""
+    d = geodesic_field(grid, scenario, margin)
+    values = np.asarray(d.filled(np.nan), np.float64)
+    bad = ~np.isfinite(values)
+    if bad.all():
+        raise MapError("the fast-marching field reaches no water cell")
+    if bad.any():
+        idx = ndimage.distance_transform_edt(bad, return_distances=False, return_indices=True)
+        values = values[tuple(idx)]
+    return np.maximum(values, 0.0).astype(np.float32)
+
+
 def _bilinear(field: NDArray[np.float64], x: float, y: float) -> float:
     """Bilinear interpolation of a cell-centred field at world point (x, y)."""
     fx, fy = x - 0.5, y - 0.5

@@ -16,6 +16,12 @@ class NamedScenario:
     mode: str | None = None
     random_start: bool = False
     """Train from exploring starts (evaluation is always from the scenario start)."""
+    observation: str | None = None
+    """Formation observation ("paper" or "sensors"; None: the default, "paper")."""
+    shield: int | None = None
+    """Formation safety-shield lookahead (None: the default, off)."""
+    progress: float | None = None
+    """Coefficient of the formation's geodesic ``progress`` term (None: the default, off)."""
 
 
 FORMATION_SPEED = 30.0

@@ -83,6 +83,11 @@ class TrainConfig:
     """Reward coefficients of the formation (formations only)."""
     min_in_shape: float = 0.9
     """Fixed-shape formations count as solved only with all pair distances in range on this fraction of steps."""
+    shield: int = 0
+    """Formation safety shield lookahead in steps (0: off; :class:`usvnav.envs.formation.FormationConfig`)."""
+    observation: str = "paper"
+    """Formation observation: "paper" (SPEC 4's 9 features) or "sensors" (plus range sensors and guidance;
+    :class:`usvnav.envs.formation.FormationConfig`)."""
     init_from: str | None = None
     """Start from the policy of another run directory (same network shape), e.g. a flexible formation from a
     fixed-shape one: a curriculum. None: random initialisation."""
@@ -94,6 +99,12 @@ class TrainConfig:
             raise ValueError(f"kind must be 'single' or 'formation', got {self.kind!r}")
         if self.mode not in ("fixed", "flexible"):
             raise ValueError(f"mode must be 'fixed' or 'flexible', got {self.mode!r}")
+        if self.observation not in ("paper", "sensors"):
+            raise ValueError(f"observation must be 'paper' or 'sensors', got {self.observation!r}")
+        if self.observation != "paper" and self.kind != "formation":
+            raise ValueError("observation 'sensors' applies to formations only")
+        if self.shield and self.kind != "formation":
+            raise ValueError("the shield applies to formations only")
         if not 0.0 <= self.min_in_shape <= 1.0:
             raise ValueError(f"min_in_shape must be in [0, 1], got {self.min_in_shape!r}")
         for name in ("episodes", "num_envs", "updates_per_step", "memory", "max_steps", "eval_every"):
@@ -126,6 +137,8 @@ class TrainConfig:
                 max_steps=self.max_steps,
                 rewards=self.formation_rewards,
                 random_start=self.random_start,
+                observation=self.observation,
+                shield=self.shield,
             )
         return SingleUSVConfig(
             speed=float(self.speed),
@@ -234,6 +247,10 @@ def resolve_config(
         base = replace(TrainConfig(), preset="usvnav", dqn=DQNConfig(**dq))
         if kind == "formation":  # 27 joint actions and 9 features: a larger memory and budget (Tables 2, 4)
             base = replace(base, memory=100_000, episodes=200_000, speed=30.0)
+    if "progress" in overrides:
+        if kind != "formation":
+            raise ValueError("the progress reward term applies to formations only")
+        base = replace(base, formation_rewards=replace(base.formation_rewards, progress=overrides.pop("progress")))
     dqn_over = {k: overrides.pop(k) for k in list(overrides) if k in {f.name for f in fields(DQNConfig)}}
     if dqn_over:
         base = replace(base, dqn=replace(base.dqn, **dqn_over))
@@ -245,7 +262,15 @@ def scenario_config(name: str, preset_name: str | None = None, **overrides: Any)
     from usvnav.scenarios import scenario
 
     sc = scenario(name)
-    base: dict[str, Any] = {"map": sc.map, "speed": sc.speed, "mode": sc.mode, "random_start": sc.random_start or None}
+    base: dict[str, Any] = {
+        "map": sc.map,
+        "speed": sc.speed,
+        "mode": sc.mode,
+        "random_start": sc.random_start or None,
+        "progress": sc.progress,
+        "observation": sc.observation,
+        "shield": sc.shield,
+    }
     return resolve_config(sc.kind, preset_name, **{**base, **overrides})
 
 
@@ -279,7 +304,7 @@ def greedy_rollout(core: Core, agent: DQNAgent) -> Rollout:
     path, actions = [pose()], []
     out = None
     for _ in range(core.config.max_steps):
-        a = agent.greedy(core.observe())
+        a = agent.greedy(core.observe(), _mask(core))
         out = core.step(a)
         path.append(pose())
         actions.append(int(a[0]))
@@ -287,6 +312,15 @@ def greedy_rollout(core: Core, agent: DQNAgent) -> Rollout:
             break
     assert out is not None
     return Rollout(bool(out.success[0]), bool(out.collision[0]), len(actions), np.array(path), np.array(actions))
+
+
+def _mask(core: Core) -> np.ndarray | None:
+    """The shield's allowed actions in the current states (None: not shielded)."""
+    return core.mask if isinstance(core, FormationCore) and core.config.shield else None
+
+
+def _final_mask(core: Core) -> np.ndarray | None:
+    return core.final_mask if isinstance(core, FormationCore) and core.config.shield else None
 
 
 def rollout_solves(cfg: TrainConfig, core: Core, r: Rollout) -> bool:
@@ -452,7 +486,8 @@ def train(
     agent = DQNAgent(core.obs_dim, core.n_actions, cfg.dqn, rng_agent)
     if cfg.init_from is not None and not resume:
         _init_from(agent, Path(cfg.init_from))
-    memory = ReplayMemory(cfg.memory, core.obs_dim)
+    shielded = isinstance(core, FormationCore) and core.config.shield > 0
+    memory = ReplayMemory(cfg.memory, core.obs_dim, core.n_actions if shielded else 0)
     ep_return = np.zeros(cfg.num_envs)
     ep_len = np.zeros(cfg.num_envs, np.int64)
     best_policy: dict[str, np.ndarray] | None = None
@@ -509,9 +544,9 @@ def train(
             if cfg.epsilon_start is not None and cfg.epsilon_decay_steps > 0:
                 frac = min(state.env_steps / cfg.epsilon_decay_steps, 1.0)
                 eps = cfg.epsilon_start + frac * (cfg.epsilon - cfg.epsilon_start)
-            actions = agent.act(obs, eps, rng_act)
+            actions = agent.act(obs, eps, rng_act, _mask(core))
             step = core.step(actions)
-            memory.add(obs, actions, step.reward, step.final_obs, step.terminated)
+            memory.add(obs, actions, step.reward, step.final_obs, step.terminated, _final_mask(core))
             obs = step.obs
             state.env_steps += cfg.num_envs
             ep_return += step.reward

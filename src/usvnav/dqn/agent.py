@@ -42,6 +42,12 @@ class DQNConfig:
     """RMSProp smoothing constant (PyTorch's default)."""
     rms_eps: float = 1e-8
     """RMSProp denominator epsilon (PyTorch's default)."""
+    factored: int = 0
+    """0: one output per joint action (the paper). k > 0: the joint action is k per-vessel actions of equal size
+    (a formation: 3 vessels x 3 turns, index ``9 a0 + 3 a1 + a2``) and the network has one output per vessel
+    action, ``Q(s, a) = sum_i Q_i(s, a_i)`` (value decomposition, Sunehag et al. 2018, as in action-branching
+    networks): 9 outputs instead of 27, and each vessel learns its own collision avoidance, which the stacked
+    per-vessel obstacle penalty of SPEC 4 already rewards separately."""
 
     def __post_init__(self) -> None:
         if len(self.hidden) != 2 or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
@@ -60,6 +66,8 @@ class DQNConfig:
             raise ValueError(f"loss must be 'mse' or 'huber', got {self.loss!r}")
         if self.max_grad_norm is not None and not (math.isfinite(self.max_grad_norm) and self.max_grad_norm > 0):
             raise ValueError(f"max_grad_norm must be positive or None, got {self.max_grad_norm}")
+        if isinstance(self.factored, bool) or not isinstance(self.factored, int) or self.factored < 0:
+            raise ValueError(f"factored must be a non-negative integer, got {self.factored!r}")
         if not (math.isfinite(self.rms_eps) and self.rms_eps > 0):
             raise ValueError(f"rms_eps must be positive, got {self.rms_eps}")
 
@@ -74,9 +82,15 @@ def td_target(
     gamma: float,
     next_q_target: F32,
     next_q_online: F32 | None = None,
+    next_mask: NDArray[np.bool_] | None = None,
 ) -> F32:
     """y = r on termination, else r + gamma * Q_target(s', a*), with a* = argmax Q_target (DQN) or argmax
-    Q_online (Double DQN, when ``next_q_online`` is given). Truncated transitions are not terminated."""
+    Q_online (Double DQN, when ``next_q_online`` is given), over the actions ``next_mask`` allows in s' (all when
+    None). Truncated transitions are not terminated."""
+    if next_mask is not None:
+        next_q_target = np.where(next_mask, next_q_target, -np.inf)
+        if next_q_online is not None:
+            next_q_online = np.where(next_mask, next_q_online, -np.inf)
     if next_q_online is None:
         next_v = next_q_target.max(axis=1)
     else:
@@ -93,7 +107,15 @@ class DQNAgent:
         self.config = config
         self.obs_dim = int(obs_dim)
         self.n_actions = int(n_actions)
-        sizes = (self.obs_dim, config.hidden[0], config.hidden[1], self.n_actions)
+        self.branch = 0
+        n_out = self.n_actions
+        if config.factored:
+            k = config.factored
+            self.branch = round(self.n_actions ** (1.0 / k))
+            if self.branch**k != self.n_actions:
+                raise ValueError(f"{self.n_actions} joint actions are not {k} equal per-vessel choices")
+            n_out = k * self.branch
+        sizes = (self.obs_dim, config.hidden[0], config.hidden[1], n_out)
         self.online = MLP(sizes, rng)
         self.target = MLP(sizes)
         self.target.copy_from(self.online)
@@ -103,29 +125,65 @@ class DQNAgent:
         self.updates = 0
 
     # --------------------------------------------------------------- acting
-    def greedy(self, obs: F32) -> NDArray[np.int64]:
-        """argmax_a Q(s, a) for a batch of observations."""
-        actions: NDArray[np.int64] = self.online.forward(np.asarray(obs, np.float32)).argmax(axis=1)
+    def greedy(self, obs: F32, mask: NDArray[np.bool_] | None = None) -> NDArray[np.int64]:
+        """argmax_a Q(s, a) for a batch of observations, over the allowed actions ``mask`` (all when None)."""
+        q = self._joint(self.online.forward(np.asarray(obs, np.float32)))
+        if mask is not None:
+            q = np.where(mask, q, -np.inf)
+        actions: NDArray[np.int64] = q.argmax(axis=1)
         return actions
 
-    def act(self, obs: F32, epsilon: float, rng: np.random.Generator) -> NDArray[np.int64]:
+    def q_values(self, obs: F32) -> F32:
+        """Q(s, a) of every joint action, (B, n_actions)."""
+        return self._joint(self.online.forward(np.asarray(obs, np.float32)))
+
+    def _joint(self, out: F32) -> F32:
+        """Network outputs -> joint-action values (the identity unless factored: ``sum_i Q_i(s, a_i)``)."""
+        if not self.branch:
+            return out
+        b, k = self.branch, self.config.factored
+        q = np.zeros((out.shape[0],) + (b,) * k, np.float32)
+        for i in range(k):
+            shape = [out.shape[0]] + [1] * k
+            shape[1 + i] = b
+            q += out[:, i * b : (i + 1) * b].reshape(shape)
+        return q.reshape(out.shape[0], self.n_actions)
+
+    def _joint_grad(self, dq: F32) -> F32:
+        """dL/d(network outputs) from dL/dQ(s, a) of the joint actions (the adjoint of :meth:`_joint`)."""
+        if not self.branch:
+            return dq
+        b, k = self.branch, self.config.factored
+        d = dq.reshape((dq.shape[0],) + (b,) * k)
+        axes = tuple(range(1, k + 1))
+        return np.concatenate([d.sum(axis=tuple(a for a in axes if a != 1 + i)) for i in range(k)], axis=1)
+
+    def act(
+        self, obs: F32, epsilon: float, rng: np.random.Generator, mask: NDArray[np.bool_] | None = None
+    ) -> NDArray[np.int64]:
         """Epsilon-greedy, batched: a random action with probability epsilon, else greedy (SPEC 5; the paper's
-        eq. 21 prints the two cases the other way round)."""
-        actions = self.greedy(obs)
+        eq. 21 prints the two cases the other way round); both among the allowed actions ``mask``."""
+        actions = self.greedy(obs, mask)
         explore = rng.random(actions.size) < epsilon
         n = int(explore.sum())
         if n:
-            actions[explore] = rng.integers(0, self.n_actions, n)
+            if mask is None:
+                actions[explore] = rng.integers(0, self.n_actions, n)
+            else:  # uniform over each row's allowed actions
+                scores = rng.random((n, self.n_actions))
+                scores[~mask[explore]] = -1.0
+                actions[explore] = scores.argmax(axis=1)
         return actions
 
     # -------------------------------------------------------------- learning
     def update(self, batch: Batch) -> float:
         """One gradient step on a batch; syncs the target network every C updates. Returns the loss."""
         cfg = self.config
-        next_q_t = self.target.forward(batch.next_obs)
-        next_q_o = self.online.forward(batch.next_obs) if cfg.double_dqn else None
-        y = td_target(batch.reward, batch.terminated, cfg.gamma, next_q_t, next_q_o)
-        q, cache = self.online.forward_cached(batch.obs)
+        next_q_t = self._joint(self.target.forward(batch.next_obs))
+        next_q_o = self._joint(self.online.forward(batch.next_obs)) if cfg.double_dqn else None
+        y = td_target(batch.reward, batch.terminated, cfg.gamma, next_q_t, next_q_o, batch.next_mask)
+        out, cache = self.online.forward_cached(batch.obs)
+        q = self._joint(out)
         rows = np.arange(y.size)
         delta = q[rows, batch.action] - y
         if cfg.loss == "mse":
@@ -137,7 +195,7 @@ class DQNAgent:
             g = np.clip(delta, -1.0, 1.0) / y.size
         dq = np.zeros_like(q)
         dq[rows, batch.action] = g
-        self.online.backward(cache, dq, self._grads)
+        self.online.backward(cache, np.ascontiguousarray(self._joint_grad(dq), np.float32), self._grads)
         grad = self._grad_flat
         if cfg.max_grad_norm is not None:
             norm = float(np.sqrt(np.dot(grad, grad)))

@@ -17,12 +17,14 @@ class Batch(NamedTuple):
     reward: NDArray[np.float32]
     next_obs: NDArray[np.float32]
     terminated: NDArray[np.float32]
+    next_mask: NDArray[np.bool_] | None = None
+    """Actions allowed in ``next_obs`` (a shielded environment), or None: all."""
 
 
 class ReplayMemory:
     """Fixed-capacity FIFO memory of ``(s, a, r, s', terminated)``; uniform sampling with replacement."""
 
-    def __init__(self, capacity: int, obs_dim: int) -> None:
+    def __init__(self, capacity: int, obs_dim: int, n_masked_actions: int = 0) -> None:
         if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
             raise ValueError(f"replay capacity must be a positive integer, got {capacity}")
         self.capacity = capacity
@@ -31,6 +33,8 @@ class ReplayMemory:
         self.action = np.zeros(capacity, np.int64)
         self.reward = np.zeros(capacity, np.float32)
         self.terminated = np.zeros(capacity, np.float32)
+        self.next_mask = np.ones((capacity, n_masked_actions), bool) if n_masked_actions else None
+        """The allowed actions of each next state when the environment is shielded (``n_masked_actions`` > 0)."""
         self.pos = 0
         self.size = 0
 
@@ -41,6 +45,7 @@ class ReplayMemory:
         reward: NDArray[np.floating],
         next_obs: NDArray[np.float32],
         terminated: NDArray[np.bool_],
+        next_mask: NDArray[np.bool_] | None = None,
     ) -> None:
         """Append a batch of N transitions (wrapping around, oldest overwritten first)."""
         n = len(action)
@@ -59,6 +64,10 @@ class ReplayMemory:
         self.reward[idx] = reward
         self.next_obs[idx] = next_obs
         self.terminated[idx] = terminated
+        if self.next_mask is not None:
+            if next_mask is None:
+                raise ValueError("this replay memory stores the next states' action masks; pass next_mask")
+            self.next_mask[idx] = next_mask[keep]
         self.pos = int((self.pos + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
 
@@ -66,7 +75,8 @@ class ReplayMemory:
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay memory")
         i = rng.integers(0, self.size, batch_size)
-        return Batch(self.obs[i], self.action[i], self.reward[i], self.next_obs[i], self.terminated[i])
+        mask = None if self.next_mask is None else self.next_mask[i]
+        return Batch(self.obs[i], self.action[i], self.reward[i], self.next_obs[i], self.terminated[i], mask)
 
     def state(self) -> dict[str, NDArray[np.generic]]:
         """Arrays for a checkpoint (only the filled part)."""
@@ -77,6 +87,7 @@ class ReplayMemory:
             "action": self.action[:n],
             "reward": self.reward[:n],
             "terminated": self.terminated[:n],
+            **({} if self.next_mask is None else {"next_mask": self.next_mask[:n]}),
             "pos_size": np.array([self.pos, self.size], np.int64),
         }
 
@@ -84,7 +95,10 @@ class ReplayMemory:
         pos, size = (int(v) for v in arrays["pos_size"])
         if not (0 <= size <= self.capacity and 0 <= pos < self.capacity):
             raise ValueError(f"replay checkpoint (pos {pos}, size {size}) does not fit capacity {self.capacity}")
-        for key in ("obs", "next_obs", "action", "reward", "terminated"):
+        keys = ["obs", "next_obs", "action", "reward", "terminated"] + ([] if self.next_mask is None else ["next_mask"])
+        for key in keys:
+            if key not in arrays:
+                raise ValueError(f"replay checkpoint has no array {key!r}")
             a = arrays[key]
             if a.shape[0] != size or a.shape[1:] != getattr(self, key).shape[1:]:
                 raise ValueError(f"replay checkpoint array {key!r} has shape {a.shape}, expected ({size}, ...)")

@@ -12,7 +12,7 @@ straight on.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,9 +33,14 @@ N_JOINT = 27
 JOINT_TABLE = np.array([[i // 9, (i // 3) % 3, i % 3] for i in range(N_JOINT)], np.int64)
 """``JOINT_TABLE[j]`` = the three per-vessel action indices of joint action ``j``."""
 FORMATION_OBS_DIM = 9
+SENSOR_ANGLES_DEG = (-90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0)
+"""Bearings (relative to each vessel's heading) of the range sensor of ``observation="sensors"``."""
+SENSOR_OBS_DIM = FORMATION_OBS_DIM + 3 * len(SENSOR_ANGLES_DEG) + 3
+START_HEADING_SPREAD = math.radians(30.0)
+"""Exploring starts head down the geodesic towards the goal, plus a uniform turn of at most this much."""
 PAIRS = ((0, 1), (0, 2), (1, 2))
 """The pairs of the formation-distance term: (leader, f1) -> D1, (leader, f2) -> D2, (f1, f2) -> D3."""
-TERM_NAMES = ("terminal", "obstacle", "distance", "formation_distance", "formation_position", "action")
+TERM_NAMES = ("terminal", "obstacle", "distance", "formation_distance", "formation_position", "action", "progress")
 
 
 def joint_action(a_leader: NDArray[np.integer], a_f1: NDArray[np.integer], a_f2: NDArray[np.integer]) -> NDArray:
@@ -69,15 +74,22 @@ class FormationRewardConfig:
     """r_fp per broken relative-position rule (eq. 15)."""
     action: float = -0.5
     """r_action when the three next headings are not all equal (fixed mode only)."""
+    progress: float = 0.0
+    """usvnav's addition, off in the paper's MDP: reward per px the leader gains on the fast-marching geodesic
+    distance to the goal area (``progress * (g(s) - g(s'))``, land and obstacles respected). The paper's L1 term
+    is ~1e-3 per step against a terminal reward 20 discounted by 0.9 per step, so a route of 40+ steps around
+    obstacles or through a harbour entrance gives the learner almost no signal; this term is the standard
+    progress shaping of navigation RL. Keep ``progress * speed`` below ``|formation_position|`` so the shape
+    terms still dominate (0.005 per px = 0.15 per 30 px step)."""
 
     def __post_init__(self) -> None:
-        for name in ("terminal", "obstacle", "l_dist", "formation_distance", "formation_position", "action"):
+        for name in (f.name for f in fields(self)):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"formation reward {name} must be finite")
         if self.terminal <= 0 or self.obstacle >= 0:
             raise ValueError("formation rewards need terminal > 0 and obstacle < 0")
-        if min(-self.formation_distance, -self.formation_position, -self.action, self.l_dist) < 0:
-            raise ValueError("formation penalties must be <= 0 and l_dist >= 0")
+        if min(-self.formation_distance, -self.formation_position, -self.action, self.l_dist, self.progress) < 0:
+            raise ValueError("formation penalties must be <= 0 and l_dist, progress >= 0")
 
 
 @dataclass(frozen=True)
@@ -104,8 +116,23 @@ class FormationConfig:
     """Vessels closer than this (px) after a step count as a collision."""
     position_rules: tuple[str, ...] = ("f2_above_leader", "f2_above_f1", "leader_right_of_f1")
     """Relative-position rules of eq. (15) as SPEC 4 resolves them; any subset of :data:`POSITION_RULES`."""
+    observation: str = "paper"
+    """"paper": the 9 features of SPEC 4. "sensors" (usvnav's addition): those 9, then per vessel the ranges of
+    :data:`SENSOR_ANGLES_DEG` over ``sensor_range`` (0..1), then the leader's guidance: geodesic distance to the
+    goal / (W + H) and the cos, sin of the bearing of the geodesic's descent relative to its heading (what a
+    vessel knows from a chart and its own range sensor)."""
+    sensor_range: float = 150.0
+    """Range (px) of the range sensor; readings are divided by it."""
+    shield: int = 0
+    """usvnav's addition, off in the paper's MDP: a safety shield with this many steps of lookahead. The core
+    then publishes ``mask`` (N, 27): joint actions after which every vessel still has a collision-free heading
+    sequence of ``shield`` steps (each vessel on its own), the three next positions stay ``min_separation``
+    apart, or the leader reaches the goal; acting and the TD target use only those (all allowed when none
+    is). The MDP is unchanged; the shield removes the actions that lead into land for sure."""
     random_start: bool = False
-    """Start each episode with the leader at a random safe water cell (the triangle and heading kept)."""
+    """Exploring starts: each episode puts the leader on a random water cell 10 px clear of land and connected to
+    the goal, the followers at their usual offsets (their cells also in that pool), all three heading down the
+    geodesic towards the goal area +- 30 deg (evaluation always starts from the scenario start)."""
 
     def __post_init__(self) -> None:
         if self.mode not in ("fixed", "flexible"):
@@ -119,6 +146,12 @@ class FormationConfig:
                 raise ValueError(f"formation range {name} must be 0 <= min < max, got ({lo}, {hi})")
         if not (math.isfinite(self.min_separation) and self.min_separation >= 0):
             raise ValueError(f"min_separation must be >= 0, got {self.min_separation}")
+        if isinstance(self.shield, bool) or not isinstance(self.shield, int) or not 0 <= self.shield <= 6:
+            raise ValueError(f"shield must be a lookahead of 0 to 6 steps, got {self.shield!r}")
+        if self.observation not in ("paper", "sensors"):
+            raise ValueError(f"observation must be 'paper' or 'sensors', got {self.observation!r}")
+        if not (math.isfinite(self.sensor_range) and self.sensor_range > 0):
+            raise ValueError(f"sensor_range must be a positive number of px, got {self.sensor_range}")
         unknown = set(self.position_rules) - set(POSITION_RULES)
         if unknown:
             raise ValueError(f"unknown position rule(s) {sorted(unknown)}; known: {list(POSITION_RULES)}")
@@ -172,6 +205,22 @@ class FormationCore(BatchedCore):
         self.y = np.zeros((num_envs, 3))
         self.phi = np.zeros((num_envs, 3))
         self._start_cells: NDArray[np.intp] | None = None
+        self._geodesic: NDArray[np.float32] | None = None
+        self._downhill: NDArray[np.float64] | None = None
+        sensors = self.config.observation == "sensors"
+        if self.config.rewards.progress > 0 or self.config.random_start or sensors:
+            from usvnav.planners import geodesic_lookup
+
+            self._geodesic = geodesic_lookup(grid, self.scenario)
+            gy, gx = np.gradient(self._geodesic.astype(np.float64))
+            self._downhill = np.arctan2(-gy, -gx)
+        self.mask = np.ones((num_envs, N_JOINT), bool)
+        """Joint actions the shield allows in the current state (all True without a shield)."""
+        self.final_mask = self.mask.copy()
+        """The shield's mask of the state each env reached in the last step (before any auto-reset)."""
+        if sensors:
+            self.obs_dim = SENSOR_OBS_DIM
+            self._sensor_angles = np.deg2rad(np.array(SENSOR_ANGLES_DEG))
 
     # ---------------------------------------------------------------- resets
     def triangle(self, leader: tuple[float, float, float]) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -205,12 +254,10 @@ class FormationCore(BatchedCore):
     def _random_leader_starts(self, n: int) -> NDArray[np.float64]:
         if self._start_cells is None:
             from usvnav.maps.generate import SAFETY_MARGIN_PX
-            from usvnav.maps.geometry import reachable_mask
+            from usvnav.maps.geometry import start_pool
 
-            labels, navigable = reachable_mask(self.grid.occ, SAFETY_MARGIN_PX)
-            gx, gy = self.scenario.goal
-            label = labels[int(gy), int(gx)]
-            pool = navigable & (labels == label)
+            sc = self.scenario
+            pool, _ = start_pool(self.grid.occ, sc.start[:2], sc.goal, SAFETY_MARGIN_PX)
             # Keep only leader cells whose followers also land on navigable water.
             iy, ix = np.nonzero(pool)
             ok = np.ones(iy.size, bool)
@@ -220,9 +267,11 @@ class FormationCore(BatchedCore):
                 ok &= inside
                 ok[inside] &= pool[fy[inside], fx[inside]]
             self._start_cells = (iy * self.grid.width + ix)[ok]
+        assert self._downhill is not None
         cells = self.rng.choice(self._start_cells, size=n)
         iy, ix = np.divmod(cells, self.grid.width)
-        return np.stack([ix + 0.5, iy + 0.5], axis=1)
+        heading = self._downhill[iy, ix] + self.rng.uniform(-START_HEADING_SPREAD, START_HEADING_SPREAD, n)
+        return np.stack([ix + 0.5, iy + 0.5, wrap_angle(heading)], axis=1)
 
     def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
         """Restart the formations ``idx`` with the leader at ``start`` (default: the scenario start)."""
@@ -235,14 +284,16 @@ class FormationCore(BatchedCore):
             self.x[idx], self.y[idx], self.phi[idx] = x, y, phi
         elif self.config.random_start:
             leaders = self._random_leader_starts(idx.size)
-            x, y, phi = self.triangle((0.0, 0.0, self.scenario.start[2]))
+            x, y, _ = self.triangle((0.0, 0.0, 0.0))
             self.x[idx] = leaders[:, :1] + x
-            self.y[idx] = leaders[:, 1:] + y
-            self.phi[idx] = phi
+            self.y[idx] = leaders[:, 1:2] + y
+            self.phi[idx] = leaders[:, 2:]
         else:
             x, y, phi = self.triangle(self.scenario.start)
             self.x[idx], self.y[idx], self.phi[idx] = x, y, phi
         self.steps[idx] = 0
+        if self.config.shield:
+            self.mask[idx] = self.shield_mask(self.x[idx], self.y[idx], self.phi[idx])
 
     def observe(self) -> NDArray[np.float32]:
         """(N, 9): ``(x_i / W, y_i / H, phi_i / pi)`` for leader, follower 1, follower 2."""
@@ -250,7 +301,28 @@ class FormationCore(BatchedCore):
         obs[:, :, 0] = np.clip(self.x / self.grid.width, 0.0, 1.0)
         obs[:, :, 1] = np.clip(self.y / self.grid.height, 0.0, 1.0)
         obs[:, :, 2] = self.phi / math.pi
-        return obs.reshape(self.num_envs, FORMATION_OBS_DIM)
+        paper = obs.reshape(self.num_envs, FORMATION_OBS_DIM)
+        if self.obs_dim == FORMATION_OBS_DIM:
+            return paper
+        r = self.config.sensor_range
+        rays = self.raster.ray_ranges(
+            self.x[:, :, None], self.y[:, :, None], self.phi[:, :, None] + self._sensor_angles, r
+        )
+        lx, ly = self.x[:, 0], self.y[:, 0]
+        g = self.geodesic_px(lx, ly) / (self.grid.width + self.grid.height)
+        rel = self._cell_lookup(self._downhill, lx, ly) - self.phi[:, 0]
+        guide = np.stack([np.minimum(g, 1.0), np.cos(rel), np.sin(rel)], axis=1)
+        return np.concatenate([paper, (rays / r).reshape(self.num_envs, -1), guide], axis=1, dtype=np.float32)
+
+    def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Lower and upper bounds of every observation feature."""
+        lo = np.tile(np.array([0.0, 0.0, -1.0], np.float32), 3)
+        hi = np.ones(FORMATION_OBS_DIM, np.float32)
+        if self.obs_dim == FORMATION_OBS_DIM:
+            return lo, hi
+        n = 3 * len(SENSOR_ANGLES_DEG)
+        lo = np.concatenate([lo, np.zeros(n + 1, np.float32), [-1.0, -1.0]]).astype(np.float32)
+        return lo, np.ones(self.obs_dim, np.float32)
 
     # ------------------------------------------------------------------ step
     def step(self, actions: NDArray[np.integer]) -> StepBatch:
@@ -279,10 +351,77 @@ class FormationCore(BatchedCore):
             "formation_distance": rc.formation_distance * out_of_range,
             "formation_position": rc.formation_position * broken_rules(x1, y1, cfg.position_rules),
             "action": np.where(headings_differ, rc.action, 0.0) if cfg.mode == "fixed" else np.zeros(len(a)),
+            "progress": self._progress(x[:, 0], y[:, 0], x1[:, 0], y1[:, 0]),
         }
         reward = np.asarray(sum(terms.values()), np.float64)
         self.x, self.y, self.phi = x1, y1, phi1
+        if cfg.shield:
+            self.final_mask = self.shield_mask(x1, y1, phi1)
+            self.mask = self.final_mask.copy()  # rows of auto-reset envs are replaced in reset_envs
         return self._end_step(reward, success, collision, terms)
+
+    def shield_mask(self, x: FloatArray, y: FloatArray, phi: FloatArray) -> BoolArray:
+        """(n, 27) joint actions the shield allows from poses ``x, y, phi`` of shape (n, 3) (see ``shield``).
+
+        Each vessel's tree of heading sequences is grown one level (3 turns) at a time, so a prefix is tested
+        once: 3 + 9 + 27 segments per vessel for a 3-step lookahead. A leader branch that enters the goal area
+        is safe from there on (the episode ends).
+        """
+        cfg = self.config
+        n = x.shape[0]
+        dphi = np.deg2rad(VESSEL_ACTIONS_DEG)
+        gx, gy = self.scenario.goal
+        px, py, ph = x[:, :, None], y[:, :, None], phi[:, :, None]  # (n, 3, leaves)
+        alive = np.ones((n, 3, 1), bool)
+        done = np.zeros((n, 3, 1), bool)  # the leader has reached the goal on this branch
+        level1: tuple[FloatArray, FloatArray, BoolArray, BoolArray] | None = None
+        for _ in range(cfg.shield):
+            ph = (ph[..., None] + dphi).reshape(n, 3, -1)
+            qx = np.repeat(px, 3, axis=-1) + cfg.speed * np.cos(ph)
+            qy = np.repeat(py, 3, axis=-1) + cfg.speed * np.sin(ph)
+            x0, y0 = np.repeat(px, 3, axis=-1), np.repeat(py, 3, axis=-1)
+            hit, _ = self.raster.move_checks(x0.ravel(), y0.ravel(), qx.ravel(), qy.ravel())
+            hit = hit.reshape(qx.shape)
+            alive, done = np.repeat(alive, 3, axis=-1), np.repeat(done, 3, axis=-1)
+            alive &= done | ~hit
+            goal = segment_hits_box(x0[:, 0], y0[:, 0], qx[:, 0], qy[:, 0], gx, gy, self.scenario.goal_half)
+            done[:, 0] |= alive[:, 0] & goal
+            if level1 is None:
+                level1 = (qx, qy, alive.copy(), done[:, 0].copy())
+            px, py = qx, qy
+        assert level1 is not None
+        nx1, ny1, clear1, leader_goal = level1  # after the first step: (n, 3, 3) and (n, 3)
+        safe = alive.reshape(n, 3, 3, -1).any(axis=-1)  # (n, vessel, first action)
+        vessels = np.arange(3)
+        nx, ny = nx1[:, vessels, JOINT_TABLE], ny1[:, vessels, JOINT_TABLE]  # (n, 27, 3) next positions
+        apart = np.ones((n, N_JOINT), bool)
+        for i, j in PAIRS:
+            apart &= np.hypot(nx[..., i] - nx[..., j], ny[..., i] - ny[..., j]) >= cfg.min_separation
+        joint_safe = safe[:, vessels, JOINT_TABLE].all(axis=-1) & apart
+        finishes = leader_goal[:, JOINT_TABLE[:, 0]] & clear1[:, vessels, JOINT_TABLE].all(axis=-1) & apart
+        mask: BoolArray = joint_safe | finishes
+        mask[~mask.any(axis=1)] = True
+        return mask
+
+    def geodesic_px(self, x: FloatArray, y: FloatArray) -> FloatArray:
+        """Geodesic distance (px) from points to the goal area, read from the cell under each point."""
+        assert self._geodesic is not None
+        return self._cell_lookup(self._geodesic, x, y)
+
+    @staticmethod
+    def _cell_lookup(table: NDArray[np.floating] | None, x: FloatArray, y: FloatArray) -> FloatArray:
+        assert table is not None
+        h, w = table.shape
+        ix = np.clip(np.floor(x).astype(np.intp), 0, w - 1)
+        iy = np.clip(np.floor(y).astype(np.intp), 0, h - 1)
+        result: FloatArray = table[iy, ix].astype(np.float64)
+        return result
+
+    def _progress(self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray) -> FloatArray:
+        if self._geodesic is None:
+            return np.zeros(x0.shape)
+        result: FloatArray = self.config.rewards.progress * (self.geodesic_px(x0, y0) - self.geodesic_px(x1, y1))
+        return result
 
     def pairs_in_range(self, d: FloatArray) -> BoolArray:
         """Which pair distances ``d`` (..., 3) lie inside their allowed ranges D1, D2, D3."""

@@ -90,6 +90,7 @@ def make_formation_core(
     goal: tuple[float, float] | None = None,
     goal_half: float | None = None,
     random_start: bool = False,
+    observation: str = "paper",
     autoreset: bool = True,
 ) -> FormationCore:
     """Build the batched formation core from the keyword arguments ``usvnav/FormationUSV-v0`` accepts."""
@@ -107,6 +108,7 @@ def make_formation_core(
         max_steps=int(max_episode_steps),
         rewards=_resolve_rewards(rewards, FormationRewardConfig),
         random_start=bool(random_start),
+        observation=observation,
         **extra,
     )
     return FormationCore(grid, num_envs, config, _scenario(grid, start, goal, goal_half), autoreset=autoreset)
@@ -114,9 +116,11 @@ def make_formation_core(
 
 def _spaces(core: SingleUSVCore | FormationCore) -> tuple[spaces.Box, spaces.Discrete]:
     """Observation box ``(x / W, y / H, phi / pi)`` per vessel and the core's discrete actions."""
-    v = len(core.vessel_names)
-    lo = np.tile(np.array([0.0, 0.0, -1.0], np.float32), v)
-    hi = np.tile(np.array([1.0, 1.0, 1.0], np.float32), v)
+    if isinstance(core, FormationCore):
+        lo, hi = core.observation_bounds()
+    else:
+        lo = np.array([0.0, 0.0, -1.0], np.float32)
+        hi = np.ones(3, np.float32)
     return spaces.Box(lo, hi, dtype=np.float32), spaces.Discrete(core.n_actions)
 
 

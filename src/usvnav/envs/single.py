@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from usvnav.envs import rewards as R
 from usvnav.envs.kinematics import advance, wrap_angle
 from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
-from usvnav.maps.geometry import CollisionRaster, reachable_mask, segment_hits_box
+from usvnav.maps.geometry import CollisionRaster, segment_hits_box, start_pool
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
 
 FloatArray = NDArray[np.float64]
@@ -164,10 +164,8 @@ class SingleUSVCore(BatchedCore):
     # ---------------------------------------------------------------- resets
     def _random_start_cells(self) -> NDArray[np.intp]:
         if self._start_cells is None:
-            labels, navigable = reachable_mask(self.grid.occ, SAFETY_MARGIN_PX)
-            gx, gy = self.scenario.goal
-            goal_label = labels[int(gy), int(gx)]
-            pool = navigable & (labels == goal_label) if goal_label else ~self.grid.occ
+            sc = self.scenario
+            pool, _ = start_pool(self.grid.occ, sc.start[:2], sc.goal, SAFETY_MARGIN_PX)
             self._start_cells = np.flatnonzero(pool)
         return self._start_cells
 

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from usvnav.maps.grid import OccupancyGrid
+from usvnav.maps.grid import MapError, OccupancyGrid
 
 EPS = 1e-9
 """Tolerance (px) on coordinates in the closed-square tests."""
@@ -174,6 +174,43 @@ class CollisionRaster:
         dy = np.maximum(np.maximum(oy - y, y - (oy + 1)), 0.0)
         return np.where(self.point_blocked(x, y), 0.0, np.hypot(dx, dy))
 
+    def ray_ranges(
+        self, x: FloatArray, y: FloatArray, phi: FloatArray, max_range: float, min_step: float = 2.0, iters: int = 100
+    ) -> FloatArray:
+        """Range (px) along heading ``phi`` from each point to the first obstacle or off-map square, capped at
+        ``max_range``: a range sensor (sonar, lidar, radar) for the observation, not the collision test.
+
+        Sphere tracing: a ray advances by the per-cell lower bound of the obstacle distance while that is at least
+        ``min_step``, otherwise by ``min_step`` after the exact segment test has cleared that stretch. A reading
+        is therefore never past the first obstacle and at most ``min_step`` short of it (or of ``max_range``); a
+        ray still grazing a wall after ``iters`` steps stops there and reads short.
+        """
+        x, y, phi = np.broadcast_arrays(*(np.asarray(v, np.float64) for v in (x, y, phi)))
+        shape = x.shape
+        x0, y0 = x.ravel(), y.ravel()
+        c, s = np.cos(phi).ravel(), np.sin(phi).ravel()
+        t = np.zeros(x0.size)
+        lower = self._lower_bound.ravel()
+        active = np.flatnonzero(~self.point_blocked(x0, y0))
+        for _ in range(iters):
+            active = active[t[active] < max_range]
+            if active.size == 0:
+                break
+            ta = t[active]
+            px, py = x0[active] + ta * c[active], y0[active] + ta * s[active]
+            lb = lower[self._index(px, py)]
+            far = lb >= min_step
+            t[active[far]] += lb[far]
+            near = active[~far]
+            if near.size:
+                tn = t[near]
+                qx, qy = x0[near] + tn * c[near], y0[near] + tn * s[near]
+                hit = self.segment_blocked(qx, qy, qx + min_step * c[near], qy + min_step * s[near])
+                t[near[~hit]] += min_step
+                active = np.concatenate([active[far], near[~hit]])
+        result: FloatArray = np.minimum(t, max_range).reshape(shape)
+        return result
+
     # ---------------------------------------------------------------- segments
     def segment_blocked(
         self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray, prefilter: bool = True
@@ -306,6 +343,28 @@ def in_box(x: FloatArray, y: FloatArray, cx: float, cy: float, half: float) -> B
     """True where the point lies in the closed square of half-size ``half`` centred at (cx, cy)."""
     result: BoolArray = (np.abs(np.asarray(x) - cx) <= half) & (np.abs(np.asarray(y) - cy) <= half)
     return result
+
+
+def start_pool(
+    occ: BoolArray, start: tuple[float, float], goal: tuple[float, float], max_margin: int
+) -> tuple[BoolArray, int]:
+    """Cells for exploring starts: ``max_margin`` px clear of land and connected to the goal through water.
+
+    Connected means in the goal's component among the cells ``m`` px clear of land, for the largest ``m <=
+    max_margin`` that also holds the scenario start: a harbour entrance narrower than ``2 * max_margin`` would
+    otherwise cut the start's side off (an earlier version sampled only inside Portsmouth Harbour). Cells of a
+    passage narrower than ``2 * max_margin`` are left out of the pool unless nothing else is left. Returns
+    ``(mask, m)``."""
+    (sx, sy), (gx, gy) = start, goal
+    clear = reachable_mask(occ, max_margin)[1]
+    for m in range(max_margin, -1, -1):
+        labels, _ = reachable_mask(occ, m)
+        label = labels[int(gy), int(gx)]
+        if label and labels[int(sy), int(sx)] == label:
+            component = labels == label
+            pool = component & clear
+            return (pool if pool.any() else component), m
+    raise MapError(f"start ({sx:g}, {sy:g}) and goal ({gx:g}, {gy:g}) are not connected through water")
 
 
 def reachable_mask(occ: BoolArray, margin: int = 0) -> tuple[NDArray[np.int32], BoolArray]:
