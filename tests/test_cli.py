@@ -173,6 +173,23 @@ def test_formation_train_eval_outputs(tmp_path):
         assert (run / f).is_file()
     meta = json.loads((run / "policy.json").read_text())
     assert meta["network"] == [9, 20, 27, 27]
+    cfg = json.loads((run / "config.json").read_text())  # the flexible scenarios' learning aids
+    assert cfg["shield"] == 3 and cfg["formation_rewards"]["progress"] == 0.005 and cfg["observation"] == "paper"
+    nar = m["narrows"]
+    assert nar["threshold_px"] == 65.0 and len(nar["passage_width_px"]) == ev["steps"] + 1
+
+
+def test_formation_learning_aids_from_the_command_line(tmp_path):
+    run = tmp_path / "s"
+    argv = ["train", "formation", "--scenario", "fig14a", "--episodes", "200", "--quiet", "--out", str(run)]
+    r = run_cli(*argv, "--shield", "0", "--progress", "0", "--observation", "sensors", "--factored")
+    assert r.returncode == 0, r.stderr
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["shield"] == 0 and cfg["formation_rewards"]["progress"] == 0.0 and cfg["dqn"]["factored"] == 3
+    # 9 paper features + 3 vessels x 7 ranges + 3 guidance features in, 3 vessels x 3 turns out.
+    assert json.loads((run / "policy.json").read_text())["network"] == [33, 20, 27, 9]
+    r = run_cli("train", "single", "--shield", "2", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "--shield applies to 'train formation' only" in r.stderr
 
 
 def test_formation_cli_errors(tmp_path):

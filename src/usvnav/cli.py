@@ -278,6 +278,9 @@ def _train_config(args: argparse.Namespace) -> Any:
             raise CliError(f"scenario {args.scenario} is {sc.mode}-shape; drop --mode {mode}")
         map_name, speed, mode = sc.map, speed or sc.speed, mode or sc.mode
         args.random_start = args.random_start or sc.random_start
+        for name in ("progress", "shield", "observation"):  # the scenario's learning aids unless overridden
+            if getattr(args, name) is None:
+                setattr(args, name, getattr(sc, name))
     if mode is not None and args.kind != "formation":
         raise CliError("--mode applies to 'train formation' only")
     for flag in ("progress", "observation", "factored", "shield"):

@@ -88,7 +88,7 @@ def path_metrics(grid: OccupancyGrid, path: np.ndarray, raster: CollisionRaster 
 def formation_metrics(path: np.ndarray, core: FormationCore) -> dict[str, Any]:
     """Formation metrics of SPEC 4 from a (T + 1, 3, 3) path: pair distances against their ranges."""
     d = pair_distances(path[:, :, 0], path[:, :, 1])
-    lo, hi = core._lo, core._hi
+    lo, hi = core.pair_ranges
     excess = np.maximum(lo - d, 0.0) + np.maximum(d - hi, 0.0)
     in_range = excess == 0.0
     names = ("leader-follower_1", "leader-follower_2", "follower_1-follower_2")
@@ -99,6 +99,27 @@ def formation_metrics(path: np.ndarray, core: FormationCore) -> dict[str, Any]:
         "pair_fraction_in_range": {n: float(in_range[:, k].mean()) for k, n in enumerate(names)},
         "fraction_steps_all_pairs_in_range": float(in_range.all(axis=1).mean()),
         "min_inter_vessel_distance_px": float(d.min()),
+        "narrows": narrows_metrics(path, d, core, names),
+    }
+
+
+def narrows_metrics(path: np.ndarray, d: np.ndarray, core: FormationCore, names: tuple[str, ...]) -> dict[str, Any]:
+    """Pair distances inside vs outside narrow water: a step is in the narrows when the open water across the
+    leader's track (abeam to port plus starboard) is narrower than the largest allowed pair spread D3 max, i.e.
+    where the nominal triangle cannot pass without shrinking (the Portsmouth entrance of Fig. 16)."""
+    threshold = float(core.pair_ranges[1].max())
+    width = core.passage_width(path[:, 0, 0], path[:, 0, 1], path[:, 0, 2], cap=2 * threshold)
+    inside = width < threshold
+
+    def span(sel: np.ndarray) -> dict[str, list[float] | None]:
+        return {n: [float(d[sel, k].min()), float(d[sel, k].max())] if sel.any() else None for k, n in enumerate(names)}
+
+    return {
+        "threshold_px": threshold,
+        "passage_width_px": [float(w) for w in width],
+        "steps_inside": int(inside.sum()),
+        "pair_min_max_inside_px": span(inside),
+        "pair_min_max_outside_px": span(~inside),
     }
 
 

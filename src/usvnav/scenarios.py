@@ -30,6 +30,12 @@ radius of 286 px, over half the 500 px map: on the 3- and 5-obstacle maps no col
 rigid triangle at all (a breadth-first search over all heading sequences finds none, tests/test_formation.py),
 while at 30 px/step (radius 172 px) one does. The paper presets keep 50 px/step."""
 
+FLEXIBLE_PROGRESS = 0.005
+"""Geodesic progress reward per px of the flexible-formation scenarios (0.1-0.15 per step at 20-30 px/step, below
+the -0.25 of one broken position rule)."""
+FLEXIBLE_SHIELD = 3
+"""Safety-shield lookahead (steps) of the flexible-formation scenarios."""
+
 SCENARIOS: dict[str, NamedScenario] = {
     s.name: s
     for s in (
@@ -46,6 +52,8 @@ SCENARIOS: dict[str, NamedScenario] = {
                 FORMATION_SPEED,
                 f"formation, {mode} shape, map {m}",
                 mode,
+                progress=FLEXIBLE_PROGRESS if mode == "flexible" else None,
+                shield=FLEXIBLE_SHIELD if mode == "flexible" else None,
             )
             for fig, mode in ((12, "fixed"), (14, "flexible"))
             for letter, m in zip("abcd", ("simple", "intermediate", "complex", "dense"))
@@ -61,6 +69,8 @@ SCENARIOS: dict[str, NamedScenario] = {
             "flexible formation through the Portsmouth Harbour entrance",
             "flexible",
             random_start=True,
+            progress=FLEXIBLE_PROGRESS,
+            shield=FLEXIBLE_SHIELD,
         ),
         NamedScenario(
             "fig17a",

@@ -681,7 +681,8 @@ def save_policy(
         "preset": cfg.preset,
         "map": cfg.map,
         "speed": cfg.speed,
-        "network": [agent.obs_dim, *cfg.dqn.hidden, agent.n_actions],
+        "network": [int(v) for v in agent.online.sizes],  # the layer widths (9 outputs when factored)
+        "n_actions": agent.n_actions,
         "activation": "relu",
         "env_steps": env_steps,
         "episodes": episodes,

@@ -364,36 +364,45 @@ class FormationCore(BatchedCore):
         """(n, 27) joint actions the shield allows from poses ``x, y, phi`` of shape (n, 3) (see ``shield``).
 
         Each vessel's tree of heading sequences is grown one level (3 turns) at a time, so a prefix is tested
-        once: 3 + 9 + 27 segments per vessel for a 3-step lookahead. A leader branch that enters the goal area
-        is safe from there on (the episode ends).
+        once: 3 + 9 + 27 segments per vessel for a 3-step lookahead, and only for vessels with land within
+        reach of the lookahead (``shield * speed``). A leader branch that enters the goal area is safe from there
+        on (the episode ends).
         """
         cfg = self.config
         n = x.shape[0]
         dphi = np.deg2rad(VESSEL_ACTIONS_DEG)
-        gx, gy = self.scenario.goal
-        px, py, ph = x[:, :, None], y[:, :, None], phi[:, :, None]  # (n, 3, leaves)
-        alive = np.ones((n, 3, 1), bool)
-        done = np.zeros((n, 3, 1), bool)  # the leader has reached the goal on this branch
-        level1: tuple[FloatArray, FloatArray, BoolArray, BoolArray] | None = None
-        for _ in range(cfg.shield):
-            ph = (ph[..., None] + dphi).reshape(n, 3, -1)
-            qx = np.repeat(px, 3, axis=-1) + cfg.speed * np.cos(ph)
-            qy = np.repeat(py, 3, axis=-1) + cfg.speed * np.sin(ph)
-            x0, y0 = np.repeat(px, 3, axis=-1), np.repeat(py, 3, axis=-1)
-            hit, _ = self.raster.move_checks(x0.ravel(), y0.ravel(), qx.ravel(), qy.ravel())
-            hit = hit.reshape(qx.shape)
-            alive, done = np.repeat(alive, 3, axis=-1), np.repeat(done, 3, axis=-1)
-            alive &= done | ~hit
-            goal = segment_hits_box(x0[:, 0], y0[:, 0], qx[:, 0], qy[:, 0], gx, gy, self.scenario.goal_half)
-            done[:, 0] |= alive[:, 0] & goal
-            if level1 is None:
-                level1 = (qx, qy, alive.copy(), done[:, 0].copy())
-            px, py = qx, qy
-        assert level1 is not None
-        nx1, ny1, clear1, leader_goal = level1  # after the first step: (n, 3, 3) and (n, 3)
-        safe = alive.reshape(n, 3, 3, -1).any(axis=-1)  # (n, vessel, first action)
+        gx, gy, gh = self.scenario.goal[0], self.scenario.goal[1], self.scenario.goal_half
+        vx, vy, vphi = x.ravel(), y.ravel(), phi.ravel()  # (3n,) vessel poses, leader first in each formation
+        leader = np.arange(vx.size) % 3 == 0
+        # First step for every vessel: next positions, clear or not, the leader into the goal or not.
+        ph1 = vphi[:, None] + dphi
+        qx1, qy1 = vx[:, None] + cfg.speed * np.cos(ph1), vy[:, None] + cfg.speed * np.sin(ph1)
+        x0, y0 = np.repeat(vx, 3), np.repeat(vy, 3)
+        hit1 = self.raster.move_checks(x0, y0, qx1.ravel(), qy1.ravel())[0].reshape(-1, 3)
+        goal1 = segment_hits_box(x0, y0, qx1.ravel(), qy1.ravel(), gx, gy, gh).reshape(-1, 3) & leader[:, None]
+        clear1 = ~hit1
+        safe = clear1.copy()  # (3n, first action); deeper levels below for vessels near land
+        near = np.flatnonzero(self.raster.clearance(vx, vy) <= cfg.shield * cfg.speed + 2.0)
+        if cfg.shield > 1 and near.size:
+            px, py, ph = qx1[near], qy1[near], ph1[near]  # (m, leaves)
+            alive = clear1[near]
+            done = goal1[near] & alive  # the leader has reached the goal on this branch
+            near_leader = leader[near][:, None]
+            for _ in range(cfg.shield - 1):
+                ph = (ph[..., None] + dphi).reshape(near.size, -1)
+                sx, sy = np.repeat(px, 3, axis=-1), np.repeat(py, 3, axis=-1)
+                px, py = sx + cfg.speed * np.cos(ph), sy + cfg.speed * np.sin(ph)
+                hit = self.raster.move_checks(sx.ravel(), sy.ravel(), px.ravel(), py.ravel())[0].reshape(px.shape)
+                alive, done = np.repeat(alive, 3, axis=-1), np.repeat(done, 3, axis=-1)
+                alive &= done | ~hit
+                arrive = segment_hits_box(sx.ravel(), sy.ravel(), px.ravel(), py.ravel(), gx, gy, gh)
+                done |= alive & arrive.reshape(px.shape) & near_leader
+            safe[near] = alive.reshape(near.size, 3, -1).any(axis=-1)
+        safe, clear1 = safe.reshape(n, 3, 3), clear1.reshape(n, 3, 3)
+        leader_goal = goal1.reshape(n, 3, 3)[:, 0] & clear1[:, 0]  # (n, first action of the leader)
         vessels = np.arange(3)
-        nx, ny = nx1[:, vessels, JOINT_TABLE], ny1[:, vessels, JOINT_TABLE]  # (n, 27, 3) next positions
+        qx, qy = qx1.reshape(n, 3, 3), qy1.reshape(n, 3, 3)
+        nx, ny = qx[:, vessels, JOINT_TABLE], qy[:, vessels, JOINT_TABLE]  # (n, 27, 3) next positions
         apart = np.ones((n, N_JOINT), bool)
         for i, j in PAIRS:
             apart &= np.hypot(nx[..., i] - nx[..., j], ny[..., i] - ny[..., j]) >= cfg.min_separation
@@ -421,6 +430,19 @@ class FormationCore(BatchedCore):
         if self._geodesic is None:
             return np.zeros(x0.shape)
         result: FloatArray = self.config.rewards.progress * (self.geodesic_px(x0, y0) - self.geodesic_px(x1, y1))
+        return result
+
+    @property
+    def pair_ranges(self) -> tuple[FloatArray, FloatArray]:
+        """(lower, upper) bounds of the pair distances D1, D2, D3 (px)."""
+        return self._lo.copy(), self._hi.copy()
+
+    def passage_width(self, x: FloatArray, y: FloatArray, phi: FloatArray, cap: float) -> FloatArray:
+        """Width (px) of open water across a track: the range to land abeam to port plus to starboard, each
+        capped at ``cap`` (the range sensor's reading at +-90 deg)."""
+        port = self.raster.ray_ranges(x, y, phi + math.pi / 2, cap)
+        starboard = self.raster.ray_ranges(x, y, phi - math.pi / 2, cap)
+        result: FloatArray = port + starboard
         return result
 
     def pairs_in_range(self, d: FloatArray) -> BoolArray:
