@@ -54,6 +54,8 @@ def run_one(job: tuple[str, int, dict[str, Any], str]) -> dict[str, Any]:
         "steps": result["steps"],
         "path_px": result["metrics"]["path_length_px"],
         "clearance_px": result["metrics"]["min_clearance_px"],
+        "metres_per_px": result["metres_per_px"],
+        "narrows": m.get("narrows"),
     }
 
 
@@ -80,9 +82,9 @@ def main() -> None:
     print(f"overrides: {overrides or 'none (defaults)'}")
     print(
         "| scenario | map | mode | px/step | seed | solved | greedy eval | wall s | env steps | episodes | "
-        "leader path px | min clearance px | steps in shape | min vessel gap px |"
+        "leader path px | min clearance px | m/px | steps in shape | min vessel gap px |"
     )
-    print("|---|---|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         ev = "success" if r["eval_success"] else ("collision" if r["eval_collision"] else "no arrival")
         shape = "-" if r["in_shape"] is None else f"{r['in_shape']:.0%}"
@@ -90,8 +92,24 @@ def main() -> None:
         print(
             f"| {r['figure']} | {r['map']} | {r['mode'] or 'single'} | {r['speed']:g} | {r['seed']} | "
             f"{'yes' if r['solved'] else 'no'} | {ev} | {r['wall_s']:.1f} | {r['env_steps']:,} | "
-            f"{r['episodes']:,} | {r['path_px']:.0f} | {r['clearance_px']:.1f} | {shape} | {gap} |"
+            f"{r['episodes']:,} | {r['path_px']:.0f} | {r['clearance_px']:.1f} | {r['metres_per_px']:.1f} | "
+            f"{shape} | {gap} |"
         )
+    narrows = [r for r in rows if r["narrows"] and r["narrows"]["steps_inside"]]
+    if narrows:
+        print("\npair distances (px, min-max) where the water across the leader's track is narrower than D3 max:")
+        print("| scenario | seed | steps inside | inside: L-f1, L-f2, f1-f2 | outside: L-f1, L-f2, f1-f2 |")
+        print("|---|---:|---:|---|---|")
+        for r in narrows:
+            nr = r["narrows"]
+
+            def spans(d: dict[str, Any]) -> str:
+                return ", ".join("-" if v is None else f"{v[0]:.0f}-{v[1]:.0f}" for v in d.values())
+
+            print(
+                f"| {r['figure']} | {r['seed']} | {nr['steps_inside']} | {spans(nr['pair_min_max_inside_px'])} | "
+                f"{spans(nr['pair_min_max_outside_px'])} |"
+            )
     n_ok = sum(r["eval_solved"] for r in rows)
     print(
         f"\n{n_ok}/{len(rows)} greedy evaluations solve the task (goal reached collision-free; a fixed "

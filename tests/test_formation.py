@@ -283,17 +283,19 @@ def _shield_reference(core, x, y, phi, k):
         return False
 
     safe = np.array([[seq_ok(v, a) for a in range(3)] for v in range(3)])
-    mask = np.zeros(27, bool)
+    n_safe = np.zeros(27, int)
+    finishes = np.zeros(27, bool)
     for j, (a0, a1, a2) in enumerate(JOINT_TABLE):
         ph = phi + np.deg2rad(VESSEL_ACTIONS_DEG[[a0, a1, a2]])
         nx, ny = x + cfg.speed * np.cos(ph), y + cfg.speed * np.sin(ph)
         apart = all(np.hypot(nx[i] - nx[m], ny[i] - ny[m]) >= cfg.min_separation for i, m in ((0, 1), (0, 2), (1, 2)))
-        mask[j] = apart and safe[0, a0] and safe[1, a1] and safe[2, a2]
+        n_safe[j] = 3 * apart + safe[0, a0] + safe[1, a1] + safe[2, a2]
         # A step that takes the leader into the goal area ends the episode: allowed whenever it is clear itself.
         clear = not core.raster.segment_blocked(x, y, nx, ny).any()
         arrives = segment_hits_box(np.array(x[0]), np.array(y[0]), np.array(nx[0]), np.array(ny[0]), gx, gy, h)
-        mask[j] |= bool(apart and clear and arrives)
-    return mask if mask.any() else np.ones(27, bool)
+        finishes[j] = bool(apart and clear and arrives)
+    # All three safe and apart where possible, else the joint actions safe for the most vessels.
+    return (n_safe == n_safe.max()) | finishes
 
 
 @pytest.mark.parametrize("k", [1, 2, 3])
@@ -317,9 +319,10 @@ def test_shield_mask_matches_brute_force(k):
     assert 0 < got.mean() < 1  # the sample holds both allowed and masked actions
 
 
-def test_shield_allows_everything_when_nothing_escapes():
+def test_shield_keeps_the_followers_safe_when_the_leader_cannot_escape():
     # A wall 25 px ahead of the leader across its lane: whichever way it turns (+-10 deg) the leader hits it in
-    # this step, so no joint action is safe and the shield allows all 27 rather than none.
+    # this step, so no joint action is safe for all three; the shield then allows the ones safe for the
+    # followers (here all 27: the followers are clear either way) rather than none.
     out, _ = step_once(13, grid=water(wall=(125, 60, 140)))
     assert out.collision[0]
     core = make_formation_core(
@@ -329,3 +332,65 @@ def test_shield_allows_everything_when_nothing_escapes():
     core.reset_envs(np.arange(1), start=(100.0, 100.0, 0.0))
     mask = core.shield_mask(core.x, core.y, core.phi)[0]
     assert mask.all()  # nothing escapes: the shield falls back to allowing everything
+
+
+def test_viability_table_sees_walls_the_exact_shield_cannot():
+    # A wall across the whole map at x = 200: a vessel at x = 80 heading straight at it (0 deg) at 30 px/step
+    # needs ~6 steps to turn 90 deg, and reaches the wall in 4: doomed, although a 3-step lookahead sees clear
+    # water. Heading north along the wall it is viable; on land never; a horizon is monotone.
+    from usvnav.envs.viability import ViabilityTable
+    from usvnav.maps import Scenario
+
+    occ = np.zeros((600, 600), bool)
+    occ[:, 400:] = True
+    grid = OccupancyGrid(occ, "wall")
+    sc = Scenario((50.0, 300.0, 0.0), (30.0, 30.0), 10.0)
+    v8 = ViabilityTable(grid, sc, 30.0, 8)
+    assert not v8.viable(np.array(280.0), np.array(300.0), np.array(0.0))  # 120 px from the wall, head on
+    assert v8.viable(np.array(280.0), np.array(300.0), np.array(np.pi))  # heading away: 280 px of open water
+    assert not v8.viable(np.array(450.0), np.array(300.0), np.array(np.pi))  # on land
+    v2 = ViabilityTable(grid, sc, 30.0, 2)
+    assert v2.viable(np.array(280.0), np.array(300.0), np.array(0.0))  # 2 steps ahead are still clear
+    assert (v8.table <= v2.table).all()  # viable for 8 steps => viable for 2
+    start = (280.0, 300.0, 0.0)
+    core = make_formation_core(1, map=grid, start=start, goal=(30.0, 30.0), speed=30.0, autoreset=False)
+    object.__setattr__(core, "config", FormationConfig(speed=30.0, shield=3))
+    core.reset_envs(np.arange(1), start=start)
+    assert core.shield_mask(core.x, core.y, core.phi)[0].sum() > 1  # the exact 3-step shield allows actions
+    object.__setattr__(core, "config", FormationConfig(speed=30.0, shield=3, viability=8))
+    object.__setattr__(core, "_viability", v8)
+    assert core.shield_mask(core.x, core.y, core.phi)[0].all()  # doomed: nothing is safe, the fallback
+
+
+def test_viability_table_is_conservative_against_the_exact_search():
+    # Sampled cell-centre poses the table calls viable for 6 steps: the exact continuous-pose search (the
+    # environment's own segment test; a branch that enters the goal area has arrived) finds a clear 6-step
+    # heading sequence for (nearly) all of them.
+    from usvnav.envs.viability import ViabilityTable
+    from usvnav.maps.geometry import CollisionRaster, segment_hits_box
+
+    grid = named_map("dense")
+    vt = ViabilityTable(grid, grid.scenario, 30.0, 6)
+    raster = CollisionRaster.build(grid)
+    rng = np.random.default_rng(0)
+    hb, iy, ix = np.nonzero(vt.table)
+    pick = rng.choice(hb.size, 150, replace=False)
+    turns = np.deg2rad([-10.0, 0.0, 10.0])
+    survived = 0
+    gx, gy, gh = grid.scenario.goal[0], grid.scenario.goal[1], grid.scenario.goal_half
+    for k in pick:
+        f = np.array([[(ix[k] + 0.5) * vt.cell, (iy[k] + 0.5) * vt.cell, vt.offset + np.deg2rad(10.0) * hb[k]]])
+        for _ in range(6):
+            ph = (f[:, 2:3] + turns).ravel()
+            x0, y0 = np.repeat(f[:, 0], 3), np.repeat(f[:, 1], 3)
+            x1, y1 = x0 + 30 * np.cos(ph), y0 + 30 * np.sin(ph)
+            ok = ~raster.segment_blocked(x0, y0, x1, y1)
+            if (ok & segment_hits_box(x0, y0, x1, y1, gx, gy, gh)).any():
+                break  # arrived
+            f = np.stack([x1, y1, ph], 1)[ok]
+            if len(f) == 0:
+                break
+            key = np.round(f[:, 0]).astype(np.int64) * 100_000 + np.round(f[:, 1]).astype(np.int64) * 100
+            f = f[np.unique(key * 1000 + np.round(np.rad2deg(f[:, 2])).astype(np.int64), return_index=True)[1]]
+        survived += len(f) > 0
+    assert survived >= 147  # >= 98%

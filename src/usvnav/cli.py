@@ -101,6 +101,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="formation safety shield: mask joint actions with no collision-free STEPS-step continuation (0 off)",
     )
     t.add_argument(
+        "--viability",
+        type=int,
+        metavar="STEPS",
+        help="extend the shield with a per-vessel viability table of this horizon (0 off)",
+    )
+    t.add_argument(
         "--factored",
         action=argparse.BooleanOptionalAction,
         default=None,
@@ -278,12 +284,17 @@ def _train_config(args: argparse.Namespace) -> Any:
             raise CliError(f"scenario {args.scenario} is {sc.mode}-shape; drop --mode {mode}")
         map_name, speed, mode = sc.map, speed or sc.speed, mode or sc.mode
         args.random_start = args.random_start or sc.random_start
-        for name in ("progress", "shield", "observation"):  # the scenario's learning aids unless overridden
+        for name in (
+            "progress",
+            "shield",
+            "viability",
+            "observation",
+        ):  # the scenario's learning aids unless overridden
             if getattr(args, name) is None:
                 setattr(args, name, getattr(sc, name))
     if mode is not None and args.kind != "formation":
         raise CliError("--mode applies to 'train formation' only")
-    for flag in ("progress", "observation", "factored", "shield"):
+    for flag in ("progress", "observation", "factored", "shield", "viability"):
         if getattr(args, flag) is not None and args.kind != "formation":
             raise CliError(f"--{flag} applies to 'train formation' only")
     return resolve_config(
@@ -306,6 +317,7 @@ def _train_config(args: argparse.Namespace) -> Any:
         observation=args.observation,
         factored=None if args.factored is None else (3 if args.factored else 0),
         shield=args.shield,
+        viability=args.viability,
     )
 
 
@@ -354,6 +366,7 @@ def _resume_config(args: argparse.Namespace) -> Any:
         "observation",
         "factored",
         "shield",
+        "viability",
     )
     given = [f"--{k.replace('_', '-')}" for k in fixed if getattr(args, k) is not None]
     if args.random_start or args.out is not None or given:

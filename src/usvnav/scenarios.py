@@ -20,6 +20,8 @@ class NamedScenario:
     """Formation observation ("paper" or "sensors"; None: the default, "paper")."""
     shield: int | None = None
     """Formation safety-shield lookahead (None: the default, off)."""
+    viability: int | None = None
+    """Horizon of the shield's viability table (None: the default, off)."""
     progress: float | None = None
     """Coefficient of the formation's geodesic ``progress`` term (None: the default, off)."""
 
@@ -52,6 +54,7 @@ SCENARIOS: dict[str, NamedScenario] = {
                 FORMATION_SPEED,
                 f"formation, {mode} shape, map {m}",
                 mode,
+                random_start=mode == "flexible",
                 progress=FLEXIBLE_PROGRESS if mode == "flexible" else None,
                 shield=FLEXIBLE_SHIELD if mode == "flexible" else None,
             )

@@ -85,6 +85,8 @@ class TrainConfig:
     """Fixed-shape formations count as solved only with all pair distances in range on this fraction of steps."""
     shield: int = 0
     """Formation safety shield lookahead in steps (0: off; :class:`usvnav.envs.formation.FormationConfig`)."""
+    viability: int = 0
+    """Horizon of the shield's per-vessel viability table (0: off; :mod:`usvnav.envs.viability`)."""
     observation: str = "paper"
     """Formation observation: "paper" (SPEC 4's 9 features) or "sensors" (plus range sensors and guidance;
     :class:`usvnav.envs.formation.FormationConfig`)."""
@@ -103,7 +105,7 @@ class TrainConfig:
             raise ValueError(f"observation must be 'paper' or 'sensors', got {self.observation!r}")
         if self.observation != "paper" and self.kind != "formation":
             raise ValueError("observation 'sensors' applies to formations only")
-        if self.shield and self.kind != "formation":
+        if (self.shield or self.viability) and self.kind != "formation":
             raise ValueError("the shield applies to formations only")
         if not 0.0 <= self.min_in_shape <= 1.0:
             raise ValueError(f"min_in_shape must be in [0, 1], got {self.min_in_shape!r}")
@@ -139,6 +141,7 @@ class TrainConfig:
                 random_start=self.random_start,
                 observation=self.observation,
                 shield=self.shield,
+                viability=self.viability,
             )
         return SingleUSVConfig(
             speed=float(self.speed),
@@ -270,6 +273,7 @@ def scenario_config(name: str, preset_name: str | None = None, **overrides: Any)
         "progress": sc.progress,
         "observation": sc.observation,
         "shield": sc.shield,
+        "viability": sc.viability,
     }
     return resolve_config(sc.kind, preset_name, **{**base, **overrides})
 

@@ -127,8 +127,12 @@ class FormationConfig:
     """usvnav's addition, off in the paper's MDP: a safety shield with this many steps of lookahead. The core
     then publishes ``mask`` (N, 27): joint actions after which every vessel still has a collision-free heading
     sequence of ``shield`` steps (each vessel on its own), the three next positions stay ``min_separation``
-    apart, or the leader reaches the goal; acting and the TD target use only those (all allowed when none
-    is). The MDP is unchanged; the shield removes the actions that lead into land for sure."""
+    apart, or the leader reaches the goal; acting and the TD target use only those (when none is, those safe
+    for the most vessels). The MDP is unchanged; the shield removes the actions that lead into land for sure."""
+    viability: int = 0
+    """usvnav's addition, off in the paper's MDP: extend the shield with a per-vessel viability table of this many
+    steps (:mod:`usvnav.envs.viability`): a vessel's next pose must also be viable for that long. Exploring
+    starts are then drawn among viable poses."""
     random_start: bool = False
     """Exploring starts: each episode puts the leader on a random water cell 10 px clear of land and connected to
     the goal, the followers at their usual offsets (their cells also in that pool), all three heading down the
@@ -148,6 +152,10 @@ class FormationConfig:
             raise ValueError(f"min_separation must be >= 0, got {self.min_separation}")
         if isinstance(self.shield, bool) or not isinstance(self.shield, int) or not 0 <= self.shield <= 6:
             raise ValueError(f"shield must be a lookahead of 0 to 6 steps, got {self.shield!r}")
+        if isinstance(self.viability, bool) or not isinstance(self.viability, int) or not 0 <= self.viability <= 50:
+            raise ValueError(f"viability must be a horizon of 0 to 50 steps, got {self.viability!r}")
+        if self.viability and not self.shield:
+            raise ValueError("viability extends the shield: set shield >= 1 too")
         if self.observation not in ("paper", "sensors"):
             raise ValueError(f"observation must be 'paper' or 'sensors', got {self.observation!r}")
         if not (math.isfinite(self.sensor_range) and self.sensor_range > 0):
@@ -218,6 +226,11 @@ class FormationCore(BatchedCore):
         """Joint actions the shield allows in the current state (all True without a shield)."""
         self.final_mask = self.mask.copy()
         """The shield's mask of the state each env reached in the last step (before any auto-reset)."""
+        self._viability = None
+        if self.config.viability:
+            from usvnav.envs.viability import ViabilityTable
+
+            self._viability = ViabilityTable.build(grid, self.scenario, self.config.speed, self.config.viability)
         if sensors:
             self.obs_dim = SENSOR_OBS_DIM
             self._sensor_angles = np.deg2rad(np.array(SENSOR_ANGLES_DEG))
@@ -271,7 +284,20 @@ class FormationCore(BatchedCore):
         cells = self.rng.choice(self._start_cells, size=n)
         iy, ix = np.divmod(cells, self.grid.width)
         heading = self._downhill[iy, ix] + self.rng.uniform(-START_HEADING_SPREAD, START_HEADING_SPREAD, n)
-        return np.stack([ix + 0.5, iy + 0.5, wrap_angle(heading)], axis=1)
+        out = np.stack([ix + 0.5, iy + 0.5, wrap_angle(heading)], axis=1)
+        if self._viability is not None:  # redraw starts from which some vessel is doomed (a few rounds)
+            (ox1, oy1), (ox2, oy2) = self.config.offsets
+            for _ in range(8):
+                lx, ly, lphi = out[:, 0:1], out[:, 1:2], out[:, 2:3]
+                vx, vy = lx + np.array([0.0, ox1, ox2]), ly + np.array([0.0, oy1, oy2])
+                bad = np.flatnonzero(~self._viability.viable(vx, vy, np.repeat(lphi, 3, axis=1)).all(axis=1))
+                if bad.size == 0:
+                    break
+                cells = self.rng.choice(self._start_cells, size=bad.size)
+                iy, ix = np.divmod(cells, self.grid.width)
+                spread = self.rng.uniform(-START_HEADING_SPREAD, START_HEADING_SPREAD, bad.size)
+                out[bad] = np.stack([ix + 0.5, iy + 0.5, wrap_angle(self._downhill[iy, ix] + spread)], axis=1)
+        return out
 
     def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
         """Restart the formations ``idx`` with the leader at ``start`` (default: the scenario start)."""
@@ -381,7 +407,11 @@ class FormationCore(BatchedCore):
         hit1 = self.raster.move_checks(x0, y0, qx1.ravel(), qy1.ravel())[0].reshape(-1, 3)
         goal1 = segment_hits_box(x0, y0, qx1.ravel(), qy1.ravel(), gx, gy, gh).reshape(-1, 3) & leader[:, None]
         clear1 = ~hit1
-        safe = clear1.copy()  # (3n, first action); deeper levels below for vessels near land
+        safe = clear1.copy()
+        if self._viability is not None:
+            safe &= self._viability.viable(
+                qx1, qy1, ph1
+            )  # (3n, first action); deeper levels below for vessels near land
         near = np.flatnonzero(self.raster.clearance(vx, vy) <= cfg.shield * cfg.speed + 2.0)
         if cfg.shield > 1 and near.size:
             px, py, ph = qx1[near], qy1[near], ph1[near]  # (m, leaves)
@@ -406,10 +436,10 @@ class FormationCore(BatchedCore):
         apart = np.ones((n, N_JOINT), bool)
         for i, j in PAIRS:
             apart &= np.hypot(nx[..., i] - nx[..., j], ny[..., i] - ny[..., j]) >= cfg.min_separation
-        joint_safe = safe[:, vessels, JOINT_TABLE].all(axis=-1) & apart
+        n_safe = safe[:, vessels, JOINT_TABLE].sum(axis=-1) + 3 * apart  # (n, 27): 6 = every vessel safe and apart
         finishes = leader_goal[:, JOINT_TABLE[:, 0]] & clear1[:, vessels, JOINT_TABLE].all(axis=-1) & apart
-        mask: BoolArray = joint_safe | finishes
-        mask[~mask.any(axis=1)] = True
+        # Where no joint action is safe for all three, keep those that are safe for the most vessels.
+        mask: BoolArray = (n_safe == n_safe.max(axis=1, keepdims=True)) | finishes
         return mask
 
     def geodesic_px(self, x: FloatArray, y: FloatArray) -> FloatArray:

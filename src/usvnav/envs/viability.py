@@ -1,0 +1,101 @@
+"""A per-vessel viability table: can a vessel at a pose still stay clear of land for the next H steps?
+
+The exact shield of :class:`usvnav.envs.formation.FormationCore` enumerates 3^k heading sequences per vessel,
+which stops being affordable beyond k = 3 or 4; yet at 30 px/step with 10 deg/step turns a vessel needs about 6
+steps to turn away from a wall. This table answers the H-step question for every pose of a lattice at once, by
+backward induction (a discrete viability kernel):
+
+    V_0(s) = the cell centre is on water,    V_{k+1}(s) = V_0(s) and OR_a [ clear(s, a) and V_k(next(s, a)) ]
+
+over cells of ``cell`` px and heading bins of 10 deg centred on the start heading's residue modulo 10 deg (the
+actions turn by exactly one bin, so from the scenario start headings never leave the bin centres). Segments are
+tested against land inflated by ``inflate`` px, which covers a pose's offset from its cell centre and heading
+bin, so the table is a conservative estimate, not a proof; the exact segment test of the environment stays the
+judge of collisions. Cells inside the goal area are viable (the episode ends there).
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from usvnav.maps.geometry import CollisionRaster, in_box
+from usvnav.maps.grid import OccupancyGrid, Scenario
+
+N_HEADINGS = 36
+TURNS_BINS = (-1, 0, 1)
+"""The per-vessel actions (-10, 0, +10 deg) in heading bins."""
+
+_TABLES: weakref.WeakKeyDictionary[OccupancyGrid, dict[tuple[float, ...], ViabilityTable]] = weakref.WeakKeyDictionary()
+
+
+class ViabilityTable:
+    """``viable(x, y, phi)``: the lattice pose has a clear heading sequence of ``horizon`` steps."""
+
+    def __init__(
+        self,
+        grid: OccupancyGrid,
+        scenario: Scenario,
+        speed: float,
+        horizon: int,
+        cell: float = 3.0,
+        inflate: int = 3,
+    ) -> None:
+        self.cell = float(cell)
+        self.horizon = int(horizon)
+        self.offset = math.remainder(scenario.start[2], math.radians(10.0))
+        h, w = grid.occ.shape
+        self.ny, self.nx = int(math.ceil(h / cell)), int(math.ceil(w / cell))
+        occ = grid.occ
+        if inflate > 0:
+            occ = ndimage.binary_dilation(occ, iterations=inflate)
+        raster = CollisionRaster.build(OccupancyGrid(occ, f"{grid.name}-inflated-{inflate}"), 0)
+        cy, cx = np.mgrid[0 : self.ny, 0 : self.nx]
+        px, py = (cx.ravel() + 0.5) * cell, (cy.ravel() + 0.5) * cell
+        n_cells = px.size
+        free = ~raster.point_blocked(px, py)
+        goal = in_box(px, py, scenario.goal[0], scenario.goal[1], scenario.goal_half)
+        # clear[hb, a, c] and the lattice index of the successor, -1 when it leaves the map
+        nxt = np.full((N_HEADINGS, 3, n_cells), -1, np.int64)
+        for hb in range(N_HEADINGS):
+            for k, turn in enumerate(TURNS_BINS):
+                hb1 = (hb + turn) % N_HEADINGS
+                phi = self._angle(hb1)
+                ex, ey = px + speed * math.cos(phi), py + speed * math.sin(phi)
+                ok = free & ~raster.segment_blocked(px, py, ex, ey)
+                ix, iy = np.floor(ex / cell).astype(np.int64), np.floor(ey / cell).astype(np.int64)
+                ok &= (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+                nxt[hb, k, ok] = hb1 * n_cells + iy[ok] * self.nx + ix[ok]
+        viable = np.tile(free, N_HEADINGS)
+        refuge = np.tile(goal & free, N_HEADINGS)
+        flat_next = nxt.transpose(1, 0, 2).reshape(3, -1)  # (action, state)
+        for _ in range(self.horizon):
+            padded = np.append(viable, False)  # index -1 -> False
+            viable = refuge | (np.tile(free, N_HEADINGS) & padded[flat_next].any(axis=0))
+        self.table = viable.reshape(N_HEADINGS, self.ny, self.nx)
+
+    def _angle(self, hb: int) -> float:
+        return self.offset + math.radians(10.0) * hb
+
+    def viable(self, x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Table lookup for poses (any shape); poses off the map are not viable."""
+        ix = np.floor(np.asarray(x) / self.cell).astype(np.int64)
+        iy = np.floor(np.asarray(y) / self.cell).astype(np.int64)
+        hb = np.round((np.asarray(phi) - self.offset) / math.radians(10.0)).astype(np.int64) % N_HEADINGS
+        inside = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+        out = np.zeros(np.shape(ix), bool)
+        out[inside] = self.table[hb[inside], iy[inside], ix[inside]]
+        return out
+
+    @staticmethod
+    def build(grid: OccupancyGrid, scenario: Scenario, speed: float, horizon: int) -> ViabilityTable:
+        """One table per (map, mission, speed, horizon), shared by every core built on them."""
+        key = (*scenario.start, *scenario.goal, scenario.goal_half, float(speed), float(horizon))
+        per_grid = _TABLES.setdefault(grid, {})
+        if key not in per_grid:
+            per_grid[key] = ViabilityTable(grid, scenario, speed, horizon)
+        return per_grid[key]
