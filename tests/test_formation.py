@@ -13,6 +13,7 @@ from usvnav.envs import FORMATION_ID
 from usvnav.envs.formation import (
     JOINT_TABLE,
     VESSEL_ACTIONS_DEG,
+    VESSEL_NAMES,
     FormationConfig,
     FormationCore,
     FormationRewardConfig,
@@ -394,3 +395,29 @@ def test_viability_table_is_conservative_against_the_exact_search():
             f = f[np.unique(key * 1000 + np.round(np.rad2deg(f[:, 2])).astype(np.int64), return_index=True)[1]]
         survived += len(f) > 0
     assert survived >= 147  # >= 98%
+
+
+def test_trajectory_grid_figure(tmp_path):
+    # Two formation rollouts side by side (the README's fixed-vs-flexible panels) on the Agg backend.
+    from PIL import Image
+
+    from usvnav.plots import plot_trajectory_grid
+
+    grid = named_map("simple")
+    s = grid.scenario
+    path = [[s.start[0] + 30 * t, s.start[1] - 30 * t, -0.78] for t in range(5)]
+    rollout = {
+        "map": "simple",
+        "goal": list(s.goal),
+        "goal_half": s.goal_half,
+        "success": False,
+        "collision": False,
+        "steps": 4,
+        "vessels": [
+            {"name": n, "path": [[x + dx, y, p] for x, y, p in path]} for n, dx in zip(VESSEL_NAMES, (0, -20, 10))
+        ],
+    }
+    out = tmp_path / "grid.png"
+    plot_trajectory_grid([(grid, rollout, "fixed"), (grid, rollout, "flexible"), (grid, rollout, "x")], out, ncols=3)
+    w, h = Image.open(out).size
+    assert w > 2.5 * h  # three panels in one row

@@ -88,7 +88,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
     t.add_argument("--envs", type=_positive_int, help="vessels stepped in lockstep (default 32)")
     t.add_argument("--updates-per-step", type=_positive_int, help="gradient updates per vector step")
-    t.add_argument("--random-start", action="store_true", help="train from random safe starts")
+    t.add_argument(
+        "--random-start",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="train from exploring starts (default: the scenario's, else off)",
+    )
     t.add_argument("--safety-half", type=int, metavar="PX", help="safety square half-size in px (default 10)")
     t.add_argument("--max-steps", type=_positive_int, help="episode truncation length (default 150)")
     t.add_argument("--hidden", type=_positive_int, nargs=2, metavar=("H1", "H2"), help="hidden layer sizes")
@@ -283,7 +288,8 @@ def _train_config(args: argparse.Namespace) -> Any:
         if mode is not None and sc.mode is not None and mode != sc.mode:
             raise CliError(f"scenario {args.scenario} is {sc.mode}-shape; drop --mode {mode}")
         map_name, speed, mode = sc.map, speed or sc.speed, mode or sc.mode
-        args.random_start = args.random_start or sc.random_start
+        if args.random_start is None:
+            args.random_start = sc.random_start
         for name in (
             "progress",
             "shield",
@@ -307,7 +313,7 @@ def _train_config(args: argparse.Namespace) -> Any:
         seed=args.seed,
         num_envs=args.envs,
         updates_per_step=args.updates_per_step,
-        random_start=args.random_start or None,
+        random_start=args.random_start,
         init_from=str(args.init_from) if args.init_from else None,
         hidden=tuple(args.hidden) if args.hidden else None,
         safety_half=args.safety_half,
@@ -369,7 +375,7 @@ def _resume_config(args: argparse.Namespace) -> Any:
         "viability",
     )
     given = [f"--{k.replace('_', '-')}" for k in fixed if getattr(args, k) is not None]
-    if args.random_start or args.out is not None or given:
+    if args.random_start is not None or args.out is not None or given:
         raise CliError(f"--resume continues the run with its own config; drop {', '.join(given) or '--out'}")
     cfg = load_config(args.resume)
     if cfg.kind != args.kind:

@@ -79,9 +79,9 @@ def plot_map(grid: OccupancyGrid, path: str | Path, title: str | None = None) ->
     _save(fig, path)
 
 
-def plot_trajectories(grid: OccupancyGrid, rollout: dict[str, Any], path: str | Path, title: str | None = None) -> None:
-    """Trajectory figure (paper Fig. 10 / 12): one path per vessel in ``rollout["vessels"]`` (eval JSON shape)."""
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+def draw_trajectories(ax: Axes, grid: OccupancyGrid, rollout: dict[str, Any], title: str | None = None) -> None:
+    """One path per vessel of ``rollout["vessels"]`` (eval JSON shape) on the map; formations get the triangle
+    every few steps, leader red, followers blue and yellow (paper Figs. 10, 12, 14)."""
     draw_map(ax, grid, rollout.get("goal"), rollout.get("goal_half"))
     vessels = rollout["vessels"]
     single = len(vessels) == 1
@@ -103,7 +103,30 @@ def plot_trajectories(grid: OccupancyGrid, rollout: dict[str, Any], path: str | 
     if not single:
         ax.legend(loc="upper right", fontsize=8)
     outcome = "success" if rollout.get("success") else ("collision" if rollout.get("collision") else "no arrival")
-    ax.set_title(title or f"{rollout.get('map', grid.name)}: {outcome} in {rollout.get('steps')} steps")
+    steps = f"{outcome} in {rollout.get('steps')} steps"
+    ax.set_title(f"{title}: {steps}" if title else f"{rollout.get('map', grid.name)}: {steps}")
+
+
+def plot_trajectories(grid: OccupancyGrid, rollout: dict[str, Any], path: str | Path, title: str | None = None) -> None:
+    """Trajectory figure of one rollout (see :func:`draw_trajectories`)."""
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    draw_trajectories(ax, grid, rollout)
+    if title:
+        ax.set_title(title)
+    _save(fig, path)
+
+
+def plot_trajectory_grid(
+    panels: Sequence[tuple[OccupancyGrid, dict[str, Any], str]], path: str | Path, ncols: int = 4
+) -> None:
+    """Several rollouts side by side, e.g. fixed over flexible per map: ``(map, eval JSON, panel title)``."""
+    nrows = -(-len(panels) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 4.6 * nrows), squeeze=False)
+    for ax in axes.ravel()[len(panels) :]:
+        ax.axis("off")
+    for ax, (grid, rollout, title) in zip(axes.ravel(), panels):
+        draw_trajectories(ax, grid, rollout, title)
+    fig.tight_layout()
     _save(fig, path)
 
 
@@ -152,10 +175,16 @@ def plot_training_curve(
 def plot_pair_distances(rollout: dict[str, Any], path: str | Path, title: str | None = None) -> None:
     """Formation pair distances over time against their allowed ranges (paper Fig. 13 / 15)."""
     m = rollout["metrics"]
+    widths = m.get("narrows", {}).get("passage_width_px")
+    threshold = m.get("narrows", {}).get("threshold_px")
     fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
     for ax, (name, d), colour in zip(axes, m["pair_distance_px"].items(), ("tab:red", "tab:purple", "tab:blue")):
         lo, hi = m["pair_range_px"][name]
         ax.axhspan(lo, hi, color="tab:green", alpha=0.15, label="allowed range")
+        if widths is not None and threshold is not None:
+            inside = [t for t, w in enumerate(widths) if w < threshold]
+            for k, t in enumerate(inside):  # steps where the water across the track is narrower than D3 max
+                ax.axvspan(t - 0.5, t + 0.5, color="0.6", alpha=0.25, lw=0, label="narrows" if k == 0 else None)
         ax.plot(np.arange(len(d)), d, "-o", color=colour, markersize=2.5, linewidth=1.2, label=name)
         ax.set_ylabel("px")
         ax.legend(loc="upper right", fontsize=7)

@@ -54,7 +54,8 @@ SCENARIOS: dict[str, NamedScenario] = {
                 FORMATION_SPEED,
                 f"formation, {mode} shape, map {m}",
                 mode,
-                random_start=mode == "flexible",
+                # Exploring starts where the scenario start alone did not train within the budget.
+                random_start=mode == "flexible" and m in ("complex", "dense"),
                 progress=FLEXIBLE_PROGRESS if mode == "flexible" else None,
                 shield=FLEXIBLE_SHIELD if mode == "flexible" else None,
             )

@@ -428,16 +428,16 @@ class FormationCore(BatchedCore):
                 arrive = segment_hits_box(sx.ravel(), sy.ravel(), px.ravel(), py.ravel(), gx, gy, gh)
                 done |= alive & arrive.reshape(px.shape) & near_leader
             safe[near] = alive.reshape(near.size, 3, -1).any(axis=-1)
-        safe, clear1 = safe.reshape(n, 3, 3), clear1.reshape(n, 3, 3)
-        leader_goal = goal1.reshape(n, 3, 3)[:, 0] & clear1[:, 0]  # (n, first action of the leader)
+        safe3, clear3 = safe.reshape(n, 3, 3), clear1.reshape(n, 3, 3)  # (n, vessel, first action)
+        leader_goal = goal1.reshape(n, 3, 3)[:, 0] & clear3[:, 0]  # (n, first action of the leader)
         vessels = np.arange(3)
         qx, qy = qx1.reshape(n, 3, 3), qy1.reshape(n, 3, 3)
         nx, ny = qx[:, vessels, JOINT_TABLE], qy[:, vessels, JOINT_TABLE]  # (n, 27, 3) next positions
         apart = np.ones((n, N_JOINT), bool)
         for i, j in PAIRS:
             apart &= np.hypot(nx[..., i] - nx[..., j], ny[..., i] - ny[..., j]) >= cfg.min_separation
-        n_safe = safe[:, vessels, JOINT_TABLE].sum(axis=-1) + 3 * apart  # (n, 27): 6 = every vessel safe and apart
-        finishes = leader_goal[:, JOINT_TABLE[:, 0]] & clear1[:, vessels, JOINT_TABLE].all(axis=-1) & apart
+        n_safe = safe3[:, vessels, JOINT_TABLE].sum(axis=-1) + 3 * apart  # (n, 27): 6 = every vessel safe and apart
+        finishes = leader_goal[:, JOINT_TABLE[:, 0]] & clear3[:, vessels, JOINT_TABLE].all(axis=-1) & apart
         # Where no joint action is safe for all three, keep those that are safe for the most vessels.
         mask: BoolArray = (n_safe == n_safe.max(axis=1, keepdims=True)) | finishes
         return mask
