@@ -421,3 +421,29 @@ def test_trajectory_grid_figure(tmp_path):
     plot_trajectory_grid([(grid, rollout, "fixed"), (grid, rollout, "flexible"), (grid, rollout, "x")], out, ncols=3)
     w, h = Image.open(out).size
     assert w > 2.5 * h  # three panels in one row
+
+
+def test_turning_aware_steps_to_go():
+    # Open water, goal square [485, 515] x [285, 315], 30 px/step: from (200, 300) heading at it the goal is
+    # 285 px away, 10 steps (lattice: +-1); heading away the vessel must first turn 180 deg, 18 turns of 10 deg,
+    # so at least 18 steps. The turning-aware progress term credits one step's speed for a straight step.
+    from usvnav.envs.viability import ViabilityTable
+    from usvnav.maps import Scenario
+
+    grid = OccupancyGrid(np.zeros((600, 600), bool), "open")
+    sc = Scenario((200.0, 300.0, 0.0), (500.0, 300.0), 15.0)
+    vt = ViabilityTable(grid, sc, 30.0, 0)
+    towards = float(vt.steps_to_goal(np.array(200.0), np.array(300.0), np.array(0.0)))
+    away = float(vt.steps_to_goal(np.array(200.0), np.array(300.0), np.array(np.pi)))
+    assert 9 <= towards <= 11
+    assert away >= 18
+    assert float(vt.steps_to_goal(np.array(500.0), np.array(300.0), np.array(0.0))) == 0.0  # in the goal area
+    rc = FormationRewardConfig(progress=0.005)
+    core = make_formation_core(
+        1, map=grid, start=(200.0, 300.0, 0.0), goal=(500.0, 300.0), goal_half=15.0, speed=30.0, autoreset=False
+    )
+    object.__setattr__(core, "config", FormationConfig(speed=30.0, rewards=rc, progress_metric="turning"))
+    object.__setattr__(core, "_turning", vt)
+    core.reset_envs(np.arange(1), start=(200.0, 300.0, 0.0))
+    out = core.step(np.array([13]))
+    assert float(out.terms["progress"][0]) == pytest.approx(0.005 * 30.0 * 1.0)  # one step closer

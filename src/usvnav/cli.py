@@ -106,6 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="formation safety shield: mask joint actions with no collision-free STEPS-step continuation (0 off)",
     )
     t.add_argument(
+        "--progress-metric",
+        choices=["geodesic", "turning"],
+        help="distance-to-go of --progress: fast-marching geodesic (default) or turning-limited steps to go",
+    )
+    t.add_argument(
         "--viability",
         type=int,
         metavar="STEPS",
@@ -295,12 +300,13 @@ def _train_config(args: argparse.Namespace) -> Any:
             "shield",
             "viability",
             "observation",
+            "progress_metric",
         ):  # the scenario's learning aids unless overridden
             if getattr(args, name) is None:
                 setattr(args, name, getattr(sc, name))
     if mode is not None and args.kind != "formation":
         raise CliError("--mode applies to 'train formation' only")
-    for flag in ("progress", "observation", "factored", "shield", "viability"):
+    for flag in ("progress", "observation", "factored", "shield", "viability", "progress_metric"):
         if getattr(args, flag) is not None and args.kind != "formation":
             raise CliError(f"--{flag} applies to 'train formation' only")
     return resolve_config(
@@ -324,6 +330,7 @@ def _train_config(args: argparse.Namespace) -> Any:
         factored=None if args.factored is None else (3 if args.factored else 0),
         shield=args.shield,
         viability=args.viability,
+        progress_metric=args.progress_metric,
     )
 
 
@@ -373,6 +380,7 @@ def _resume_config(args: argparse.Namespace) -> Any:
         "factored",
         "shield",
         "viability",
+        "progress_metric",
     )
     given = [f"--{k.replace('_', '-')}" for k in fixed if getattr(args, k) is not None]
     if args.random_start is not None or args.out is not None or given:

@@ -87,6 +87,8 @@ class TrainConfig:
     """Formation safety shield lookahead in steps (0: off; :class:`usvnav.envs.formation.FormationConfig`)."""
     viability: int = 0
     """Horizon of the shield's per-vessel viability table (0: off; :mod:`usvnav.envs.viability`)."""
+    progress_metric: str = "geodesic"
+    """Distance-to-go of the formation's progress term: "geodesic" or "turning" (see ``FormationConfig``)."""
     observation: str = "paper"
     """Formation observation: "paper" (SPEC 4's 9 features) or "sensors" (plus range sensors and guidance;
     :class:`usvnav.envs.formation.FormationConfig`)."""
@@ -142,6 +144,7 @@ class TrainConfig:
                 observation=self.observation,
                 shield=self.shield,
                 viability=self.viability,
+                progress_metric=self.progress_metric,
             )
         return SingleUSVConfig(
             speed=float(self.speed),
@@ -274,6 +277,7 @@ def scenario_config(name: str, preset_name: str | None = None, **overrides: Any)
         "observation": sc.observation,
         "shield": sc.shield,
         "viability": sc.viability,
+        "progress_metric": sc.progress_metric,
     }
     return resolve_config(sc.kind, preset_name, **{**base, **overrides})
 

@@ -37,6 +37,8 @@ SENSOR_ANGLES_DEG = (-90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0)
 """Bearings (relative to each vessel's heading) of the range sensor of ``observation="sensors"``."""
 SENSOR_OBS_DIM = FORMATION_OBS_DIM + 3 * len(SENSOR_ANGLES_DEG) + 3
 START_HEADING_SPREAD = math.radians(30.0)
+PROGRESS_STEP_CAP = 3.0
+"""Largest gain or loss (in steps) the turning-aware progress term credits for one step."""
 """Exploring starts head down the geodesic towards the goal, plus a uniform turn of at most this much."""
 PAIRS = ((0, 1), (0, 2), (1, 2))
 """The pairs of the formation-distance term: (leader, f1) -> D1, (leader, f2) -> D2, (f1, f2) -> D3."""
@@ -129,6 +131,10 @@ class FormationConfig:
     sequence of ``shield`` steps (each vessel on its own), the three next positions stay ``min_separation``
     apart, or the leader reaches the goal; acting and the TD target use only those (when none is, those safe
     for the most vessels). The MDP is unchanged; the shield removes the actions that lead into land for sure."""
+    progress_metric: str = "geodesic"
+    """Distance-to-go of the ``progress`` reward term: "geodesic" (fast marching through water, px) or "turning"
+    (fewest steps on the turning-limited pose lattice of :mod:`usvnav.envs.viability`, times ``speed``): the
+    geodesic of a point vessel runs through gaps a 172 px turning radius cannot follow."""
     viability: int = 0
     """usvnav's addition, off in the paper's MDP: extend the shield with a per-vessel viability table of this many
     steps (:mod:`usvnav.envs.viability`): a vessel's next pose must also be viable for that long. Exploring
@@ -154,6 +160,8 @@ class FormationConfig:
             raise ValueError(f"shield must be a lookahead of 0 to 6 steps, got {self.shield!r}")
         if isinstance(self.viability, bool) or not isinstance(self.viability, int) or not 0 <= self.viability <= 50:
             raise ValueError(f"viability must be a horizon of 0 to 50 steps, got {self.viability!r}")
+        if self.progress_metric not in ("geodesic", "turning"):
+            raise ValueError(f"progress_metric must be 'geodesic' or 'turning', got {self.progress_metric!r}")
         if self.viability and not self.shield:
             raise ValueError("viability extends the shield: set shield >= 1 too")
         if self.observation not in ("paper", "sensors"):
@@ -227,10 +235,13 @@ class FormationCore(BatchedCore):
         self.final_mask = self.mask.copy()
         """The shield's mask of the state each env reached in the last step (before any auto-reset)."""
         self._viability = None
-        if self.config.viability:
+        self._turning = None
+        if self.config.viability or self.config.progress_metric == "turning":
             from usvnav.envs.viability import ViabilityTable
 
-            self._viability = ViabilityTable.build(grid, self.scenario, self.config.speed, self.config.viability)
+            table = ViabilityTable.build(grid, self.scenario, self.config.speed, self.config.viability)
+            self._viability = table if self.config.viability else None
+            self._turning = table if self.config.progress_metric == "turning" else None
         if sensors:
             self.obs_dim = SENSOR_OBS_DIM
             self._sensor_angles = np.deg2rad(np.array(SENSOR_ANGLES_DEG))
@@ -377,7 +388,7 @@ class FormationCore(BatchedCore):
             "formation_distance": rc.formation_distance * out_of_range,
             "formation_position": rc.formation_position * broken_rules(x1, y1, cfg.position_rules),
             "action": np.where(headings_differ, rc.action, 0.0) if cfg.mode == "fixed" else np.zeros(len(a)),
-            "progress": self._progress(x[:, 0], y[:, 0], x1[:, 0], y1[:, 0]),
+            "progress": self._progress(x[:, 0], y[:, 0], phi[:, 0], x1[:, 0], y1[:, 0], phi1[:, 0]),
         }
         reward = np.asarray(sum(terms.values()), np.float64)
         self.x, self.y, self.phi = x1, y1, phi1
@@ -456,10 +467,19 @@ class FormationCore(BatchedCore):
         result: FloatArray = table[iy, ix].astype(np.float64)
         return result
 
-    def _progress(self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray) -> FloatArray:
-        if self._geodesic is None:
+    def _progress(
+        self, x0: FloatArray, y0: FloatArray, phi0: FloatArray, x1: FloatArray, y1: FloatArray, phi1: FloatArray
+    ) -> FloatArray:
+        c = self.config.rewards.progress
+        if c == 0:
             return np.zeros(x0.shape)
-        result: FloatArray = self.config.rewards.progress * (self.geodesic_px(x0, y0) - self.geodesic_px(x1, y1))
+        if self._turning is not None:
+            # Steps to go on the turning-limited lattice, one step = speed px; a step off the lattice's reach (into
+            # land, or from an unreachable pose) counts at most as PROGRESS_STEP_CAP steps either way.
+            gain = self._turning.steps_to_goal(x0, y0, phi0) - self._turning.steps_to_goal(x1, y1, phi1)
+            steps: FloatArray = c * self.config.speed * np.clip(gain, -PROGRESS_STEP_CAP, PROGRESS_STEP_CAP)
+            return steps
+        result: FloatArray = c * (self.geodesic_px(x0, y0) - self.geodesic_px(x1, y1))
         return result
 
     @property

@@ -27,6 +27,8 @@ from usvnav.maps.geometry import CollisionRaster, in_box
 from usvnav.maps.grid import OccupancyGrid, Scenario
 
 N_HEADINGS = 36
+MAX_STEPS = 200
+"""Cap of :meth:`ViabilityTable.steps_to_goal` (and its value where the goal cannot be reached)."""
 TURNS_BINS = (-1, 0, 1)
 """The per-vessel actions (-10, 0, +10 deg) in heading bins."""
 
@@ -73,10 +75,33 @@ class ViabilityTable:
         viable = np.tile(free, N_HEADINGS)
         refuge = np.tile(goal & free, N_HEADINGS)
         flat_next = nxt.transpose(1, 0, 2).reshape(3, -1)  # (action, state)
+        self._free, self._refuge, self._next = np.tile(free, N_HEADINGS), refuge, flat_next
+        self._steps: NDArray[np.float64] | None = None
         for _ in range(self.horizon):
             padded = np.append(viable, False)  # index -1 -> False
             viable = refuge | (np.tile(free, N_HEADINGS) & padded[flat_next].any(axis=0))
         self.table = viable.reshape(N_HEADINGS, self.ny, self.nx)
+
+    def steps_to_goal(self, x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray:
+        """Fewest steps from each pose's lattice state into the goal area for a vessel with this speed and turn
+        limit (shortest path on the same lattice, land inflated as for viability): a time-to-go that, unlike the
+        geodesic distance, knows the turning radius. Unreachable and off-map poses read ``MAX_STEPS``."""
+        if self._steps is None:
+            t = np.where(self._refuge, 0.0, float(MAX_STEPS))
+            for _ in range(MAX_STEPS):
+                best = np.append(t, float(MAX_STEPS))[self._next].min(axis=0) + 1.0
+                new = np.where(self._refuge, 0.0, np.where(self._free, np.minimum(best, MAX_STEPS), MAX_STEPS))
+                if np.array_equal(new, t):
+                    break
+                t = new
+            self._steps = t.reshape(N_HEADINGS, self.ny, self.nx)
+        ix = np.floor(np.asarray(x) / self.cell).astype(np.int64)
+        iy = np.floor(np.asarray(y) / self.cell).astype(np.int64)
+        hb = np.round((np.asarray(phi) - self.offset) / math.radians(10.0)).astype(np.int64) % N_HEADINGS
+        inside = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+        out = np.full(np.shape(ix), float(MAX_STEPS))
+        out[inside] = self._steps[hb[inside], iy[inside], ix[inside]]
+        return out
 
     def _angle(self, hb: int) -> float:
         return self.offset + math.radians(10.0) * hb
