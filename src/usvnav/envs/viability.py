@@ -95,23 +95,25 @@ class ViabilityTable:
                     break
                 t = new
             self._steps = t.reshape(N_HEADINGS, self.ny, self.nx)
+        hb, iy, ix, inside = self._lattice(x, y, phi)
+        out = np.full(np.shape(ix), float(MAX_STEPS))
+        out[inside] = self._steps[hb[inside], iy[inside], ix[inside]]
+        return out
+
+    def _lattice(self, x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64]) -> tuple[NDArray, ...]:
+        """Heading bin, row, column of each pose's lattice state, and whether it lies on the map."""
         ix = np.floor(np.asarray(x) / self.cell).astype(np.int64)
         iy = np.floor(np.asarray(y) / self.cell).astype(np.int64)
         hb = np.round((np.asarray(phi) - self.offset) / math.radians(10.0)).astype(np.int64) % N_HEADINGS
         inside = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
-        out = np.full(np.shape(ix), float(MAX_STEPS))
-        out[inside] = self._steps[hb[inside], iy[inside], ix[inside]]
-        return out
+        return hb, iy, ix, inside
 
     def _angle(self, hb: int) -> float:
         return self.offset + math.radians(10.0) * hb
 
     def viable(self, x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Table lookup for poses (any shape); poses off the map are not viable."""
-        ix = np.floor(np.asarray(x) / self.cell).astype(np.int64)
-        iy = np.floor(np.asarray(y) / self.cell).astype(np.int64)
-        hb = np.round((np.asarray(phi) - self.offset) / math.radians(10.0)).astype(np.int64) % N_HEADINGS
-        inside = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+        hb, iy, ix, inside = self._lattice(x, y, phi)
         out = np.zeros(np.shape(ix), bool)
         out[inside] = self.table[hb[inside], iy[inside], ix[inside]]
         return out
