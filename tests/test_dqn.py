@@ -176,3 +176,51 @@ def test_config_validation():
     ):
         with pytest.raises(ValueError):
             DQNConfig(**bad)
+
+
+def test_n_step_memory_hand_computed():
+    # Two envs, n = 3, gamma = 0.5. Env 0 runs 4 steps with rewards 1, 2, 3, 4 and is truncated at the 4th;
+    # env 1 terminates at its 2nd step (rewards 10, 20) and restarts (reward 5 at steps 3, 4).
+    mem = ReplayMemory(100, 1, n_step=3, gamma=0.5, num_envs=2)
+    rewards = [(1.0, 10.0), (2.0, 20.0), (3.0, 5.0), (4.0, 5.0)]
+    term = [(False, False), (False, True), (False, False), (False, False)]
+    trunc = [(False, False), (False, False), (False, False), (True, False)]
+    for t in range(4):
+        mem.add_step(
+            np.array([[t], [10 + t]], np.float32),
+            np.array([t, t]),
+            np.array(rewards[t]),
+            np.array([[t + 1], [10 + t + 1]], np.float32),
+            np.array(term[t]),
+            np.array(trunc[t]),
+        )
+    got = {
+        (float(o[0]), int(a)): (float(r), float(no[0]), float(d), float(tm))
+        for o, a, r, no, d, tm in zip(
+            mem.obs[: mem.size],
+            mem.action[: mem.size],
+            mem.reward[: mem.size],
+            mem.next_obs[: mem.size],
+            mem.discount[: mem.size],
+            mem.terminated[: mem.size],
+        )
+    }
+    # Env 1 terminated after 2 steps: both waiting transitions end there, no bootstrap.
+    assert got[(10.0, 0)] == (10 + 0.5 * 20, 12.0, 0.25, 1.0)
+    assert got[(11.0, 1)] == (20.0, 12.0, 0.5, 1.0)
+    # Env 0 after 3 rewards: the first transition, R = 1 + 0.5 * 2 + 0.25 * 3, bootstraps from s_3 with 0.125.
+    assert got[(0.0, 0)] == (2.75, 3.0, 0.125, 0.0)
+    # Truncated at step 4: the rest flush with what they have and still bootstrap from the final state.
+    assert got[(1.0, 1)] == (2 + 0.5 * 3 + 0.25 * 4, 4.0, 0.125, 0.0)
+    assert got[(2.0, 2)] == (3 + 0.5 * 4, 4.0, 0.25, 0.0)
+    assert got[(3.0, 3)] == (4.0, 4.0, 0.5, 0.0)
+    assert len(got) == 6  # env 1's restarted episode (steps 3, 4) is still waiting
+    assert int(mem._p_count[1]) == 2 and int(mem._p_count[0]) == 0
+    y = td_target(
+        np.array([2.75], np.float32),
+        np.array([0.0], np.float32),
+        0.9,
+        np.array([[4.0]], np.float32),
+        discount=np.array([0.125], np.float32),
+    )
+    assert y[0] == pytest.approx(2.75 + 0.125 * 4.0)  # the stored discount, not gamma, scales the bootstrap

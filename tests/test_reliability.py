@@ -207,17 +207,20 @@ def test_config_accepts_or_names_the_problem(overrides):
 
 def test_shielded_formation_resume_matches_an_uninterrupted_run(tmp_path):
     # A flexible formation with every stateful aid on (exploring starts redrawn by the viability table, shield
-    # masks stored in the replay memory, geodesic progress): stopping and resuming gives bit-identical weights.
+    # masks stored in the replay memory, geodesic progress, 3-step returns with transitions still waiting for
+    # their rewards at the stop): stopping and resuming gives bit-identical weights.
     from safetensors.numpy import load_file
 
     from usvnav.train import scenario_config, train
 
-    cfg = scenario_config("fig14c", episodes=100_000, learning_starts=200, eval_every=1_000, shield=2, viability=4)
+    cfg = scenario_config(
+        "fig14c", episodes=100_000, learning_starts=200, eval_every=1_000, shield=2, viability=4, n_step=3
+    )
     train(cfg, tmp_path / "a", progress=False, max_env_steps=3_200)
     train(cfg, tmp_path / "b", progress=False, max_env_steps=1_600)
     train(cfg, tmp_path / "b", progress=False, max_env_steps=3_200, resume=True)
     a = load_file(str(tmp_path / "a" / "checkpoint.safetensors"))
     b = load_file(str(tmp_path / "b" / "checkpoint.safetensors"))
-    assert any(k.startswith("replay.next_mask") for k in a)
+    assert "replay.next_mask" in a and "replay.nstep_obs" in a
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)

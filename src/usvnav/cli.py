@@ -89,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--max-steps", type=_positive_int, help="episode truncation length (default 150)")
     t.add_argument("--hidden", type=_positive_int, nargs=2, metavar=("H1", "H2"), help="hidden layer sizes")
     t.add_argument("--lr", type=_positive_float, help="RMSProp learning rate")
+    t.add_argument("--n-step", type=_positive_int, help="n-step returns (default 1, the paper's one-step target)")
     t.add_argument(
         "--shield",
         type=int,
@@ -322,6 +323,7 @@ def _train_config(args: argparse.Namespace) -> Any:
         shield=args.shield,
         viability=args.viability,
         progress_metric=args.progress_metric,
+        n_step=args.n_step,
     )
 
 
@@ -372,6 +374,7 @@ def _resume_config(args: argparse.Namespace) -> Any:
         "shield",
         "viability",
         "progress_metric",
+        "n_step",
     )
     given = [f"--{k.replace('_', '-')}" for k in fixed if getattr(args, k) is not None]
     if args.random_start is not None or args.out is not None or given:

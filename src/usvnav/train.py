@@ -83,6 +83,8 @@ class TrainConfig:
     """Reward coefficients of the formation (formations only)."""
     min_in_shape: float = 0.9
     """Fixed-shape formations count as solved only with all pair distances in range on this fraction of steps."""
+    n_step: int = 1
+    """n-step returns: each transition's target sums n discounted rewards before bootstrapping (1: the paper)."""
     shield: int = 0
     """Formation safety shield lookahead in steps (0: off; :class:`usvnav.envs.formation.FormationConfig`)."""
     viability: int = 0
@@ -111,7 +113,7 @@ class TrainConfig:
             raise ValueError("the shield applies to formations only")
         if not 0.0 <= self.min_in_shape <= 1.0:
             raise ValueError(f"min_in_shape must be in [0, 1], got {self.min_in_shape!r}")
-        for name in ("episodes", "num_envs", "updates_per_step", "memory", "max_steps", "eval_every"):
+        for name in ("episodes", "num_envs", "updates_per_step", "memory", "max_steps", "eval_every", "n_step"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
@@ -495,7 +497,14 @@ def train(
     if cfg.init_from is not None and not resume:
         _init_from(agent, Path(cfg.init_from))
     shielded = isinstance(core, FormationCore) and core.config.shield > 0
-    memory = ReplayMemory(cfg.memory, core.obs_dim, core.n_actions if shielded else 0)
+    memory = ReplayMemory(
+        cfg.memory,
+        core.obs_dim,
+        core.n_actions if shielded else 0,
+        n_step=cfg.n_step,
+        gamma=cfg.dqn.gamma,
+        num_envs=cfg.num_envs,
+    )
     ep_return = np.zeros(cfg.num_envs)
     ep_len = np.zeros(cfg.num_envs, np.int64)
     best_policy: dict[str, np.ndarray] | None = None
@@ -554,7 +563,9 @@ def train(
                 eps = cfg.epsilon_start + frac * (cfg.epsilon - cfg.epsilon_start)
             actions = agent.act(obs, eps, rng_act, _mask(core))
             step = core.step(actions)
-            memory.add(obs, actions, step.reward, step.final_obs, step.terminated, _final_mask(core))
+            memory.add_step(
+                obs, actions, step.reward, step.final_obs, step.terminated, step.truncated, _final_mask(core)
+            )
             obs = step.obs
             state.env_steps += cfg.num_envs
             ep_return += step.reward

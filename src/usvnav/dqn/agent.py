@@ -83,10 +83,12 @@ def td_target(
     next_q_target: F32,
     next_q_online: F32 | None = None,
     next_mask: NDArray[np.bool_] | None = None,
+    discount: F32 | None = None,
 ) -> F32:
     """y = r on termination, else r + gamma * Q_target(s', a*), with a* = argmax Q_target (DQN) or argmax
     Q_online (Double DQN, when ``next_q_online`` is given), over the actions ``next_mask`` allows in s' (all when
-    None). Truncated transitions are not terminated."""
+    None). ``discount`` replaces gamma per transition (n-step returns: gamma^k). Truncated transitions are not
+    terminated."""
     if next_mask is not None:
         next_q_target = np.where(next_mask, next_q_target, -np.inf)
         if next_q_online is not None:
@@ -96,7 +98,8 @@ def td_target(
     else:
         a_star = next_q_online.argmax(axis=1)
         next_v = next_q_target[np.arange(a_star.size), a_star]
-    y: F32 = (reward + gamma * (1.0 - terminated) * next_v).astype(np.float32)
+    g = gamma if discount is None else discount
+    y: F32 = (reward + g * (1.0 - terminated) * next_v).astype(np.float32)
     return y
 
 
@@ -181,7 +184,7 @@ class DQNAgent:
         cfg = self.config
         next_q_t = self._joint(self.target.forward(batch.next_obs))
         next_q_o = self._joint(self.online.forward(batch.next_obs)) if cfg.double_dqn else None
-        y = td_target(batch.reward, batch.terminated, cfg.gamma, next_q_t, next_q_o, batch.next_mask)
+        y = td_target(batch.reward, batch.terminated, cfg.gamma, next_q_t, next_q_o, batch.next_mask, batch.discount)
         out, cache = self.online.forward_cached(batch.obs)
         q = self._joint(out)
         rows = np.arange(y.size)
