@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from usvnav.envs.kinematics import advance, wrap_angle
 from usvnav.envs.single import BatchedCore, StepBatch
+from usvnav.envs.viability import MAX_STEPS
 from usvnav.maps.generate import check_scenario
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
@@ -137,8 +138,9 @@ class FormationConfig:
     geodesic of a point vessel runs through gaps a 172 px turning radius cannot follow."""
     viability: int = 0
     """usvnav's addition, off in the paper's MDP: extend the shield with a per-vessel viability table of this many
-    steps (:mod:`usvnav.envs.viability`): a vessel's next pose must also be viable for that long. Exploring
-    starts are then drawn among viable poses."""
+    steps (:mod:`usvnav.envs.viability`): a vessel's next pose must also be viable for that long, and the
+    leader's must keep the goal area reachable on that lattice. Exploring starts are then drawn among viable
+    poses."""
     random_start: bool = False
     """Exploring starts: each episode puts the leader on a random water cell 10 px clear of land and connected to
     the goal, the followers at their usual offsets (their cells also in that pool), all three heading down the
@@ -418,11 +420,12 @@ class FormationCore(BatchedCore):
         hit1 = self.raster.move_checks(x0, y0, qx1.ravel(), qy1.ravel())[0].reshape(-1, 3)
         goal1 = segment_hits_box(x0, y0, qx1.ravel(), qy1.ravel(), gx, gy, gh).reshape(-1, 3) & leader[:, None]
         clear1 = ~hit1
-        safe = clear1.copy()
+        safe = clear1.copy()  # (3n, first action); deeper levels below for vessels near land
         if self._viability is not None:
-            safe &= self._viability.viable(
-                qx1, qy1, ph1
-            )  # (3n, first action); deeper levels below for vessels near land
+            safe &= self._viability.viable(qx1, qy1, ph1)
+            # The leader must also keep the goal area within reach of its turning radius (on the same lattice).
+            reach = self._viability.steps_to_goal(qx1, qy1, ph1) < MAX_STEPS
+            safe &= reach | ~leader[:, None]
         near = np.flatnonzero(self.raster.clearance(vx, vy) <= cfg.shield * cfg.speed + 2.0)
         if cfg.shield > 1 and near.size:
             px, py, ph = qx1[near], qy1[near], ph1[near]  # (m, leaves)
