@@ -496,11 +496,10 @@ def train(
     agent = DQNAgent(core.obs_dim, core.n_actions, cfg.dqn, rng_agent)
     if cfg.init_from is not None and not resume:
         _init_from(agent, Path(cfg.init_from))
-    shielded = isinstance(core, FormationCore) and core.config.shield > 0
     memory = ReplayMemory(
         cfg.memory,
         core.obs_dim,
-        core.n_actions if shielded else 0,
+        core.n_actions if _mask(core) is not None else 0,
         n_step=cfg.n_step,
         gamma=cfg.dqn.gamma,
         num_envs=cfg.num_envs,

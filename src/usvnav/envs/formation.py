@@ -293,11 +293,16 @@ class FormationCore(BatchedCore):
                 ok &= inside
                 ok[inside] &= pool[fy[inside], fx[inside]]
             self._start_cells = (iy * self.grid.width + ix)[ok]
-        assert self._downhill is not None
-        cells = self.rng.choice(self._start_cells, size=n)
-        iy, ix = np.divmod(cells, self.grid.width)
-        heading = self._downhill[iy, ix] + self.rng.uniform(-START_HEADING_SPREAD, START_HEADING_SPREAD, n)
-        out = np.stack([ix + 0.5, iy + 0.5, wrap_angle(heading)], axis=1)
+        downhill, cells_pool = self._downhill, self._start_cells
+        assert downhill is not None
+
+        def draw(k: int) -> NDArray[np.float64]:
+            """k leader poses: a pool cell's centre, heading down the geodesic +- the spread."""
+            iy, ix = np.divmod(self.rng.choice(cells_pool, size=k), self.grid.width)
+            heading = downhill[iy, ix] + self.rng.uniform(-START_HEADING_SPREAD, START_HEADING_SPREAD, k)
+            return np.stack([ix + 0.5, iy + 0.5, wrap_angle(heading)], axis=1)
+
+        out = draw(n)
         if self._viability is not None:  # redraw starts from which some vessel is doomed (a few rounds)
             (ox1, oy1), (ox2, oy2) = self.config.offsets
             for _ in range(8):
@@ -306,10 +311,7 @@ class FormationCore(BatchedCore):
                 bad = np.flatnonzero(~self._viability.viable(vx, vy, np.repeat(lphi, 3, axis=1)).all(axis=1))
                 if bad.size == 0:
                     break
-                cells = self.rng.choice(self._start_cells, size=bad.size)
-                iy, ix = np.divmod(cells, self.grid.width)
-                spread = self.rng.uniform(-START_HEADING_SPREAD, START_HEADING_SPREAD, bad.size)
-                out[bad] = np.stack([ix + 0.5, iy + 0.5, wrap_angle(self._downhill[iy, ix] + spread)], axis=1)
+                out[bad] = draw(bad.size)
         return out
 
     def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
