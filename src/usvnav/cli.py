@@ -109,6 +109,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="extend the shield with a per-vessel viability table of this horizon (0 off)",
     )
     t.add_argument(
+        "--viability-cell",
+        type=_positive_float,
+        metavar="PX",
+        help="cell size of the viability lattice (default 3; 1 is finer and slower to build)",
+    )
+    t.add_argument(
         "--factored",
         action=argparse.BooleanOptionalAction,
         default=None,
@@ -291,6 +297,7 @@ def _train_config(args: argparse.Namespace) -> Any:
             "progress",
             "shield",
             "viability",
+            "viability_cell",
             "observation",
             "progress_metric",
         ):  # the scenario's learning aids unless overridden
@@ -298,7 +305,7 @@ def _train_config(args: argparse.Namespace) -> Any:
                 setattr(args, name, getattr(sc, name))
     if mode is not None and args.kind != "formation":
         raise CliError("--mode applies to 'train formation' only")
-    for flag in ("progress", "observation", "factored", "shield", "viability", "progress_metric"):
+    for flag in ("progress", "observation", "factored", "shield", "viability", "viability_cell", "progress_metric"):
         if getattr(args, flag) is not None and args.kind != "formation":
             raise CliError(f"--{flag} applies to 'train formation' only")
     return resolve_config(
@@ -322,6 +329,7 @@ def _train_config(args: argparse.Namespace) -> Any:
         factored=None if args.factored is None else (3 if args.factored else 0),
         shield=args.shield,
         viability=args.viability,
+        viability_cell=args.viability_cell,
         progress_metric=args.progress_metric,
         n_step=args.n_step,
     )
@@ -373,6 +381,7 @@ def _resume_config(args: argparse.Namespace) -> Any:
         "factored",
         "shield",
         "viability",
+        "viability_cell",
         "progress_metric",
         "n_step",
     )

@@ -22,6 +22,8 @@ class NamedScenario:
     """Formation safety-shield lookahead (None: the default, off)."""
     viability: int | None = None
     """Horizon of the shield's viability table (None: the default, off)."""
+    viability_cell: float | None = None
+    """Cell size (px) of the viability lattice (None: the default, 3 px)."""
     progress_metric: str | None = None
     """Distance-to-go of the progress term ("geodesic" or "turning"; None: the default, geodesic)."""
     progress: float | None = None

@@ -89,6 +89,8 @@ class TrainConfig:
     """Formation safety shield lookahead in steps (0: off; :class:`usvnav.envs.formation.FormationConfig`)."""
     viability: int = 0
     """Horizon of the shield's per-vessel viability table (0: off; :mod:`usvnav.envs.viability`)."""
+    viability_cell: float = 3.0
+    """Cell size (px) of the viability lattice (see ``FormationConfig.viability_cell``)."""
     progress_metric: str = "geodesic"
     """Distance-to-go of the formation's progress term: "geodesic" or "turning" (see ``FormationConfig``)."""
     observation: str = "paper"
@@ -146,6 +148,7 @@ class TrainConfig:
                 observation=self.observation,
                 shield=self.shield,
                 viability=self.viability,
+                viability_cell=float(self.viability_cell),
                 progress_metric=self.progress_metric,
             )
         return SingleUSVConfig(
@@ -279,6 +282,7 @@ def scenario_config(name: str, preset_name: str | None = None, **overrides: Any)
         "observation": sc.observation,
         "shield": sc.shield,
         "viability": sc.viability,
+        "viability_cell": sc.viability_cell,
         "progress_metric": sc.progress_metric,
     }
     return resolve_config(sc.kind, preset_name, **{**base, **overrides})

@@ -141,6 +141,10 @@ class FormationConfig:
     steps (:mod:`usvnav.envs.viability`): a vessel's next pose must also be viable for that long, and the
     leader's must keep the goal area reachable on that lattice. Exploring starts are then drawn among viable
     poses."""
+    viability_cell: float = 3.0
+    """Cell size (px) of the viability lattice; land is inflated by ``max(2, ceil(cell))`` px for it. 3 px builds
+    in about 2 s on a 500 px map; 1 px takes about 30 s and 1 GB but follows a pose's true reach closely enough
+    to thread gaps with a few px to spare (the coarse lattice is consistent at cell centres only)."""
     random_start: bool = False
     """Exploring starts: each episode puts the leader on a random water cell 10 px clear of land and connected to
     the goal, the followers at their usual offsets (their cells also in that pool), all three heading down the
@@ -162,6 +166,10 @@ class FormationConfig:
             raise ValueError(f"shield must be a lookahead of 0 to 6 steps, got {self.shield!r}")
         if isinstance(self.viability, bool) or not isinstance(self.viability, int) or not 0 <= self.viability <= 50:
             raise ValueError(f"viability must be a horizon of 0 to 50 steps, got {self.viability!r}")
+        if isinstance(self.viability_cell, bool) or not (
+            isinstance(self.viability_cell, int | float) and 0.5 <= self.viability_cell <= 10
+        ):
+            raise ValueError(f"viability_cell must be a lattice cell of 0.5 to 10 px, got {self.viability_cell!r}")
         if self.progress_metric not in ("geodesic", "turning"):
             raise ValueError(f"progress_metric must be 'geodesic' or 'turning', got {self.progress_metric!r}")
         if self.viability and not self.shield:
@@ -241,7 +249,9 @@ class FormationCore(BatchedCore):
         if self.config.viability or self.config.progress_metric == "turning":
             from usvnav.envs.viability import ViabilityTable
 
-            table = ViabilityTable.build(grid, self.scenario, self.config.speed, self.config.viability)
+            table = ViabilityTable.build(
+                grid, self.scenario, self.config.speed, self.config.viability, self.config.viability_cell
+            )
             self._viability = table if self.config.viability else None
             self._turning = table if self.config.progress_metric == "turning" else None
         if sensors:
@@ -423,11 +433,6 @@ class FormationCore(BatchedCore):
         goal1 = segment_hits_box(x0, y0, qx1.ravel(), qy1.ravel(), gx, gy, gh).reshape(-1, 3) & leader[:, None]
         clear1 = ~hit1
         safe = clear1.copy()  # (3n, first action); deeper levels below for vessels near land
-        if self._viability is not None:
-            safe &= self._viability.viable(qx1, qy1, ph1)
-            # The leader must also keep the goal area within reach of its turning radius (on the same lattice).
-            reach = self._viability.steps_to_goal(qx1, qy1, ph1) < MAX_STEPS
-            safe &= reach | ~leader[:, None]
         near = np.flatnonzero(self.raster.clearance(vx, vy) <= cfg.shield * cfg.speed + 2.0)
         if cfg.shield > 1 and near.size:
             px, py, ph = qx1[near], qy1[near], ph1[near]  # (m, leaves)
@@ -452,7 +457,19 @@ class FormationCore(BatchedCore):
         apart = np.ones((n, N_JOINT), bool)
         for i, j in PAIRS:
             apart &= np.hypot(nx[..., i] - nx[..., j], ny[..., i] - ny[..., j]) >= cfg.min_separation
-        n_safe = safe3[:, vessels, JOINT_TABLE].sum(axis=-1) + 3 * apart  # (n, 27): 6 = every vessel safe and apart
+        joint_safe = safe3[:, vessels, JOINT_TABLE]  # (n, 27, vessel)
+        if self._viability is not None:
+            # The leader must keep the goal area within reach of its turning radius, and each follower must have
+            # clear water for as long as the leader still needs (capped at the horizon), both on the lattice.
+            # From a state that satisfies this, a joint action that keeps it exists (on the lattice): the leader
+            # gains a step, each follower loses at most one.
+            to_go = self._viability.steps_to_goal(qx[:, 0], qy[:, 0], ph1.reshape(n, 3, 3)[:, 0])  # (n, 3)
+            need = np.minimum(to_go, self._viability.horizon)[:, JOINT_TABLE[:, 0]]  # (n, 27)
+            afloat = self._viability.survival(qx[:, 1:], qy[:, 1:], ph1.reshape(n, 3, 3)[:, 1:])  # (n, 2, 3)
+            joint_safe[..., 0] &= (to_go < MAX_STEPS)[:, JOINT_TABLE[:, 0]]
+            for f in (1, 2):
+                joint_safe[..., f] &= afloat[:, f - 1, JOINT_TABLE[:, f]] >= need
+        n_safe = joint_safe.sum(axis=-1) + 3 * apart  # (n, 27): 6 = every vessel safe and apart
         finishes = leader_goal[:, JOINT_TABLE[:, 0]] & clear3[:, vessels, JOINT_TABLE].all(axis=-1) & apart
         # Where no joint action is safe for all three, keep those that are safe for the most vessels.
         mask: BoolArray = (n_safe == n_safe.max(axis=1, keepdims=True)) | finishes

@@ -77,10 +77,16 @@ class ViabilityTable:
         flat_next = nxt.transpose(1, 0, 2).reshape(3, -1)  # (action, state)
         self._free, self._refuge, self._next = np.tile(free, N_HEADINGS), refuge, flat_next
         self._steps: NDArray[np.float64] | None = None
-        for _ in range(self.horizon):
+        afloat = self._free.copy()  # V_k without the goal as a refuge: a follower's episode goes on there
+        survive = np.zeros(afloat.size, np.uint8)
+        for k in range(1, self.horizon + 1):
             padded = np.append(viable, False)  # index -1 -> False
-            viable = refuge | (np.tile(free, N_HEADINGS) & padded[flat_next].any(axis=0))
+            viable = refuge | (self._free & padded[flat_next].any(axis=0))
+            afloat = self._free & np.append(afloat, False)[flat_next].any(axis=0)
+            survive[afloat] = k
         self.table = viable.reshape(N_HEADINGS, self.ny, self.nx)
+        self.survive = survive.reshape(N_HEADINGS, self.ny, self.nx)
+        """Largest k <= horizon for which the lattice pose has k clear steps ahead (the goal area no refuge)."""
 
     def steps_to_goal(self, x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray:
         """Fewest steps from each pose's lattice state into the goal area for a vessel with this speed and turn
@@ -111,6 +117,13 @@ class ViabilityTable:
     def _angle(self, hb: int) -> float:
         return self.offset + math.radians(10.0) * hb
 
+    def survival(self, x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.int64]:
+        """Clear steps ahead (capped at the horizon) of each pose's lattice state; 0 off the map or on land."""
+        hb, iy, ix, inside = self._lattice(x, y, phi)
+        out = np.zeros(np.shape(ix), np.int64)
+        out[inside] = self.survive[hb[inside], iy[inside], ix[inside]]
+        return out
+
     def viable(self, x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Table lookup for poses (any shape); poses off the map are not viable."""
         hb, iy, ix, inside = self._lattice(x, y, phi)
@@ -119,10 +132,11 @@ class ViabilityTable:
         return out
 
     @staticmethod
-    def build(grid: OccupancyGrid, scenario: Scenario, speed: float, horizon: int) -> ViabilityTable:
-        """One table per (map, mission, speed, horizon), shared by every core built on them."""
-        key = (*scenario.start, *scenario.goal, scenario.goal_half, float(speed), float(horizon))
+    def build(grid: OccupancyGrid, scenario: Scenario, speed: float, horizon: int, cell: float = 3.0) -> ViabilityTable:
+        """One table per (map, mission, speed, horizon, cell), shared by every core built on them; land is
+        inflated by ``max(2, ceil(cell))`` px (a pose's offset from its cell centre, and a margin)."""
+        key = (*scenario.start, *scenario.goal, scenario.goal_half, float(speed), float(horizon), float(cell))
         per_grid = _TABLES.setdefault(grid, {})
         if key not in per_grid:
-            per_grid[key] = ViabilityTable(grid, scenario, speed, horizon)
+            per_grid[key] = ViabilityTable(grid, scenario, speed, horizon, cell, max(2, math.ceil(cell)))
         return per_grid[key]
