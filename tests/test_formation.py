@@ -20,7 +20,7 @@ from usvnav.envs.formation import (
     joint_action,
 )
 from usvnav.envs.gym import make_formation_core
-from usvnav.maps import MapError, OccupancyGrid, named_map
+from usvnav.maps import MapError, OccupancyGrid, Scenario, named_map
 
 GOAL = (280.0, 20.0)
 
@@ -395,6 +395,103 @@ def test_viability_table_is_conservative_against_the_exact_search():
             f = f[np.unique(key * 1000 + np.round(np.rad2deg(f[:, 2])).astype(np.int64), return_index=True)[1]]
         survived += len(f) > 0
     assert survived >= 147  # >= 98%
+
+
+class _FakeLattice:
+    """Stands in for a ViabilityTable: the leader's steps to go and a follower's clear steps are read from the
+    heading turn (-10, 0, +10 deg -> 0, 1, 2) of the queried pose, so the shield's coupling can be checked by hand."""
+
+    horizon = 6
+
+    def __init__(self, start_phi, to_go, afloat):
+        self.start_phi, self.to_go, self.afloat = start_phi, np.asarray(to_go), np.asarray(afloat)
+
+    def _turn(self, phi):
+        return np.rint(np.rad2deg(np.asarray(phi) - self.start_phi) / 10.0).astype(int) + 1
+
+    def steps_to_goal(self, x, y, phi):
+        return self.to_go[self._turn(phi)].astype(float)
+
+    def survival(self, x, y, phi):
+        vessel = np.broadcast_to(np.arange(np.shape(phi)[-2])[:, None], np.shape(phi))  # followers 0, 1
+        return self.afloat[vessel, self._turn(phi)]
+
+
+def test_viability_shield_couples_the_followers_to_the_leaders_time_to_go():
+    from usvnav.envs.viability import MAX_STEPS
+
+    # Open water, so the exact shield allows everything; the lattice says: the leader needs 4 more steps after
+    # turning -10 deg, 9 straight on, and cannot reach the goal after +10 deg; follower 1 has 3 / 5 / 8 clear
+    # steps after its three turns, follower 2 has 6 / 0 / 2. A follower must last min(horizon 6, to go) steps.
+    start = (100.0, 150.0, 0.0)
+    core = make_formation_core(1, map=water(), start=start, goal=GOAL, speed=30.0, autoreset=False)
+    object.__setattr__(core, "config", FormationConfig(speed=30.0, shield=1, viability=6))
+    lattice = _FakeLattice(0.0, to_go=[4, 9, MAX_STEPS], afloat=[[3, 5, 8], [6, 0, 2]])
+    object.__setattr__(core, "_viability", lattice)
+    core.reset_envs(np.arange(1), start=start)
+    mask = core.shield_mask(core.x, core.y, core.phi)[0]
+    want = np.zeros(27, bool)
+    for a, (al, a1, a2) in enumerate(JOINT_TABLE):
+        need = {0: 4, 1: 6}.get(al)  # min(horizon, to go); after a left turn the leader is lost
+        want[a] = need is not None and lattice.afloat[0][a1] >= need and lattice.afloat[1][a2] >= need
+    assert want.sum() == 3  # leader -10 with f1 0 or +10 and f2 -10; leader straight with f1 +10 and f2 -10
+    np.testing.assert_array_equal(mask, want)
+
+
+def _exact_clear_steps(raster, x, y, phi, speed, cap):
+    """Brute force: the most steps (<= cap) some heading sequence of one vessel stays clear of land (continuous
+    poses, the environment's own segment test, duplicates merged at 0.01 px / 0.01 deg)."""
+    turns = np.deg2rad([-10.0, 0.0, 10.0])
+    f = np.array([[x, y, phi]])
+    for k in range(cap):
+        ph = (f[:, 2:3] + turns).ravel()
+        x0, y0 = np.repeat(f[:, 0], 3), np.repeat(f[:, 1], 3)
+        x1, y1 = x0 + speed * np.cos(ph), y0 + speed * np.sin(ph)
+        ok = ~raster.segment_blocked(x0, y0, x1, y1)
+        f = np.stack([x1, y1, ph], 1)[ok]
+        if len(f) == 0:
+            return k
+        f = np.unique(np.round(f * np.array([100.0, 100.0, 5729.6])), axis=0, return_index=True)[1]
+        f = np.stack([x1, y1, ph], 1)[ok][f]
+    return cap
+
+
+def test_survival_in_a_dead_end_channel_matches_brute_force():
+    # A 21 px channel along y = 300 ending in land at x = 300: heading east from x = 45 a vessel cannot turn
+    # round (172 px radius), so it has exactly 8 clear steps (x = 75 ... 285); the 1 px lattice says so too.
+    from usvnav.envs.viability import ViabilityTable
+    from usvnav.maps.geometry import CollisionRaster
+
+    occ = np.ones((600, 600), bool)
+    occ[290:311, :300] = False
+    grid = OccupancyGrid(occ, "channel")
+    sc = Scenario((45.5, 300.5, 0.0), (550.0, 550.0), 10.0)
+    table = ViabilityTable(grid, sc, 30.0, 12, cell=1.0, inflate=2)
+    exact = _exact_clear_steps(CollisionRaster.build(grid), 45.5, 300.5, 0.0, 30.0, 12)
+    assert exact == 8
+    assert table.survival(np.array([45.5]), np.array([300.5]), np.array([0.0]))[0] == exact
+    assert table.survival(np.array([135.5]), np.array([300.5]), np.array([0.0]))[0] == exact - 3
+    assert table.survival(np.array([45.5]), np.array([320.5]), np.array([0.0]))[0] == 0  # on land
+
+
+def test_survival_is_conservative_against_the_exact_search():
+    # Sampled cell-centre poses on `dense`: the 1 px lattice's clear steps (horizon 10) never exceed what the
+    # exact continuous search finds for nearly all of them (the goal is no refuge here).
+    from usvnav.envs.viability import ViabilityTable
+    from usvnav.maps.geometry import CollisionRaster
+
+    grid = named_map("dense")
+    table = ViabilityTable(grid, grid.scenario, 30.0, 10, cell=1.0, inflate=2)
+    raster = CollisionRaster.build(grid)
+    rng = np.random.default_rng(1)
+    hb, iy, ix = np.nonzero(table.survive > 0)
+    pick = rng.choice(hb.size, 120, replace=False)
+    over = 0
+    for k in pick:
+        x, y, phi = ix[k] + 0.5, iy[k] + 0.5, table.offset + np.deg2rad(10.0) * hb[k]
+        claimed = int(table.survive[hb[k], iy[k], ix[k]])
+        over += _exact_clear_steps(raster, x, y, phi, 30.0, claimed) < claimed
+    assert over <= 2
 
 
 def test_trajectory_grid_figure(tmp_path):

@@ -61,22 +61,23 @@ class ViabilityTable:
         n_cells = px.size
         free = ~raster.point_blocked(px, py)
         goal = in_box(px, py, scenario.goal[0], scenario.goal[1], scenario.goal_half)
-        # clear[hb, a, c] and the lattice index of the successor, -1 when it leaves the map
-        nxt = np.full((N_HEADINGS, 3, n_cells), -1, np.int64)
-        for hb in range(N_HEADINGS):
-            for k, turn in enumerate(TURNS_BINS):
-                hb1 = (hb + turn) % N_HEADINGS
-                phi = self._angle(hb1)
-                ex, ey = px + speed * math.cos(phi), py + speed * math.sin(phi)
-                ok = free & ~raster.segment_blocked(px, py, ex, ey)
-                ix, iy = np.floor(ex / cell).astype(np.int64), np.floor(ey / cell).astype(np.int64)
-                ok &= (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
-                nxt[hb, k, ok] = hb1 * n_cells + iy[ok] * self.nx + ix[ok]
+        # The successor of a cell moving with heading bin hb1 (whatever bin it turned from): its lattice index,
+        # -1 when the segment is blocked or leaves the map. One segment test per free cell and heading.
+        on_water = np.flatnonzero(free)
+        succ = np.full((N_HEADINGS, n_cells), -1, np.int32)
+        for hb1 in range(N_HEADINGS):
+            phi = self._angle(hb1)
+            sx, sy = px[on_water], py[on_water]
+            ex, ey = sx + speed * math.cos(phi), sy + speed * math.sin(phi)
+            ix, iy = np.floor(ex / cell).astype(np.int64), np.floor(ey / cell).astype(np.int64)
+            ok = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny) & ~raster.segment_blocked(sx, sy, ex, ey)
+            succ[hb1, on_water[ok]] = hb1 * n_cells + iy[ok] * self.nx + ix[ok]
+        nxt = np.stack([np.roll(succ, -turn, axis=0) for turn in TURNS_BINS], axis=1)  # (hb, action, cell)
         viable = np.tile(free, N_HEADINGS)
         refuge = np.tile(goal & free, N_HEADINGS)
         flat_next = nxt.transpose(1, 0, 2).reshape(3, -1)  # (action, state)
         self._free, self._refuge, self._next = np.tile(free, N_HEADINGS), refuge, flat_next
-        self._steps: NDArray[np.float64] | None = None
+        self._steps: NDArray[np.int16] | None = None
         afloat = self._free.copy()  # V_k without the goal as a refuge: a follower's episode goes on there
         survive = np.zeros(afloat.size, np.uint8)
         for k in range(1, self.horizon + 1):
@@ -93,10 +94,11 @@ class ViabilityTable:
         limit (shortest path on the same lattice, land inflated as for viability): a time-to-go that, unlike the
         geodesic distance, knows the turning radius. Unreachable and off-map poses read ``MAX_STEPS``."""
         if self._steps is None:
-            t = np.where(self._refuge, 0.0, float(MAX_STEPS))
+            t = np.where(self._refuge, 0, MAX_STEPS).astype(np.int16)
             for _ in range(MAX_STEPS):
-                best = np.append(t, float(MAX_STEPS))[self._next].min(axis=0) + 1.0
-                new = np.where(self._refuge, 0.0, np.where(self._free, np.minimum(best, MAX_STEPS), MAX_STEPS))
+                best = np.append(t, np.int16(MAX_STEPS))[self._next].min(axis=0) + np.int16(1)
+                new = np.where(self._refuge, 0, np.where(self._free, np.minimum(best, MAX_STEPS), MAX_STEPS))
+                new = new.astype(np.int16)
                 if np.array_equal(new, t):
                     break
                 t = new
