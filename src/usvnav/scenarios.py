@@ -44,11 +44,9 @@ FLEXIBLE_SHIELD = 3
 NARROW_VIABILITY = 25
 """Horizon (steps) of the viability lattice behind the shield of the flexible scenarios that thread narrow gaps
 (the dense map, the Portsmouth entrance): each follower must have clear water for as long as the leader's
-turning-limited time to go (about 22 steps from the start), capped here."""
-NARROW_VIABILITY_CELL = 1.0
-"""Lattice cell (px) of those scenarios: the gaps leave a few px to spare, and 3 px is too coarse there
-(docs/results/formation_learning_aids.md). On the 1-, 3- and 5-obstacle maps the 3-step shield alone trains and
-the lattice would only lengthen the path (780 px against 690 px on the 3-obstacle map)."""
+turning-limited time to go (about 22 steps from the start), capped here. On the 1-, 3- and 5-obstacle maps the
+3-step shield alone trains, and the lattice lengthened the path (780 px against 690 px on the 3-obstacle map, with
+a 1 px lattice; docs/results/formation_learning_aids.md)."""
 
 SCENARIOS: dict[str, NamedScenario] = {
     s.name: s
@@ -71,7 +69,6 @@ SCENARIOS: dict[str, NamedScenario] = {
                 progress=FLEXIBLE_PROGRESS if mode == "flexible" else None,
                 shield=FLEXIBLE_SHIELD if mode == "flexible" else None,
                 viability=NARROW_VIABILITY if (mode, m) == ("flexible", "dense") else None,
-                viability_cell=NARROW_VIABILITY_CELL if (mode, m) == ("flexible", "dense") else None,
             )
             for fig, mode in ((12, "fixed"), (14, "flexible"))
             for letter, m in zip("abcd", ("simple", "intermediate", "complex", "dense"))
@@ -90,7 +87,6 @@ SCENARIOS: dict[str, NamedScenario] = {
             progress=FLEXIBLE_PROGRESS,
             shield=FLEXIBLE_SHIELD,
             viability=NARROW_VIABILITY,
-            viability_cell=NARROW_VIABILITY_CELL,
         ),
         NamedScenario(
             "fig17a",

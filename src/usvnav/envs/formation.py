@@ -137,14 +137,17 @@ class FormationConfig:
     (fewest steps on the turning-limited pose lattice of :mod:`usvnav.envs.viability`, times ``speed``): the
     geodesic of a point vessel runs through gaps a 172 px turning radius cannot follow."""
     viability: int = 0
-    """usvnav's addition, off in the paper's MDP: extend the shield with a per-vessel viability table of this many
-    steps (:mod:`usvnav.envs.viability`): a vessel's next pose must also be viable for that long, and the
-    leader's must keep the goal area reachable on that lattice. Exploring starts are then drawn among viable
-    poses."""
+    """usvnav's addition, off in the paper's MDP: extend the shield with the turning-limited pose lattice of
+    :mod:`usvnav.envs.viability` up to this horizon: the leader's next pose must keep the goal area reachable on
+    the lattice, in T more steps, and each follower's must have clear water for min(T, viability) more steps (its
+    episode lasts as long as the leader's). From a state that satisfies this some joint action keeps it (on the
+    lattice), so a shielded policy is not led into a dead end. Exploring starts are drawn among poses viable for
+    the horizon."""
     viability_cell: float = 3.0
     """Cell size (px) of the viability lattice; land is inflated by ``max(2, ceil(cell))`` px for it. 3 px builds
-    in about 2 s on a 500 px map; 1 px takes about 30 s and 1 GB but follows a pose's true reach closely enough
-    to thread gaps with a few px to spare (the coarse lattice is consistent at cell centres only)."""
+    in about 1.5 s on a 500 px map; 1 px takes about 15 s and 1 GB, and is closer to the exact reach of a pose (a
+    uniformly random policy under the shield reaches the goal on `dense` in 43% of episodes, against 20% at 3 px),
+    the lattice being consistent at cell centres only."""
     random_start: bool = False
     """Exploring starts: each episode puts the leader on a random water cell 10 px clear of land and connected to
     the goal, the followers at their usual offsets (their cells also in that pool), all three heading down the

@@ -1,0 +1,72 @@
+"""How far does the formation's safety shield get without any learning? (docs/results/formation_learning_aids.md)
+
+A uniformly random joint action among those the shield allows, from the scenario start, for many formations at
+once; reports the fraction that reach the goal area, collide, or are still out at the step limit. Usage::
+
+    python benchmarks/shield_random_policy.py                    # dense at 30 px/step, portsmouth at 20
+    python benchmarks/shield_random_policy.py --maps simple:30 --episodes 512
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from usvnav.envs.formation import FormationConfig, FormationCore, FormationRewardConfig
+from usvnav.maps import load_map
+
+VARIANTS = {
+    "no shield": {},
+    "3-step shield": {"shield": 3},
+    "+ coupled viability, 3 px": {"shield": 3, "viability": 25, "viability_cell": 3.0},
+    "+ coupled viability, 1 px": {"shield": 3, "viability": 25, "viability_cell": 1.0},
+}
+
+
+def random_shielded(map_name: str, speed: float, episodes: int, seed: int, **shield: float) -> dict[str, float]:
+    grid = load_map(map_name)
+    cfg = FormationConfig(mode="flexible", speed=speed, rewards=FormationRewardConfig(progress=0.005), **shield)
+    t0 = time.perf_counter()
+    core = FormationCore(grid, episodes, cfg, autoreset=False)
+    build_s = time.perf_counter() - t0
+    core.reset_envs(np.arange(episodes))
+    rng = np.random.default_rng(seed)
+    live = np.ones(episodes, bool)
+    success = np.zeros(episodes, bool)
+    collision = np.zeros(episodes, bool)
+    for _ in range(cfg.max_steps):
+        # argmax of uniform noise over the allowed actions = a uniform choice among them, row by row
+        actions = np.argmax(rng.random(core.mask.shape) * core.mask, axis=1)
+        out = core.step(actions)
+        success |= live & out.success
+        collision |= live & out.collision
+        live &= ~(out.success | out.collision)
+        if not live.any():
+            break
+    return {"success": success.mean(), "collision": collision.mean(), "out": live.mean(), "build_s": build_s}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--maps", default="dense:30,portsmouth:20", help="MAP:PX_PER_STEP, comma-separated")
+    ap.add_argument("--episodes", type=int, default=256)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    print(f"uniformly random allowed joint actions from the scenario start, {args.episodes} episodes, seed {args.seed}")
+    print("| map | px/step | shield | success | collision | still out | core build s |")
+    print("|---|---:|---|---:|---:|---:|---:|")
+    for item in args.maps.split(","):
+        name, speed = item.split(":")
+        for label, shield in VARIANTS.items():
+            r = random_shielded(name, float(speed), args.episodes, args.seed, **shield)
+            print(
+                f"| {name} | {speed} | {label} | {r['success']:.1%} | {r['collision']:.1%} | {r['out']:.1%} "
+                f"| {r['build_s']:.1f} |",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
