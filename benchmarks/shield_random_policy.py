@@ -30,8 +30,8 @@ def random_shielded(map_name: str, speed: float, episodes: int, seed: int, **shi
     cfg = FormationConfig(mode="flexible", speed=speed, rewards=FormationRewardConfig(progress=0.005), **shield)
     t0 = time.perf_counter()
     core = FormationCore(grid, episodes, cfg, autoreset=False)
+    core.reset_envs(np.arange(episodes))  # the first mask also fills the lattice's steps-to-go
     build_s = time.perf_counter() - t0
-    core.reset_envs(np.arange(episodes))
     rng = np.random.default_rng(seed)
     live = np.ones(episodes, bool)
     success = np.zeros(episodes, bool)
@@ -55,7 +55,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     print(f"uniformly random allowed joint actions from the scenario start, {args.episodes} episodes, seed {args.seed}")
-    print("| map | px/step | shield | success | collision | still out | core build s |")
+    print("| map | px/step | shield | success | collision | still out | setup s (tables, first mask) |")
     print("|---|---:|---|---:|---:|---:|---:|")
     for item in args.maps.split(","):
         name, speed = item.split(":")

@@ -146,7 +146,7 @@ class FormationConfig:
     viability_cell: float = 3.0
     """Cell size (px) of the viability lattice; land is inflated by ``max(2, ceil(cell))`` px for it. 3 px builds
     in about 1.5 s on a 500 px map; 1 px takes about 15 s and 1 GB, and is closer to the exact reach of a pose (a
-    uniformly random policy under the shield reaches the goal on `dense` in 43% of episodes, against 20% at 3 px),
+    uniformly random policy under the shield reaches the goal on `dense` in 41% of episodes, against 24% at 3 px),
     the lattice being consistent at cell centres only."""
     random_start: bool = False
     """Exploring starts: each episode puts the leader on a random water cell 10 px clear of land and connected to
