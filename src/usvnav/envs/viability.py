@@ -12,6 +12,11 @@ actions turn by exactly one bin, so from the scenario start headings never leave
 tested against land inflated by ``inflate`` px, which covers a pose's offset from its cell centre and heading
 bin, so the table is a conservative estimate, not a proof; the exact segment test of the environment stays the
 judge of collisions. Cells inside the goal area are viable (the episode ends there).
+
+``survive`` counts the clear steps ahead of each pose up to the horizon with no such refuge (a follower's episode
+goes on in the goal area), and ``steps_to_goal`` is the shortest lattice path into the goal area; the shield of
+:class:`usvnav.envs.formation.FormationCore` couples the two (each follower must last as long as the leader still
+needs), which, unlike a fixed horizon, the lattice can always keep up.
 """
 
 from __future__ import annotations
@@ -65,18 +70,18 @@ class ViabilityTable:
         # -1 when the segment is blocked or leaves the map. One segment test per free cell and heading.
         on_water = np.flatnonzero(free)
         succ = np.full((N_HEADINGS, n_cells), -1, np.int32)
+        sx, sy = px[on_water], py[on_water]
         for hb1 in range(N_HEADINGS):
             phi = self._angle(hb1)
-            sx, sy = px[on_water], py[on_water]
             ex, ey = sx + speed * math.cos(phi), sy + speed * math.sin(phi)
             ix, iy = np.floor(ex / cell).astype(np.int64), np.floor(ey / cell).astype(np.int64)
             ok = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny) & ~raster.segment_blocked(sx, sy, ex, ey)
             succ[hb1, on_water[ok]] = hb1 * n_cells + iy[ok] * self.nx + ix[ok]
         nxt = np.stack([np.roll(succ, -turn, axis=0) for turn in TURNS_BINS], axis=1)  # (hb, action, cell)
-        viable = np.tile(free, N_HEADINGS)
         refuge = np.tile(goal & free, N_HEADINGS)
         flat_next = nxt.transpose(1, 0, 2).reshape(3, -1)  # (action, state)
         self._free, self._refuge, self._next = np.tile(free, N_HEADINGS), refuge, flat_next
+        viable = self._free.copy()
         self._steps: NDArray[np.int16] | None = None
         afloat = self._free.copy()  # V_k without the goal as a refuge: a follower's episode goes on there
         survive = np.zeros(afloat.size, np.uint8)
