@@ -260,6 +260,26 @@ def test_exploring_starts_are_clear_of_land_and_head_towards_the_goal():
         assert (core.y[:, v] > 10).all() and (core.y[:, v] < 290).all()
 
 
+def test_exploring_starts_with_a_lattice_are_states_the_coupled_shield_can_keep():
+    # On `dense` with the viability lattice: every start heads along one of the lattice's bins (so the lattice
+    # stays exact in heading for the whole episode), the leader can reach the goal on the lattice, and each
+    # follower has clear water for as long as the leader needs: the states the shield can always keep.
+    from usvnav.envs.viability import MAX_STEPS
+
+    cfg = FormationConfig(speed=30.0, random_start=True, shield=1, viability=10)
+    core = FormationCore(named_map("dense"), 64, cfg)
+    core.rng = np.random.default_rng(5)
+    core.reset_envs(np.arange(64))
+    vt = core._viability
+    bins = (core.phi - vt.offset) / np.deg2rad(10.0)
+    np.testing.assert_allclose(bins, np.round(bins), atol=1e-9)
+    to_go = vt.steps_to_goal(core.x[:, 0], core.y[:, 0], core.phi[:, 0])
+    afloat = vt.survival(core.x[:, 1:], core.y[:, 1:], core.phi[:, 1:])
+    ok = (to_go < MAX_STEPS) & (afloat >= np.minimum(to_go, vt.horizon)[:, None]).all(axis=1)
+    assert ok.mean() >= 0.95  # a few may survive the 8 redraw rounds unfixed
+    assert len(np.unique(np.round(core.phi[:, 0], 6))) > 3  # the heading spread is still used
+
+
 def _shield_reference(core, x, y, phi, k):
     """Brute force of the shield: enumerate every vessel's 3^k heading sequences one segment at a time."""
     import itertools

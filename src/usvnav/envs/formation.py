@@ -141,8 +141,8 @@ class FormationConfig:
     :mod:`usvnav.envs.viability` up to this horizon: the leader's next pose must keep the goal area reachable on
     the lattice, in T more steps, and each follower's must have clear water for min(T, viability) more steps (its
     episode lasts as long as the leader's). From a state that satisfies this some joint action keeps it (on the
-    lattice), so a shielded policy is not led into a dead end. Exploring starts are drawn among poses viable for
-    the horizon."""
+    lattice), so a shielded policy is not led into a dead end. Exploring starts are then drawn among the states
+    that satisfy it, with headings on the lattice's bins."""
     viability_cell: float = 3.0
     """Cell size (px) of the viability lattice; land is inflated by ``max(2, ceil(cell))`` px for it. 3 px builds
     in about 1.5 s on a 500 px map; 1 px takes about 15 s and 1 GB, and is closer to the exact reach of a pose (a
@@ -306,22 +306,29 @@ class FormationCore(BatchedCore):
                 ok &= inside
                 ok[inside] &= pool[fy[inside], fx[inside]]
             self._start_cells = (iy * self.grid.width + ix)[ok]
-        downhill, cells_pool = self._downhill, self._start_cells
+        downhill, cells_pool, lattice = self._downhill, self._start_cells, self._viability
         assert downhill is not None
 
         def draw(k: int) -> NDArray[np.float64]:
-            """k leader poses: a pool cell's centre, heading down the geodesic +- the spread."""
+            """k leader poses: a pool cell's centre, heading down the geodesic +- the spread (with a viability
+            lattice, rounded to its heading bins, which the 10 deg turns then never leave)."""
             iy, ix = np.divmod(self.rng.choice(cells_pool, size=k), self.grid.width)
             heading = downhill[iy, ix] + self.rng.uniform(-START_HEADING_SPREAD, START_HEADING_SPREAD, k)
+            if lattice is not None:
+                bin_width = math.radians(10.0)
+                heading = lattice.offset + bin_width * np.round((heading - lattice.offset) / bin_width)
             return np.stack([ix + 0.5, iy + 0.5, wrap_angle(heading)], axis=1)
 
         out = draw(n)
-        if self._viability is not None:  # redraw starts from which some vessel is doomed (a few rounds)
+        if lattice is not None:  # redraw starts the coupled shield cannot keep (a few rounds; see shield_mask)
             (ox1, oy1), (ox2, oy2) = self.config.offsets
             for _ in range(8):
-                lx, ly, lphi = out[:, 0:1], out[:, 1:2], out[:, 2:3]
-                vx, vy = lx + np.array([0.0, ox1, ox2]), ly + np.array([0.0, oy1, oy2])
-                bad = np.flatnonzero(~self._viability.viable(vx, vy, np.repeat(lphi, 3, axis=1)).all(axis=1))
+                lx, ly, lphi = out[:, 0], out[:, 1], out[:, 2]
+                to_go = lattice.steps_to_goal(lx, ly, lphi)
+                fx, fy = lx[:, None] + np.array([ox1, ox2]), ly[:, None] + np.array([oy1, oy2])
+                afloat = lattice.survival(fx, fy, np.repeat(lphi[:, None], 2, axis=1))
+                need = np.minimum(to_go, lattice.horizon)[:, None]
+                bad = np.flatnonzero((to_go >= MAX_STEPS) | (afloat < need).any(axis=1))
                 if bad.size == 0:
                     break
                 out[bad] = draw(bad.size)
