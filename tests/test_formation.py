@@ -432,6 +432,11 @@ class _FakeLattice:
     def steps_to_goal(self, x, y, phi):
         return self.to_go[self._turn(phi)].astype(float)
 
+    def leader_needs(self, x, y, phi):  # the real rule, on the fake's steps to go
+        from usvnav.envs.viability import ViabilityTable
+
+        return ViabilityTable.leader_needs(self, x, y, phi)
+
     def survival(self, x, y, phi):
         vessel = np.broadcast_to(np.arange(np.shape(phi)[-2])[:, None], np.shape(phi))  # followers 0, 1
         return self.afloat[vessel, self._turn(phi)]

@@ -19,7 +19,6 @@ from numpy.typing import NDArray
 
 from usvnav.envs.kinematics import advance, wrap_angle
 from usvnav.envs.single import BatchedCore, StepBatch
-from usvnav.envs.viability import MAX_STEPS
 from usvnav.maps.generate import check_scenario
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
@@ -324,11 +323,10 @@ class FormationCore(BatchedCore):
             (ox1, oy1), (ox2, oy2) = self.config.offsets
             for _ in range(8):
                 lx, ly, lphi = out[:, 0], out[:, 1], out[:, 2]
-                to_go = lattice.steps_to_goal(lx, ly, lphi)
+                reachable, need = lattice.leader_needs(lx, ly, lphi)
                 fx, fy = lx[:, None] + np.array([ox1, ox2]), ly[:, None] + np.array([oy1, oy2])
                 afloat = lattice.survival(fx, fy, np.repeat(lphi[:, None], 2, axis=1))
-                need = np.minimum(to_go, lattice.horizon)[:, None]
-                bad = np.flatnonzero((to_go >= MAX_STEPS) | (afloat < need).any(axis=1))
+                bad = np.flatnonzero(~reachable | (afloat < need[:, None]).any(axis=1))
                 if bad.size == 0:
                     break
                 out[bad] = draw(bad.size)
@@ -473,12 +471,12 @@ class FormationCore(BatchedCore):
             # clear water for as long as the leader still needs (capped at the horizon), both on the lattice.
             # From a state that satisfies this, a joint action that keeps it exists (on the lattice): the leader
             # gains a step, each follower loses at most one.
-            to_go = self._viability.steps_to_goal(qx[:, 0], qy[:, 0], ph1.reshape(n, 3, 3)[:, 0])  # (n, 3)
-            need = np.minimum(to_go, self._viability.horizon)[:, JOINT_TABLE[:, 0]]  # (n, 27)
-            afloat = self._viability.survival(qx[:, 1:], qy[:, 1:], ph1.reshape(n, 3, 3)[:, 1:])  # (n, 2, 3)
-            joint_safe[..., 0] &= (to_go < MAX_STEPS)[:, JOINT_TABLE[:, 0]]
+            ph = ph1.reshape(n, 3, 3)
+            reachable, need = self._viability.leader_needs(qx[:, 0], qy[:, 0], ph[:, 0])  # (n, leader action)
+            afloat = self._viability.survival(qx[:, 1:], qy[:, 1:], ph[:, 1:])  # (n, follower, its action)
+            joint_safe[..., 0] &= reachable[:, JOINT_TABLE[:, 0]]
             for f in (1, 2):
-                joint_safe[..., f] &= afloat[:, f - 1, JOINT_TABLE[:, f]] >= need
+                joint_safe[..., f] &= afloat[:, f - 1, JOINT_TABLE[:, f]] >= need[:, JOINT_TABLE[:, 0]]
         n_safe = joint_safe.sum(axis=-1) + 3 * apart  # (n, 27): 6 = every vessel safe and apart
         finishes = leader_goal[:, JOINT_TABLE[:, 0]] & clear3[:, vessels, JOINT_TABLE].all(axis=-1) & apart
         # Where no joint action is safe for all three, keep those that are safe for the most vessels.

@@ -124,6 +124,15 @@ class ViabilityTable:
     def _angle(self, hb: int) -> float:
         return self.offset + math.radians(10.0) * hb
 
+    def leader_needs(
+        self, x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64]
+    ) -> tuple[NDArray[np.bool_], NDArray]:
+        """For leader poses: whether the goal area is reachable on the lattice, and how many clear steps each
+        follower then needs (the leader's steps to go, capped at the horizon): the coupled shield's condition is
+        ``reachable and survival(follower) >= need``."""
+        to_go = self.steps_to_goal(x, y, phi)
+        return to_go < MAX_STEPS, np.minimum(to_go, self.horizon)
+
     def survival(self, x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.int64]:
         """Clear steps ahead (capped at the horizon) of each pose's lattice state; 0 off the map or on land."""
         hb, iy, ix, inside = self._lattice(x, y, phi)
