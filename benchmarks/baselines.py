@@ -13,10 +13,10 @@ import argparse
 import json
 from pathlib import Path
 
+from usvnav.experiments.reproduce import decision_latency_s
+from usvnav.experiments.scenarios import SCENARIOS
 from usvnav.maps import named_map
 from usvnav.planners import fmm_plan, grid_plan, plan_json
-from usvnav.reproduce import decision_latency_s
-from usvnav.scenarios import SCENARIOS
 
 
 def main() -> None:

@@ -17,12 +17,13 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from usvnav.scenarios import SCENARIOS
+from usvnav.experiments.scenarios import SCENARIOS
 
 
 def run_one(job: tuple[str, int, dict[str, Any], str]) -> dict[str, Any]:
     from usvnav.evaluate import evaluate_run
-    from usvnav.train import scenario_config, train
+    from usvnav.experiments.scenarios import scenario_config
+    from usvnav.train import train
 
     name, seed, overrides, root = job
     sc = SCENARIOS[name]

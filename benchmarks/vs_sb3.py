@@ -35,13 +35,13 @@ def sb3_run(scenario: str, seed: int, budget: int, eval_every: int, solved_evals
     from stable_baselines3.common.callbacks import BaseCallback
 
     import usvnav  # noqa: F401
-    from usvnav.dqn.presets import paper_preset_for, preset
     from usvnav.envs import FORMATION_ID, SINGLE_ID
-    from usvnav.scenarios import scenario as get_scenario
+    from usvnav.experiments.scenarios import scenario as get_scenario
+    from usvnav.presets import paper_preset_for, preset
 
     torch.set_num_threads(1)
     sc = get_scenario(scenario)
-    p = preset(paper_preset_for(sc.kind, sc.speed, sc.mode or "flexible") or "table1-50px")
+    p = preset(paper_preset_for(sc.kind, sc.speed, sc.mode or "flexible"))
     dq = p["dqn"]
     env_id, extra = (FORMATION_ID, {"mode": sc.mode}) if sc.kind == "formation" else (SINGLE_ID, {})
     env = gym.make(env_id, map=sc.map, speed=sc.speed, max_episode_steps=150, **extra)
@@ -119,13 +119,14 @@ def sb3_run(scenario: str, seed: int, budget: int, eval_every: int, solved_evals
 def usvnav_run(
     scenario: str, seed: int, variant: str, eval_every: int, solved_evals: int, budget_steps: int | None
 ) -> dict[str, Any]:
-    from usvnav.scenarios import scenario as get_scenario
-    from usvnav.train import scenario_config, train
+    from usvnav.experiments.scenarios import scenario as get_scenario
+    from usvnav.experiments.scenarios import scenario_config
+    from usvnav.train import train
 
     sc = get_scenario(scenario)
     common = {"seed": seed, "eval_every": eval_every, "solved_evals": solved_evals}
     if variant == "paper":
-        from usvnav.dqn.presets import paper_preset_for
+        from usvnav.presets import paper_preset_for
 
         name = paper_preset_for(sc.kind, sc.speed, sc.mode or "flexible")
         cfg = scenario_config(scenario, name, loss="huber", max_steps=150, **common)

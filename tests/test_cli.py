@@ -11,7 +11,7 @@ import pytest
 from safetensors.numpy import load_file
 
 from usvnav.cli import main
-from usvnav.evaluate import load_agent, load_config
+from usvnav.runs import load_agent, load_config
 
 
 def run_cli(*args):
@@ -100,7 +100,7 @@ def test_train_eval_plot_round_trip(tmp_path):
     assert lines[0] == "episode,steps,return,success,collision,wall_s"
     assert len(lines) == 401
     cfg = load_config(run)
-    assert cfg.map == "complex" and cfg.speed == 50.0 and cfg.episodes == 400
+    assert cfg.map == "complex" and cfg.env.speed == 50.0 and cfg.episodes == 400
     meta = json.loads((run / "policy.json").read_text())
     assert meta["network"] == [3, 8, 13, 13] and meta["episodes"] == 400
     tensors = load_file(str(run / "policy.safetensors"))
@@ -174,7 +174,8 @@ def test_formation_train_eval_outputs(tmp_path):
     meta = json.loads((run / "policy.json").read_text())
     assert meta["network"] == [9, 20, 27, 27]
     cfg = json.loads((run / "config.json").read_text())  # the flexible scenarios' learning aids
-    assert cfg["shield"] == 3 and cfg["formation_rewards"]["progress"] == 0.005 and cfg["observation"] == "paper"
+    env = cfg["env"]
+    assert env["shield"] == 3 and env["rewards"]["progress"] == 0.005 and env["observation"] == "paper"
     nar = m["narrows"]
     assert nar["threshold_px"] == 65.0 and len(nar["passage_width_px"]) == ev["steps"] + 1
 
@@ -185,11 +186,11 @@ def test_formation_learning_aids_from_the_command_line(tmp_path):
     r = run_cli(*argv, "--shield", "0", "--progress", "0", "--observation", "sensors", "--factored")
     assert r.returncode == 0, r.stderr
     cfg = json.loads((run / "config.json").read_text())
-    assert cfg["shield"] == 0 and cfg["formation_rewards"]["progress"] == 0.0 and cfg["dqn"]["factored"] == 3
+    assert cfg["env"]["shield"] == 0 and cfg["env"]["rewards"]["progress"] == 0.0 and cfg["dqn"]["factored"] == 3
     # 9 paper features + 3 vessels x 7 ranges + 3 guidance features in, 3 vessels x 3 turns out.
     assert json.loads((run / "policy.json").read_text())["network"] == [33, 20, 27, 9]
     r = run_cli("train", "single", "--shield", "2", "--out", str(tmp_path / "x"))
-    assert r.returncode == 2 and "--shield applies to 'train formation' only" in r.stderr
+    assert r.returncode == 2 and "unrecognized arguments: --shield" in r.stderr
 
 
 def test_formation_cli_errors(tmp_path):

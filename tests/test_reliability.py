@@ -16,10 +16,10 @@ from hypothesis import strategies as st
 from safetensors.numpy import load_file
 
 from usvnav.checkpoint import CheckpointError, read_checkpoint
-from usvnav.evaluate import RunError, load_agent, load_config
+from usvnav.config import TrainConfig
 from usvnav.maps import MapError, load_npy, load_png
 from usvnav.maps.io import read_sidecar
-from usvnav.train import TrainConfig
+from usvnav.runs import RunError, load_agent, load_config
 
 TRAIN = ["train", "single", "--scenario", "fig10d", "--seed", "3", "--quiet"]
 
@@ -211,7 +211,8 @@ def test_shielded_formation_resume_matches_an_uninterrupted_run(tmp_path):
     # their rewards at the stop): stopping and resuming gives bit-identical weights.
     from safetensors.numpy import load_file
 
-    from usvnav.train import scenario_config, train
+    from usvnav.experiments.scenarios import scenario_config
+    from usvnav.train import train
 
     cfg = scenario_config(
         "fig14c", episodes=100_000, learning_starts=200, eval_every=1_000, shield=2, viability=4, n_step=3

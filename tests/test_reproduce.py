@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-import usvnav.reproduce as rep
+import usvnav.experiments.reproduce as rep
 
 
 @pytest.mark.slow

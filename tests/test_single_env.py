@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 import usvnav  # noqa: F401  (registers the ids)
 from usvnav.envs import SINGLE_ID, SingleRewardConfig
-from usvnav.envs.gym import SingleUSVEnv, make_core
+from usvnav.envs.gym import SingleUSVEnv, make_single_core
 from usvnav.envs.kinematics import advance, wrap_angle
 from usvnav.maps import MapError, OccupancyGrid
 
@@ -23,8 +23,10 @@ def open_water(h=200, w=500, wall_col=None):
     return OccupancyGrid(occ, "water")
 
 
-def one_step(grid, start, action, goal=(400.0, 100.0), goal_half=20.0, **kw):
-    core = make_core(1, map=grid, start=start, goal=goal, goal_half=goal_half, autoreset=False, **kw)
+def one_step(grid, start, action, goal=(400.0, 100.0), goal_half=20.0, speed=30.0, **kw):
+    core = make_single_core(
+        1, map=grid, start=start, goal=goal, goal_half=goal_half, speed=speed, autoreset=False, **kw
+    )
     core.reset_envs(np.arange(1), start=start)
     return core.step(np.array([action]))
 
@@ -95,7 +97,7 @@ def test_kinematics_and_wrap():
 
 
 def test_truncation_is_not_termination():
-    core = make_core(
+    core = make_single_core(
         1, map=open_water(), start=(50.0, 100.0, math.pi / 2), goal=(400.0, 100.0), max_episode_steps=3, autoreset=False
     )
     core.reset_envs(np.arange(1), start=(50.0, 100.0, 0.0))
@@ -153,7 +155,7 @@ def test_unreachable_goal_is_an_error():
     occ = np.zeros((100, 100), bool)
     occ[:, 50] = True
     with pytest.raises(MapError, match="unreachable"):
-        make_core(1, map=OccupancyGrid(occ), start=(10.0, 10.0, 0.0), goal=(90.0, 90.0))
+        make_single_core(1, map=OccupancyGrid(occ), start=(10.0, 10.0, 0.0), goal=(90.0, 90.0))
 
 
 def test_reset_option_start_on_land_is_an_error():

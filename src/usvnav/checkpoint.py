@@ -10,18 +10,16 @@ moment leaves either the previous checkpoint or the new one.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from usvnav.maps.io import atomic_write_bytes
-
-if TYPE_CHECKING:
-    from usvnav.dqn import DQNAgent, ReplayMemory
-    from usvnav.train import Core, LoopState, TrainConfig
+from usvnav.dqn import DQNAgent, ReplayMemory
+from usvnav.envs.core import BatchedCore
+from usvnav.io import atomic_write_bytes
 
 FORMAT = "usvnav-checkpoint-1"
 FILENAME = "checkpoint.safetensors"
@@ -29,6 +27,21 @@ FILENAME = "checkpoint.safetensors"
 
 class CheckpointError(ValueError):
     """A checkpoint that is missing, unreadable or does not match the run's config."""
+
+
+@dataclass
+class LoopState:
+    """Counters of a training run that a checkpoint must carry (besides arrays and generator states)."""
+
+    episodes: int = 0
+    env_steps: int = 0
+    streak: int = 0
+    next_eval: int = 0
+    evals: list[dict[str, Any]] = field(default_factory=list)
+    first_solved: int | None = None
+    solved: bool = False
+    wall_before_s: float = 0.0
+    """Wall time spent by earlier processes of this run (a resumed run's clock continues)."""
 
 
 class Loaded(NamedTuple):
@@ -44,7 +57,7 @@ def save_checkpoint(
     state: LoopState,
     agent: DQNAgent,
     memory: ReplayMemory,
-    core: Core,
+    core: BatchedCore,
     rngs: dict[str, np.random.Generator],
     obs: NDArray[np.float32],
     ep_return: NDArray[np.float64],
@@ -55,7 +68,7 @@ def save_checkpoint(
 
     tensors: dict[str, NDArray[Any]] = dict(agent.tensors())
     tensors.update({f"replay.{k}": v for k, v in memory.state().items()})
-    tensors.update({"env.x": core.x, "env.y": core.y, "env.phi": core.phi, "env.steps": core.steps})
+    tensors.update({f"env.{k}": v for k, v in core.state_arrays().items()})
     tensors.update({"loop.obs": obs, "loop.ep_return": ep_return, "loop.ep_len": ep_len})
     if best_policy is not None:
         tensors.update({f"best.{k}": v for k, v in best_policy.items()})
@@ -89,30 +102,22 @@ def read_checkpoint(run: Path) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]
 
 def load_checkpoint(
     run: Path,
-    cfg: TrainConfig,
     agent: DQNAgent,
     memory: ReplayMemory,
-    core: Core,
+    core: BatchedCore,
     rngs: dict[str, np.random.Generator],
 ) -> Loaded:
     """Restore a checkpoint into freshly built objects of the same config; mismatches are clear errors."""
-    from usvnav.train import LoopState
-
     tensors, meta = read_checkpoint(run)
     where = Path(run) / FILENAME
     try:
         agent.load_tensors(tensors)
         memory.load_state({k[len("replay.") :]: v for k, v in tensors.items() if k.startswith("replay.")})
         n = core.num_envs
-        for key in ("env.x", "env.y", "env.phi", "env.steps", "loop.obs", "loop.ep_return", "loop.ep_len"):
+        for key in ("loop.obs", "loop.ep_return", "loop.ep_len"):
             if key not in tensors or tensors[key].shape[0] != n:
                 raise ValueError(f"tensor {key!r} does not match num_envs = {n}")
-        core.x[...], core.y[...], core.phi[...] = tensors["env.x"], tensors["env.y"], tensors["env.phi"]
-        core.steps[...] = tensors["env.steps"]
-        from usvnav.envs.formation import FormationCore
-
-        if isinstance(core, FormationCore) and core.config.shield:
-            core.mask = core.shield_mask(core.x, core.y, core.phi)
+        core.load_state_arrays({k: tensors[f"env.{k}"] for k in core.state_arrays()})
         if tensors["loop.obs"].shape != (n, agent.obs_dim):
             raise ValueError(f"observations have shape {tensors['loop.obs'].shape}, expected ({n}, {agent.obs_dim})")
         for name, g in rngs.items():

@@ -1,4 +1,4 @@
-"""The ``usvnav`` command line: thin commands over the library (SPEC 7).
+"""The ``usvnav`` command line: thin commands over the library (README, "Command line").
 
 Every error a user can cause prints one line ``usvnav: error: ...`` and exits with status 2; set
 ``USVNAV_DEBUG=1`` to see the traceback instead.
@@ -7,7 +7,6 @@ Every error a user can cause prints one line ``usvnav: error: ...`` and exits wi
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -60,78 +59,20 @@ def _seed(text: str) -> int:
     return result
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from usvnav.dqn.presets import PRESETS
-    from usvnav.scenarios import SCENARIOS
+def _train_parser(t: argparse.ArgumentParser, kind: str) -> None:
+    """``usvnav train KIND``: the run options, then one flag per setting of the task (``usvnav.flags``)."""
+    from usvnav.experiments.scenarios import SCENARIOS
+    from usvnav.flags import add_setting_flags
+    from usvnav.presets import PRESETS
 
-    p = _Parser(prog="usvnav", description="Deep-RL path planning for unmanned surface vehicles.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    t = sub.add_parser("train", help="train a DQN policy and write a run directory")
-    t.add_argument("kind", choices=["single", "formation"])
     src = t.add_mutually_exclusive_group()
-    src.add_argument("--scenario", choices=sorted(SCENARIOS), help="a paper experiment (sets map and speed)")
+    own = ", ".join(sorted(n for n, sc in SCENARIOS.items() if sc.kind == kind))
+    src.add_argument(
+        "--scenario", choices=sorted(SCENARIOS), help=f"a paper experiment (its map, speed and learning aids): {own}"
+    )
     src.add_argument("--map", help="named map (usvnav maps list) or a .png/.npy file")
-    t.add_argument("--preset", choices=["usvnav", *PRESETS], help="hyperparameter set (default: usvnav)")
-    t.add_argument("--mode", choices=["fixed", "flexible"], help="formation shape mode")
-    t.add_argument("--speed", type=_positive_float, help="surge speed in px per step (default 50)")
-    t.add_argument("--episodes", type=_positive_int, help="episode budget (default: the preset's)")
-    t.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
-    t.add_argument("--envs", type=_positive_int, help="vessels stepped in lockstep (default 32)")
-    t.add_argument("--updates-per-step", type=_positive_int, help="gradient updates per vector step")
-    t.add_argument(
-        "--random-start",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="train from exploring starts (default: the scenario's, else off)",
-    )
-    t.add_argument("--safety-half", type=int, metavar="PX", help="safety square half-size in px (default 10)")
-    t.add_argument("--max-steps", type=_positive_int, help="episode truncation length (default 150)")
-    t.add_argument("--hidden", type=_positive_int, nargs=2, metavar=("H1", "H2"), help="hidden layer sizes")
-    t.add_argument("--lr", type=_positive_float, help="RMSProp learning rate")
-    t.add_argument("--n-step", type=_positive_int, help="n-step returns (default 1, the paper's one-step target)")
-    t.add_argument(
-        "--shield",
-        type=int,
-        choices=range(0, 7),
-        metavar="STEPS",
-        help="formation safety shield: mask joint actions with no collision-free STEPS-step continuation (0 off)",
-    )
-    t.add_argument(
-        "--progress-metric",
-        choices=["geodesic", "turning"],
-        help="distance-to-go of --progress: fast-marching geodesic (default) or turning-limited steps to go",
-    )
-    t.add_argument(
-        "--viability",
-        type=int,
-        metavar="STEPS",
-        help="extend the shield with a per-vessel viability table of this horizon (0 off)",
-    )
-    t.add_argument(
-        "--viability-cell",
-        type=_positive_float,
-        metavar="PX",
-        help="cell size of the viability lattice (default 3; 1 is finer and slower to build)",
-    )
-    t.add_argument(
-        "--factored",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="formation Q-network with one output per vessel action, Q = sum of the three (default: the scenario's)",
-    )
-    t.add_argument(
-        "--observation",
-        choices=["paper", "sensors"],
-        help="formation state: the paper's 9 features (default) or those plus range sensors and guidance",
-    )
-    t.add_argument(
-        "--progress",
-        type=_non_negative_float,
-        metavar="PER_PX",
-        help="formation reward per px of geodesic progress of the leader (default: the scenario's, else 0)",
-    )
-    t.add_argument("--init-from", type=Path, metavar="RUN", help="start from another run's policy (same network)")
+    presets = ["usvnav", *(n for n, p in PRESETS.items() if p["kind"] == kind)]
+    t.add_argument("--preset", choices=presets, help="hyperparameter set (default: usvnav)")
     t.add_argument("--out", type=Path, help="run directory to create")
     t.add_argument("--resume", type=Path, metavar="RUN", help="continue an interrupted run from its checkpoint")
     t.add_argument(
@@ -143,6 +84,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     t.add_argument("--quiet", action="store_true", help="no progress display")
     t.add_argument("--tensorboard", action="store_true", help="also log scalars to RUN/tensorboard")
+    settings = t.add_argument_group("settings (a scenario's own apply unless given)")
+    t.set_defaults(setting_dests=add_setting_flags(settings, kind))  # type: ignore[arg-type]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from usvnav.experiments.scenarios import SCENARIOS
+
+    p = _Parser(prog="usvnav", description="Deep-RL path planning for unmanned surface vehicles.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    t = sub.add_parser("train", help="train a DQN policy and write a run directory")
+    kinds = t.add_subparsers(dest="kind", required=True, parser_class=_Parser)
+    for kind, what in (("single", "one USV"), ("formation", "a three-USV leader-follower formation")):
+        _train_parser(kinds.add_parser(kind, help=f"train {what}"), kind)
 
     e = sub.add_parser("eval", help="greedy rollout of a trained run from its scenario start")
     e.add_argument("run", type=Path)
@@ -280,113 +235,46 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def _train_config(args: argparse.Namespace) -> Any:
-    from usvnav.scenarios import scenario
-    from usvnav.train import resolve_config
+    """Defaults, the preset, the scenario's settings, then the flags given."""
+    from usvnav.config import resolve_config
+    from usvnav.experiments.scenarios import scenario
+    from usvnav.flags import given_settings
 
-    map_name, speed, mode = args.map, args.speed, args.mode
+    given = given_settings(args, args.setting_dests)
+    settings: dict[str, Any] = {"map": args.map}
     if args.scenario:
         sc = scenario(args.scenario)
         if sc.kind != args.kind:
             raise CliError(f"scenario {args.scenario} is a {sc.kind} scenario, not {args.kind}")
-        if mode is not None and sc.mode is not None and mode != sc.mode:
-            raise CliError(f"scenario {args.scenario} is {sc.mode}-shape; drop --mode {mode}")
-        map_name, speed, mode = sc.map, speed or sc.speed, mode or sc.mode
-        if args.random_start is None:
-            args.random_start = sc.random_start
-        for name in (
-            "progress",
-            "shield",
-            "viability",
-            "viability_cell",
-            "observation",
-            "progress_metric",
-        ):  # the scenario's learning aids unless overridden
-            if getattr(args, name) is None:
-                setattr(args, name, getattr(sc, name))
-    if mode is not None and args.kind != "formation":
-        raise CliError("--mode applies to 'train formation' only")
-    for flag in ("progress", "observation", "factored", "shield", "viability", "viability_cell", "progress_metric"):
-        if getattr(args, flag) is not None and args.kind != "formation":
-            raise CliError(f"--{flag} applies to 'train formation' only")
-    return resolve_config(
-        args.kind,
-        args.preset,
-        map=map_name,
-        speed=speed,
-        mode=mode,
-        episodes=args.episodes,
-        seed=args.seed,
-        num_envs=args.envs,
-        updates_per_step=args.updates_per_step,
-        random_start=args.random_start,
-        init_from=str(args.init_from) if args.init_from else None,
-        hidden=tuple(args.hidden) if args.hidden else None,
-        safety_half=args.safety_half,
-        max_steps=args.max_steps,
-        lr=args.lr,
-        progress=args.progress,
-        observation=args.observation,
-        factored=None if args.factored is None else (3 if args.factored else 0),
-        shield=args.shield,
-        viability=args.viability,
-        viability_cell=args.viability_cell,
-        progress_metric=args.progress_metric,
-        n_step=args.n_step,
-    )
+        if given.get("mode", sc.mode) != sc.mode:
+            raise CliError(f"scenario {args.scenario} is {sc.mode}-shape; drop --mode {given['mode']}")
+        settings = dict(sc.settings)
+    try:
+        return resolve_config(args.kind, args.preset, {**settings, **given})
+    except ValueError as exc:
+        raise CliError(_name_the_flag(str(exc), given, args.kind)) from None
 
 
-def _finish_run(run: Path, quiet: bool = False) -> dict[str, Any]:
-    """Evaluate a trained run and write its eval JSON and figures."""
-    from usvnav.evaluate import evaluate_run
-    from usvnav.maps.io import atomic_write_bytes
-    from usvnav.plots import plot_training_curve, plot_trajectories
+def _name_the_flag(message: str, given: dict[str, Any], kind: str) -> str:
+    """A config error about a setting the user gave starts with that setting's flag."""
+    from usvnav.config import train_leaves
 
-    result, grid = evaluate_run(run)
-    atomic_write_bytes(run / "eval.json", (json.dumps(result, indent=1) + "\n").encode())
-    plot_trajectories(grid, result, run / "trajectory.png")
-    _formation_outputs(result, run)
-    plot_training_curve(run / "metrics.csv", run / "training_curve.png")
-    return result
-
-
-def _formation_outputs(result: dict[str, Any], run: Path) -> None:
-    """Pair-distance figure and the joint-action table (paper Table 3) of a formation rollout."""
-    from usvnav.plots import plot_pair_distances, write_joint_actions_csv
-
-    if result.get("kind") == "formation":
-        plot_pair_distances(result, run / "pair_distances.png")
-        write_joint_actions_csv(result, run / "actions.csv")
+    name = message.split(" ", 1)[0]
+    if name not in given:
+        return message
+    flags = {f.name: f.metadata.get("flag", f.name) for _, f, _ in train_leaves(kind)}
+    return f"--{flags.get(name, name).replace('_', '-')}: {message}"
 
 
 def _resume_config(args: argparse.Namespace) -> Any:
     from dataclasses import replace
 
-    from usvnav.evaluate import load_config
+    from usvnav.flags import given_settings
+    from usvnav.runs import load_config
 
-    fixed = (
-        "scenario",
-        "map",
-        "preset",
-        "mode",
-        "speed",
-        "envs",
-        "updates_per_step",
-        "init_from",
-        "hidden",
-        "lr",
-        "safety_half",
-        "max_steps",
-        "progress",
-        "observation",
-        "factored",
-        "shield",
-        "viability",
-        "viability_cell",
-        "progress_metric",
-        "n_step",
-    )
-    given = [f"--{k.replace('_', '-')}" for k in fixed if getattr(args, k) is not None]
-    if args.random_start is not None or args.out is not None or given:
+    given = [f"--{k.replace('_', '-')}" for k in given_settings(args, args.setting_dests) if k != "episodes"]
+    given += [f"--{k}" for k in ("scenario", "map", "preset") if getattr(args, k) is not None]
+    if args.out is not None or given:
         raise CliError(f"--resume continues the run with its own config; drop {', '.join(given) or '--out'}")
     cfg = load_config(args.resume)
     if cfg.kind != args.kind:
@@ -397,6 +285,8 @@ def _resume_config(args: argparse.Namespace) -> Any:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from usvnav import runs
+    from usvnav.evaluate import finish_run
     from usvnav.maps import load_map
     from usvnav.train import TrainingInterrupted, train
 
@@ -407,7 +297,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise CliError("--out RUN_DIR is required (or --resume RUN to continue a run)")
         cfg, run = _train_config(args), args.out
         load_map(cfg.map)  # fail before creating anything
-        if (run / "config.json").exists():
+        if (run / runs.CONFIG).exists():
             raise CliError(f"run directory {run} already holds a run; choose another --out or use --resume")
     try:
         summary = train(
@@ -421,15 +311,14 @@ def cmd_train(args: argparse.Namespace) -> int:
     except TrainingInterrupted as exc:
         print(f"usvnav: {exc}; continue with: usvnav train {cfg.kind} --resume {run}", file=sys.stderr)
         return 130
-    args.out = run
-    result = _finish_run(args.out)
+    result = finish_run(run)
     verdict = "solved" if summary.solved else "not solved within the budget"
     print(
         f"{verdict}: {summary.episodes} episodes, {summary.env_steps} env steps, {summary.wall_s:.1f} s "
         f"({summary.env_steps_per_s:,.0f} env steps/s, replay ratio {summary.replay_ratio:g})"
     )
     print(f"greedy rollout: {_describe(result)}")
-    print(f"run directory: {args.out}")
+    print(f"run directory: {run}")
     return 0
 
 
@@ -450,58 +339,51 @@ def _describe(result: dict[str, Any]) -> str:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from usvnav.evaluate import evaluate_run
-    from usvnav.maps.io import atomic_write_bytes
-    from usvnav.plots import plot_trajectories
+    from usvnav.evaluate import write_eval
 
-    result, grid = evaluate_run(args.run)
-    json_path = args.json or args.run / "eval.json"
-    atomic_write_bytes(json_path, (json.dumps(result, indent=1) + "\n").encode())
-    plot_path = args.plot or args.run / "trajectory.png"
-    plot_trajectories(grid, result, plot_path)
-    _formation_outputs(result, args.run)
+    result = write_eval(args.run, args.json, args.plot)
     print(_describe(result))
-    print(f"wrote {json_path} and {plot_path}")
+    print(f"wrote {args.json or args.run / 'eval.json'} and {args.plot or args.run / 'trajectory.png'}")
     return 0 if result["metrics"]["solved"] else 1
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from usvnav.evaluate import load_config
+    from usvnav import runs
     from usvnav.plots import plot_training_curve
 
-    load_config(args.run)
-    metrics = args.run / "metrics.csv"
+    runs.load_config(args.run)
+    metrics = args.run / runs.METRICS
     if not metrics.is_file():
         raise CliError(f"{metrics} not found")
     plot_training_curve(metrics, args.run / "training_curve.png", window=args.window)
     print(f"wrote {args.run / 'training_curve.png'}")
-    if (args.run / "policy.safetensors").is_file():
-        ns = argparse.Namespace(run=args.run, json=None, plot=None)
-        cmd_eval(ns)
+    if (args.run / runs.POLICY).is_file():
+        cmd_eval(argparse.Namespace(run=args.run, json=None, plot=None))
     return 0
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    from usvnav.envs import ENV_CONFIGS
+    from usvnav.experiments.scenarios import scenario
+    from usvnav.io import atomic_write_json
     from usvnav.maps import DEFAULT_MAP, load_map
-    from usvnav.maps.io import atomic_write_bytes
     from usvnav.planners import fmm_plan, grid_plan, plan_json
     from usvnav.plots import plot_trajectories
-    from usvnav.scenarios import scenario
 
-    map_name, speed, max_turn = args.map or DEFAULT_MAP, args.speed, 60.0
+    map_name, speed, task = args.map or DEFAULT_MAP, args.speed, ENV_CONFIGS["single"]
     if args.scenario:
         sc = scenario(args.scenario)
-        map_name, speed = sc.map, speed or sc.speed
-        max_turn = 10.0 if sc.kind == "formation" else 60.0
+        map_name, speed, task = sc.map, speed or sc.speed, ENV_CONFIGS[sc.kind]
+    max_turn = task.max_turn_deg
     if args.margin < 0:
         raise CliError(f"--margin must be >= 0, got {args.margin}")
     grid = load_map(map_name)
     if grid.scenario is None:
         raise CliError(f"map {map_name!r} has no start/goal scenario (add one in its sidecar JSON)")
     plan = (fmm_plan if args.method == "fmm" else grid_plan)(grid, grid.scenario, margin=args.margin)
-    result = plan_json(grid, grid.scenario, plan, map_name, speed or 30.0, max_turn)
+    result = plan_json(grid, grid.scenario, plan, map_name, speed or task().speed, max_turn)
     if args.json:
-        atomic_write_bytes(args.json, (json.dumps(result, indent=1) + "\n").encode())
+        atomic_write_json(args.json, result, indent=1)
     if args.plot:
         plot_trajectories(grid, result, args.plot, title=f"{map_name}: {args.method}")
     m = result["metrics"]
@@ -516,7 +398,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from usvnav.reproduce import reproduce
+    from usvnav.experiments.reproduce import reproduce
 
     def log(msg: str) -> None:
         print(f"[reproduce] {msg}", flush=True)

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from usvnav.io import atomic_write_bytes
 from usvnav.maps.grid import MapError, OccupancyGrid
-from usvnav.maps.io import atomic_write_bytes
 
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_FRAME_GLOBAL = 0

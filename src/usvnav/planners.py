@@ -21,10 +21,12 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
+from usvnav.envs.kinematics import wrap_angle
+from usvnav.maps.geodesic import blocked_with_margin, geodesic_field
 from usvnav.maps.geometry import CollisionRaster, in_box
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+from usvnav.metrics import path_metrics
 
 
 @dataclass(frozen=True)
@@ -38,42 +40,6 @@ class Plan:
     geodesic_px: float
     """The fast-marching geodesic distance from the start to the goal area through the same (inflated) water."""
     planning_s: float
-
-
-def _blocked(grid: OccupancyGrid, margin: int) -> NDArray[np.bool_]:
-    if margin <= 0:
-        return grid.occ
-    size = 2 * margin + 1
-    return ndimage.maximum_filter(grid.occ.astype(np.uint8), size=size, mode="constant", cval=1) > 0
-
-
-def geodesic_field(grid: OccupancyGrid, scenario: Scenario, margin: int = 0) -> np.ma.MaskedArray:
-    """Fast-marching distance (px) from the goal area to every cell centre through water (masked elsewhere)."""
-    import skfmm
-
-    gx, gy = scenario.goal
-    h = scenario.goal_half
-    yy, xx = np.mgrid[0 : grid.height, 0 : grid.width] + 0.5
-    phi = np.maximum(np.abs(xx - gx), np.abs(yy - gy)) - h  # < 0 inside the goal square
-    blocked = _blocked(grid, margin)
-    if (phi < 0)[~blocked].size == 0 or not (phi < 0)[~blocked].any():
-        raise MapError(f"goal area around ({gx:g}, {gy:g}) has no water outside the {margin} px margin")
-    return np.ma.asarray(skfmm.distance(np.ma.MaskedArray(phi, blocked), dx=1.0))
-
-
-def geodesic_lookup(grid: OccupancyGrid, scenario: Scenario, margin: int = 2) -> NDArray[np.float32]:
-    """(H, W) geodesic distance (px) to the goal area for every cell, defined everywhere: 0 inside the goal area,
-    land (and water the march cannot reach) given the value of the nearest reached water cell. The table behind
-    the formation's ``progress`` reward term."""
-    d = geodesic_field(grid, scenario, margin)
-    values = np.asarray(d.filled(np.nan), np.float64)
-    bad = ~np.isfinite(values)
-    if bad.all():
-        raise MapError("the fast-marching field reaches no water cell")
-    if bad.any():
-        idx = ndimage.distance_transform_edt(bad, return_distances=False, return_indices=True)
-        values = values[tuple(idx)]
-    return np.maximum(values, 0.0).astype(np.float32)
 
 
 def _bilinear(field: NDArray[np.float64], x: float, y: float) -> float:
@@ -154,7 +120,7 @@ def grid_plan(grid: OccupancyGrid, scenario: Scenario, margin: int = 2) -> Plan:
     from skimage.graph import MCP_Geometric
 
     t0 = time.perf_counter()
-    blocked = _blocked(grid, margin)
+    blocked = blocked_with_margin(grid, margin)
     costs = np.where(blocked, np.inf, 1.0)
     sx, sy = scenario.start[0], scenario.start[1]
     start = (int(sy), int(sx))
@@ -206,7 +172,7 @@ def with_headings(points: NDArray[np.float64], start_heading: float) -> NDArray[
 def feasibility(points: NDArray[np.float64], start_heading: float, step_px: float, max_turn_deg: float) -> int:
     """Heading changes above ``max_turn_deg`` when the path is flown in steps of ``step_px`` (0 = flyable)."""
     poses = with_headings(resample(points, step_px), start_heading)
-    turns = np.degrees(np.abs((np.diff(poses[:, 2]) + np.pi) % (2 * np.pi) - np.pi))
+    turns = np.degrees(np.abs(wrap_angle(np.diff(poses[:, 2]))))
     return int((turns > max_turn_deg + 1e-9).sum())
 
 
@@ -221,8 +187,6 @@ def plan_json(
 ) -> dict[str, Any]:
     """The eval-JSON shape of ``usvnav eval`` for a planned path (resampled every ``spacing_px`` px and
     re-checked with the exact segment test), with the comparison metrics of the baselines."""
-    from usvnav.evaluate import path_metrics
-
     pts = resample(plan.points, spacing_px) if len(plan.points) > 1 else plan.points
     collision = polyline_collides(grid, pts)
     poses = with_headings(pts, scenario.start[2])

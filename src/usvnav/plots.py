@@ -19,8 +19,8 @@ import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
+from usvnav.io import atomic_write_bytes  # noqa: E402
 from usvnav.maps.grid import OccupancyGrid  # noqa: E402
-from usvnav.maps.io import atomic_write_bytes  # noqa: E402
 
 _MAP_CMAP = ListedColormap(["white", "black"])
 VESSEL_COLOURS = ("red", "tab:blue", "gold")

@@ -7,13 +7,15 @@ Knows arrays and spaces only, never maps or environments.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.dqn.network import MLP
 from usvnav.dqn.replay import Batch
+from usvnav.validate import check_literals
 
 F32 = NDArray[np.float32]
 
@@ -34,7 +36,7 @@ class DQNConfig:
     """C: copy the online network into the target network every C gradient updates."""
     double_dqn: bool = False
     """Double DQN target (van Hasselt et al. 2016): the online network picks a', the target network values it."""
-    loss: str = "mse"
+    loss: Literal["mse", "huber"] = "mse"
     """"mse" = squared TD error (the paper); "huber" = smooth L1 with delta 1 (what Stable-Baselines3 uses)."""
     max_grad_norm: float | None = None
     """Clip the gradient's global L2 norm to this value (None: no clipping, as in the paper)."""
@@ -42,12 +44,13 @@ class DQNConfig:
     """RMSProp smoothing constant (PyTorch's default)."""
     rms_eps: float = 1e-8
     """RMSProp denominator epsilon (PyTorch's default)."""
-    factored: int = 0
+    factored: int = field(default=0, metadata={"const": 3})
     """0: one output per joint action (the paper). k > 0: the joint action is k per-vessel actions of equal size
     (a formation: 3 vessels x 3 turns, index ``9 a0 + 3 a1 + a2``) and the network has one output per vessel
     action, ``Q(s, a) = sum_i Q_i(s, a_i)`` (value decomposition, Sunehag et al. 2018, as in action-branching
     networks): 9 outputs instead of 27, and each vessel learns its own collision avoidance, which the stacked
-    per-vessel obstacle penalty of SPEC 4 already rewards separately."""
+    per-vessel obstacle penalty of the formation MDP already rewards separately. On the command line a switch,
+    ``--factored``, for the formation's 3 vessels."""
 
     def __post_init__(self) -> None:
         if len(self.hidden) != 2 or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
@@ -62,8 +65,7 @@ class DQNConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v}")
-        if self.loss not in ("mse", "huber"):
-            raise ValueError(f"loss must be 'mse' or 'huber', got {self.loss!r}")
+        check_literals(self)
         if self.max_grad_norm is not None and not (math.isfinite(self.max_grad_norm) and self.max_grad_norm > 0):
             raise ValueError(f"max_grad_norm must be positive or None, got {self.max_grad_norm}")
         if isinstance(self.factored, bool) or not isinstance(self.factored, int) or self.factored < 0:
@@ -164,7 +166,7 @@ class DQNAgent:
     def act(
         self, obs: F32, epsilon: float, rng: np.random.Generator, mask: NDArray[np.bool_] | None = None
     ) -> NDArray[np.int64]:
-        """Epsilon-greedy, batched: a random action with probability epsilon, else greedy (SPEC 5; the paper's
+        """Epsilon-greedy, batched: a random action with probability epsilon, else greedy (the paper's
         eq. 21 prints the two cases the other way round); both among the allowed actions ``mask``."""
         actions = self.greedy(obs, mask)
         explore = rng.random(actions.size) < epsilon
@@ -228,11 +230,9 @@ class DQNAgent:
         out["optim.updates"] = np.array([self.updates], np.int64)  # type: ignore[dict-item]
         return out
 
-    def load_tensors(self, tensors: dict[str, NDArray[np.generic]], policy_only: bool = False) -> None:
+    def load_tensors(self, tensors: dict[str, NDArray[np.generic]]) -> None:
+        """Restore :meth:`tensors` (shapes must match this agent's)."""
         self.online.load_state_dict(tensors, "online.")  # type: ignore[arg-type]
-        if policy_only:
-            self.target.copy_from(self.online)
-            return
         self.target.load_state_dict(tensors, "target.")  # type: ignore[arg-type]
         sa = np.asarray(tensors["optim.square_avg"])
         if sa.shape != self.square_avg.shape:

@@ -1,12 +1,13 @@
 """The Q-network: an MLP with two hidden ReLU layers (paper III-D, Fig. 9), as numpy arrays with a hand-derived
 backward pass, and its PyTorch twin.
 
-Why numpy for training: the paper's networks are tiny (3 -> 12 -> 13 -> 13 has 389 parameters). At that size a
-PyTorch eager update (autograd + ``torch.optim.RMSprop``) costs about 0.3-0.7 ms on a 2-core machine, almost all
-of it framework overhead, while the same maths in a dozen numpy calls on one flat parameter buffer costs about
-0.05 ms. The PyTorch module :class:`QNetwork` is the reference: ``tests/test_dqn.py`` checks that gradients and
-RMSProp steps here match ``torch.autograd`` and ``torch.optim.RMSprop`` to float32 precision, and trained weights
-load into it directly (same tensor names and layouts as ``nn.Sequential``'s ``state_dict``).
+Why numpy for training: the paper's networks are tiny (3 -> 12 -> 13 -> 13 has 389 parameters), and at that size
+a PyTorch eager update (autograd + ``torch.optim.RMSprop``) is almost all framework overhead, several times the
+cost of the same maths in a dozen numpy calls on one flat parameter buffer (``benchmarks/vs_sb3.py`` measures
+the whole learner against Stable-Baselines3). The PyTorch twin (:func:`torch_q_network`, :func:`to_torch`) is
+the reference: ``tests/test_dqn.py`` checks that gradients and RMSProp steps here match ``torch.autograd`` and
+``torch.optim.RMSprop`` to float32 precision, and trained weights load into it directly (same tensor names and
+layouts as ``nn.Sequential``'s ``state_dict``).
 """
 
 from __future__ import annotations

@@ -4,11 +4,30 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from usvnav.envs.core import BatchedCore, StepBatch
+from usvnav.envs.formation import FormationConfig, FormationCore, FormationRewardConfig
 from usvnav.envs.rewards import SingleRewardConfig
-from usvnav.envs.single import SINGLE_ACTIONS_DEG, SingleUSVConfig, SingleUSVCore, StepBatch
+from usvnav.envs.single import SINGLE_ACTIONS_DEG, SingleUSVConfig, SingleUSVCore
+from usvnav.maps.grid import OccupancyGrid, Scenario
 
 SINGLE_ID = "usvnav/SingleUSV-v0"
 FORMATION_ID = "usvnav/FormationUSV-v0"
+
+EnvConfig = SingleUSVConfig | FormationConfig
+"""The config of one task: what defines it besides the map."""
+ENV_CONFIGS: dict[str, type[SingleUSVConfig] | type[FormationConfig]] = {
+    "single": SingleUSVConfig,
+    "formation": FormationConfig,
+}
+"""Task name -> its config class (the ``kind`` of run configs and eval JSON)."""
+_CORES: dict[str, type[BatchedCore]] = {"single": SingleUSVCore, "formation": FormationCore}
+
+
+def make_core(
+    config: EnvConfig, grid: OccupancyGrid, num_envs: int, scenario: Scenario | None = None, autoreset: bool = True
+) -> BatchedCore:
+    """The batched core of the task ``config`` on ``grid`` (the map's own start and goal unless ``scenario``)."""
+    return _CORES[config.kind](grid, num_envs, config, scenario, autoreset)  # type: ignore[call-arg]
 
 
 def register_envs() -> None:
@@ -30,12 +49,19 @@ def register_envs() -> None:
 register_envs()
 
 __all__ = [
-    "SINGLE_ACTIONS_DEG",
+    "ENV_CONFIGS",
     "FORMATION_ID",
+    "SINGLE_ACTIONS_DEG",
     "SINGLE_ID",
+    "BatchedCore",
+    "EnvConfig",
+    "FormationConfig",
+    "FormationCore",
+    "FormationRewardConfig",
     "SingleRewardConfig",
     "SingleUSVConfig",
     "SingleUSVCore",
     "StepBatch",
+    "make_core",
     "register_envs",
 ]

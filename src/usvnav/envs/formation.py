@@ -1,4 +1,5 @@
-"""The batched three-USV formation MDP (paper III-C, SPEC 4): N formations x 3 vessels in arrays.
+"""The batched three-USV formation MDP (paper III-C): N formations x 3 vessels in arrays (README, "The paper,
+module by module").
 
 Vessel 0 is the leader, 1 follower 1, 2 follower 2; one centralised controller picks a joint action. The physics
 (kinematics and the exact segment test) is the single-USV one, applied to all 3N vessels in one call.
@@ -13,15 +14,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.envs.kinematics import advance, wrap_angle
-from usvnav.envs.single import BatchedCore, StepBatch
-from usvnav.maps.generate import check_scenario
-from usvnav.maps.geometry import CollisionRaster, segment_hits_box
+from usvnav.envs.viability import ViabilityTable
+from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
+from usvnav.maps.geodesic import geodesic_lookup
+from usvnav.maps.geometry import CollisionRaster, segment_hits_box, start_pool
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+from usvnav.validate import check_literals, positive_int
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -29,6 +34,7 @@ BoolArray = NDArray[np.bool_]
 VESSEL_NAMES = ("leader", "follower_1", "follower_2")
 VESSEL_ACTIONS_DEG = np.array([-10.0, 0.0, 10.0])
 """Per-vessel heading changes; a vessel's action index is 0, 1 or 2."""
+VESSEL_ACTIONS_RAD = np.deg2rad(VESSEL_ACTIONS_DEG)
 N_JOINT = 27
 JOINT_TABLE = np.array([[i // 9, (i // 3) % 3, i % 3] for i in range(N_JOINT)], np.int64)
 """``JOINT_TABLE[j]`` = the three per-vessel action indices of joint action ``j``."""
@@ -37,12 +43,11 @@ SENSOR_ANGLES_DEG = (-90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0)
 """Bearings (relative to each vessel's heading) of the range sensor of ``observation="sensors"``."""
 SENSOR_OBS_DIM = FORMATION_OBS_DIM + 3 * len(SENSOR_ANGLES_DEG) + 3
 START_HEADING_SPREAD = math.radians(30.0)
+"""Exploring starts head down the geodesic towards the goal, plus a uniform turn of at most this much."""
 PROGRESS_STEP_CAP = 3.0
 """Largest gain or loss (in steps) the turning-aware progress term credits for one step."""
-"""Exploring starts head down the geodesic towards the goal, plus a uniform turn of at most this much."""
 PAIRS = ((0, 1), (0, 2), (1, 2))
 """The pairs of the formation-distance term: (leader, f1) -> D1, (leader, f2) -> D2, (f1, f2) -> D3."""
-TERM_NAMES = ("terminal", "obstacle", "distance", "formation_distance", "formation_position", "action", "progress")
 
 
 def joint_action(a_leader: NDArray[np.integer], a_f1: NDArray[np.integer], a_f2: NDArray[np.integer]) -> NDArray:
@@ -59,9 +64,8 @@ class FormationRewardConfig:
     |formation_position| > |distance|`` (eq. 16) and flexible shape without the action term (eq. 17). The
     obstacle penalty (20 per vessel) exceeds the discounted sum of the shape penalties a formation meets in
     practice (one or two broken pairs or rules per step: 0.6-1.2, 6-12 over the ``1 / (1 - 0.9)`` horizon); at
-    their theoretical worst (every pair and rule broken, 2.5 per step) it does not. A penalty of 30, which would
-    cover that worst case, trained markedly worse (fixed shape on the 1- and 3-obstacle maps unsolved after
-    200,000 episodes, against 40,000-70,000 with 20).
+    their theoretical worst (every pair and rule broken, 2.5 per step) it does not; a penalty large enough for
+    that worst case trained markedly worse (README, "Formation defaults").
     """
 
     terminal: float = 20.0
@@ -98,14 +102,19 @@ class FormationRewardConfig:
 class FormationConfig:
     """Everything that defines a formation task besides the map."""
 
-    mode: str = "flexible"
+    kind: ClassVar[str] = "formation"
+    max_turn_deg: ClassVar[float] = 10.0
+    """The largest heading change of one vessel in one step (deg)."""
+
+    mode: Literal["fixed", "flexible"] = "flexible"
     """"fixed" (all six terms; keep the triangle) or "flexible" (no action term; the shape may vary)."""
     speed: float = 30.0
     """Surge speed of every vessel in px per step (the paper's 50 makes the 10 deg/step turns too wide for its
-    maps; see ``usvnav.scenarios.FORMATION_SPEED``)."""
+    maps; see ``usvnav.experiments.scenarios.FORMATION_SPEED``)."""
     max_steps: int = 150
     """Episode truncation length in steps."""
     rewards: FormationRewardConfig = field(default_factory=FormationRewardConfig)
+    """Reward coefficients."""
     ranges: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] = (
         (20.0, 45.0),
         (20.0, 45.0),
@@ -117,9 +126,9 @@ class FormationConfig:
     min_separation: float = 8.0
     """Vessels closer than this (px) after a step count as a collision."""
     position_rules: tuple[str, ...] = ("f2_above_leader", "f2_above_f1", "leader_right_of_f1")
-    """Relative-position rules of eq. (15) as SPEC 4 resolves them; any subset of :data:`POSITION_RULES`."""
-    observation: str = "paper"
-    """"paper": the 9 features of SPEC 4. "sensors" (usvnav's addition): those 9, then per vessel the ranges of
+    """Relative-position rules of eq. (15) as the README resolves them; any subset of :data:`POSITION_RULES`."""
+    observation: Literal["paper", "sensors"] = "paper"
+    """"paper": the paper's 9 features (eq. 11). "sensors" (usvnav's addition): those 9, then per vessel the ranges of
     :data:`SENSOR_ANGLES_DEG` over ``sensor_range`` (0..1), then the leader's guidance: geodesic distance to the
     goal / (W + H) and the cos, sin of the bearing of the geodesic's descent relative to its heading (what a
     vessel knows from a chart and its own range sensor)."""
@@ -131,7 +140,7 @@ class FormationConfig:
     sequence of ``shield`` steps (each vessel on its own), the three next positions stay ``min_separation``
     apart, or the leader reaches the goal; acting and the TD target use only those (when none is, those safe
     for the most vessels). The MDP is unchanged; the shield removes the actions that lead into land for sure."""
-    progress_metric: str = "geodesic"
+    progress_metric: Literal["geodesic", "turning"] = "geodesic"
     """Distance-to-go of the ``progress`` reward term: "geodesic" (fast marching through water, px) or "turning"
     (fewest steps on the turning-limited pose lattice of :mod:`usvnav.envs.viability`, times ``speed``): the
     geodesic of a point vessel runs through gaps a 172 px turning radius cannot follow."""
@@ -143,22 +152,22 @@ class FormationConfig:
     lattice), so a shielded policy is not led into a dead end. Exploring starts are then drawn among the states
     that satisfy it, with headings on the lattice's bins."""
     viability_cell: float = 3.0
-    """Cell size (px) of the viability lattice; land is inflated by ``max(2, ceil(cell))`` px for it. 3 px builds
-    in about 1.5 s on a 500 px map; 1 px takes about 15 s and 1 GB, and is closer to the exact reach of a pose (a
-    uniformly random policy under the shield reaches the goal on `dense` in 41% of episodes, against 24% at 3 px),
-    the lattice being consistent at cell centres only."""
+    """Cell size (px) of the viability lattice; land is inflated by ``max(2, ceil(cell))`` px for it. A finer
+    lattice builds slower and sits closer to the exact reach of a pose, the lattice being consistent at cell
+    centres only (build times and their effect: docs/results/shield_random_policy.txt)."""
     random_start: bool = False
     """Exploring starts: each episode puts the leader on a random water cell 10 px clear of land and connected to
     the goal, the followers at their usual offsets (their cells also in that pool), all three heading down the
     geodesic towards the goal area +- 30 deg (evaluation always starts from the scenario start)."""
+    min_in_shape: float = 0.9
+    """A fixed-shape rollout solves the task only with all pair distances in range on this fraction of its
+    poses (the flexible shape needs only arrival)."""
 
     def __post_init__(self) -> None:
-        if self.mode not in ("fixed", "flexible"):
-            raise ValueError(f"mode must be 'fixed' or 'flexible', got {self.mode!r}")
+        check_literals(self)
         if isinstance(self.speed, bool) or not (math.isfinite(self.speed) and self.speed > 0):
             raise ValueError(f"speed must be a positive number of px per step, got {self.speed}")
-        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
-            raise ValueError(f"max_steps must be a positive integer, got {self.max_steps}")
+        positive_int("max_steps", self.max_steps)
         for name, (lo, hi) in zip(("D1", "D2", "D3"), self.ranges):
             if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
                 raise ValueError(f"formation range {name} must be 0 <= min < max, got ({lo}, {hi})")
@@ -172,12 +181,10 @@ class FormationConfig:
             isinstance(self.viability_cell, int | float) and 0.5 <= self.viability_cell <= 10
         ):
             raise ValueError(f"viability_cell must be a lattice cell of 0.5 to 10 px, got {self.viability_cell!r}")
-        if self.progress_metric not in ("geodesic", "turning"):
-            raise ValueError(f"progress_metric must be 'geodesic' or 'turning', got {self.progress_metric!r}")
         if self.viability and not self.shield:
             raise ValueError("viability extends the shield: set shield >= 1 too")
-        if self.observation not in ("paper", "sensors"):
-            raise ValueError(f"observation must be 'paper' or 'sensors', got {self.observation!r}")
+        if not (isinstance(self.min_in_shape, int | float) and 0.0 <= self.min_in_shape <= 1.0):
+            raise ValueError(f"min_in_shape must be in [0, 1], got {self.min_in_shape!r}")
         if not (math.isfinite(self.sensor_range) and self.sensor_range > 0):
             raise ValueError(f"sensor_range must be a positive number of px, got {self.sensor_range}")
         unknown = set(self.position_rules) - set(POSITION_RULES)
@@ -186,8 +193,9 @@ class FormationConfig:
 
 
 POSITION_RULES = ("f2_above_leader", "f2_above_f1", "leader_right_of_f1")
-"""SPEC 4 / eq. (15): follower 2 has greater y than the leader and than follower 1; the leader has greater x than
-follower 1 (the paper prints the three cases with inconsistent indices; SPEC 4 fixes this set)."""
+"""Eq. (15) as the README resolves it: follower 2 has greater y than the leader and than follower 1; the leader
+has greater x than follower 1 (the paper prints the three cases with inconsistent indices; this set is the
+resolution)."""
 
 
 def broken_rules(x: FloatArray, y: FloatArray, rules: tuple[str, ...]) -> NDArray[np.int64]:
@@ -211,6 +219,7 @@ def pair_distances(x: FloatArray, y: FloatArray) -> FloatArray:
 class FormationCore(BatchedCore):
     """N formations of three vessels on one map, stepped together (struct of arrays of shape (N, 3))."""
 
+    kind = "formation"
     vessel_names = VESSEL_NAMES
     obs_dim = FORMATION_OBS_DIM
     n_actions = N_JOINT
@@ -237,20 +246,14 @@ class FormationCore(BatchedCore):
         self._downhill: NDArray[np.float64] | None = None
         sensors = self.config.observation == "sensors"
         if self.config.rewards.progress > 0 or self.config.random_start or sensors:
-            from usvnav.planners import geodesic_lookup
-
             self._geodesic = geodesic_lookup(grid, self.scenario)
             gy, gx = np.gradient(self._geodesic.astype(np.float64))
             self._downhill = np.arctan2(-gy, -gx)
-        self.mask = np.ones((num_envs, N_JOINT), bool)
-        """Joint actions the shield allows in the current state (all True without a shield)."""
+        self.shielded = bool(self.config.shield)
         self.final_mask = self.mask.copy()
-        """The shield's mask of the state each env reached in the last step (before any auto-reset)."""
-        self._viability = None
-        self._turning = None
+        self._viability: ViabilityTable | None = None
+        self._turning: ViabilityTable | None = None
         if self.config.viability or self.config.progress_metric == "turning":
-            from usvnav.envs.viability import ViabilityTable
-
             table = ViabilityTable.build(
                 grid, self.scenario, self.config.speed, self.config.viability, self.config.viability_cell
             )
@@ -291,9 +294,6 @@ class FormationCore(BatchedCore):
 
     def _random_leader_starts(self, n: int) -> NDArray[np.float64]:
         if self._start_cells is None:
-            from usvnav.maps.generate import SAFETY_MARGIN_PX
-            from usvnav.maps.geometry import start_pool
-
             sc = self.scenario
             pool, _ = start_pool(self.grid.occ, sc.start[:2], sc.goal, SAFETY_MARGIN_PX)
             # Keep only leader cells whose followers also land on navigable water.
@@ -351,8 +351,22 @@ class FormationCore(BatchedCore):
             x, y, phi = self.triangle(self.scenario.start)
             self.x[idx], self.y[idx], self.phi[idx] = x, y, phi
         self.steps[idx] = 0
-        if self.config.shield:
+        if self.shielded:
             self.mask[idx] = self.shield_mask(self.x[idx], self.y[idx], self.phi[idx])
+
+    def _refresh_masks(self) -> None:
+        if self.shielded:
+            self.mask = self.shield_mask(self.x, self.y, self.phi)
+
+    def in_shape_fraction(self, path: FloatArray) -> float:
+        d = pair_distances(path[:, :, 0], path[:, :, 1])
+        return float(self.pairs_in_range(d).all(axis=1).mean())
+
+    def solves(self, success: bool, path: FloatArray) -> bool:
+        """Arrival collision-free; a fixed shape must also keep its ranges on ``min_in_shape`` of the poses."""
+        if not success:
+            return False
+        return self.config.mode != "fixed" or self.in_shape_fraction(path) >= self.config.min_in_shape
 
     def observe(self) -> NDArray[np.float32]:
         """(N, 9): ``(x_i / W, y_i / H, phi_i / pi)`` for leader, follower 1, follower 2."""
@@ -390,7 +404,7 @@ class FormationCore(BatchedCore):
         cfg = self.config
         rc = cfg.rewards
         gx, gy = self.scenario.goal
-        dphi = np.deg2rad(VESSEL_ACTIONS_DEG[JOINT_TABLE[a]])  # (N, 3)
+        dphi = VESSEL_ACTIONS_RAD[JOINT_TABLE[a]]  # (N, 3)
         x, y, phi = self.x, self.y, self.phi
         x1, y1, phi1 = advance(x, y, phi, dphi, cfg.speed)
         hit, _ = self.raster.move_checks(x.ravel(), y.ravel(), x1.ravel(), y1.ravel())
@@ -414,7 +428,7 @@ class FormationCore(BatchedCore):
         }
         reward = np.asarray(sum(terms.values()), np.float64)
         self.x, self.y, self.phi = x1, y1, phi1
-        if cfg.shield:
+        if self.shielded:
             self.final_mask = self.shield_mask(x1, y1, phi1)
             self.mask = self.final_mask.copy()  # rows of auto-reset envs are replaced in reset_envs
         return self._end_step(reward, success, collision, terms)
@@ -429,13 +443,12 @@ class FormationCore(BatchedCore):
         """
         cfg = self.config
         n = x.shape[0]
-        dphi = np.deg2rad(VESSEL_ACTIONS_DEG)
+        dphi = VESSEL_ACTIONS_RAD
         gx, gy, gh = self.scenario.goal[0], self.scenario.goal[1], self.scenario.goal_half
         vx, vy, vphi = x.ravel(), y.ravel(), phi.ravel()  # (3n,) vessel poses, leader first in each formation
         leader = np.arange(vx.size) % 3 == 0
         # First step for every vessel: next positions, clear or not, the leader into the goal or not.
-        ph1 = vphi[:, None] + dphi
-        qx1, qy1 = vx[:, None] + cfg.speed * np.cos(ph1), vy[:, None] + cfg.speed * np.sin(ph1)
+        qx1, qy1, ph1 = advance(vx[:, None], vy[:, None], vphi[:, None], dphi, cfg.speed)
         x0, y0 = np.repeat(vx, 3), np.repeat(vy, 3)
         hit1 = self.raster.move_checks(x0, y0, qx1.ravel(), qy1.ravel())[0].reshape(-1, 3)
         goal1 = segment_hits_box(x0, y0, qx1.ravel(), qy1.ravel(), gx, gy, gh).reshape(-1, 3) & leader[:, None]
@@ -448,9 +461,11 @@ class FormationCore(BatchedCore):
             done = goal1[near] & alive  # the leader has reached the goal on this branch
             near_leader = leader[near][:, None]
             for _ in range(cfg.shield - 1):
-                ph = (ph[..., None] + dphi).reshape(near.size, -1)
                 sx, sy = np.repeat(px, 3, axis=-1), np.repeat(py, 3, axis=-1)
-                px, py = sx + cfg.speed * np.cos(ph), sy + cfg.speed * np.sin(ph)
+                px, py, ph = (
+                    v.reshape(near.size, -1)
+                    for v in advance(px[..., None], py[..., None], ph[..., None], dphi, cfg.speed)
+                )
                 hit = self.raster.move_checks(sx.ravel(), sy.ravel(), px.ravel(), py.ravel())[0].reshape(px.shape)
                 alive, done = np.repeat(alive, 3, axis=-1), np.repeat(done, 3, axis=-1)
                 alive &= done | ~hit

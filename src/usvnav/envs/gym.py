@@ -3,8 +3,9 @@ native vector envs. The physics lives in the cores; these classes only translate
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import fields
+import typing
 from pathlib import Path
 from typing import Any, SupportsFloat
 
@@ -14,28 +15,15 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
-from usvnav.envs.formation import FormationConfig, FormationCore, FormationRewardConfig
-from usvnav.envs.rewards import SingleRewardConfig
-from usvnav.envs.single import OBS_DIM, SingleUSVConfig, SingleUSVCore
+from usvnav.envs import ENV_CONFIGS, make_core
+from usvnav.envs.core import BatchedCore
+from usvnav.envs.formation import FormationCore
+from usvnav.envs.single import OBS_DIM, SingleUSVCore
 from usvnav.maps import DEFAULT_MAP, OccupancyGrid, Scenario, load_map
 
 
 def _resolve_map(map: str | Path | OccupancyGrid) -> OccupancyGrid:
     return map if isinstance(map, OccupancyGrid) else load_map(map)
-
-
-def _resolve_rewards(rewards: Any, cls: Any = SingleRewardConfig) -> Any:
-    if rewards is None:
-        return cls()
-    if isinstance(rewards, cls):
-        return rewards
-    if not isinstance(rewards, dict):
-        raise ValueError(f"rewards must be a {cls.__name__} or a dict of coefficients, got {type(rewards).__name__}")
-    known = {f.name for f in fields(cls)}
-    unknown = set(rewards) - known
-    if unknown:
-        raise ValueError(f"unknown reward coefficient(s) {sorted(unknown)}; known: {sorted(known)}")
-    return cls(**rewards)
 
 
 def _scenario(
@@ -53,74 +41,78 @@ def _scenario(
     return Scenario((float(s[0]), float(s[1]), float(s[2])), (float(g[0]), float(g[1])), float(h))
 
 
-def make_core(
+def task_config(kind: str, settings: dict[str, Any]) -> Any:
+    """The task config of ``kind`` from keyword arguments: its field names (``max_episode_steps`` for
+    ``max_steps``, Gymnasium's name), ``rewards`` as a config or a dict of coefficients; numbers and lists are
+    coerced to the fields' types. Unknown keywords are a ValueError naming them."""
+    cls = ENV_CONFIGS[kind]
+    settings = dict(settings)
+    if "max_episode_steps" in settings:
+        settings["max_steps"] = settings.pop("max_episode_steps")
+    hints = typing.get_type_hints(cls)
+    unknown = sorted(set(settings) - set(hints))
+    if unknown:
+        raise ValueError(f"unknown keyword(s) {unknown}; known: {sorted(set(hints) | {'max_episode_steps'})}")
+    for name, value in settings.items():
+        settings[name] = _coerce(hints[name], value, name)
+    return cls(**settings)
+
+
+def _coerce(tp: Any, value: Any, name: str) -> Any:
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, dict):
+            raise ValueError(f"{name} must be a {tp.__name__} or a dict, got {type(value).__name__}")
+        known = {f.name for f in dataclasses.fields(tp)}
+        unknown = set(value) - known
+        if unknown:
+            raise ValueError(f"unknown {name} coefficient(s) {sorted(unknown)}; known: {sorted(known)}")
+        return tp(**value)
+    if tp is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if typing.get_origin(tp) is tuple and isinstance(value, list | tuple):
+        args = typing.get_args(tp)
+        inner = args[0] if len(args) == 2 and args[1] is Ellipsis else None
+        return tuple(_coerce(inner or args[min(i, len(args) - 1)], v, name) for i, v in enumerate(value))
+    return value
+
+
+def make_task_core(
+    kind: str,
     num_envs: int,
+    autoreset: bool = True,
     map: str | Path | OccupancyGrid = DEFAULT_MAP,
-    speed: float = 30.0,
-    max_episode_steps: int = 150,
-    rewards: SingleRewardConfig | dict[str, Any] | None = None,
     start: tuple[float, float, float] | None = None,
     goal: tuple[float, float] | None = None,
     goal_half: float | None = None,
-    random_start: bool = False,
-    autoreset: bool = True,
-) -> SingleUSVCore:
-    """Build the batched core from the keyword arguments the registered envs accept."""
+    **settings: Any,
+) -> BatchedCore:
+    """The batched core of task ``kind`` from the keyword arguments the registered envs accept: the map, an
+    optional mission (``start``, ``goal``, ``goal_half``; default the map's own) and any field of the task's
+    config (:class:`usvnav.envs.SingleUSVConfig` or :class:`usvnav.envs.FormationConfig`)."""
     grid = _resolve_map(map)
-    config = SingleUSVConfig(
-        speed=float(speed),
-        max_steps=int(max_episode_steps),
-        rewards=_resolve_rewards(rewards),
-        random_start=bool(random_start),
-    )
-    return SingleUSVCore(grid, num_envs, config, _scenario(grid, start, goal, goal_half), autoreset=autoreset)
+    config = task_config(kind, settings)
+    return make_core(config, grid, num_envs, _scenario(grid, start, goal, goal_half), autoreset)
 
 
-def make_formation_core(
-    num_envs: int,
-    map: str | Path | OccupancyGrid = DEFAULT_MAP,
-    mode: str = "flexible",
-    speed: float = 30.0,
-    max_episode_steps: int = 150,
-    rewards: FormationRewardConfig | dict[str, Any] | None = None,
-    ranges: tuple[tuple[float, float], ...] | None = None,
-    offsets: tuple[tuple[float, float], ...] | None = None,
-    min_separation: float | None = None,
-    start: tuple[float, float, float] | None = None,
-    goal: tuple[float, float] | None = None,
-    goal_half: float | None = None,
-    random_start: bool = False,
-    observation: str = "paper",
-    autoreset: bool = True,
-) -> FormationCore:
-    """Build the batched formation core from the keyword arguments ``usvnav/FormationUSV-v0`` accepts."""
-    grid = _resolve_map(map)
-    extra: dict[str, Any] = {}
-    if ranges is not None:
-        extra["ranges"] = tuple((float(lo), float(hi)) for lo, hi in ranges)
-    if offsets is not None:
-        extra["offsets"] = tuple((float(ox), float(oy)) for ox, oy in offsets)
-    if min_separation is not None:
-        extra["min_separation"] = float(min_separation)
-    config = FormationConfig(
-        mode=mode,
-        speed=float(speed),
-        max_steps=int(max_episode_steps),
-        rewards=_resolve_rewards(rewards, FormationRewardConfig),
-        random_start=bool(random_start),
-        observation=observation,
-        **extra,
-    )
-    return FormationCore(grid, num_envs, config, _scenario(grid, start, goal, goal_half), autoreset=autoreset)
+def make_single_core(num_envs: int, autoreset: bool = True, **kwargs: Any) -> SingleUSVCore:
+    """:func:`make_task_core` of the single USV."""
+    core = make_task_core("single", num_envs, autoreset, **kwargs)
+    assert isinstance(core, SingleUSVCore)
+    return core
 
 
-def _spaces(core: SingleUSVCore | FormationCore) -> tuple[spaces.Box, spaces.Discrete]:
-    """Observation box ``(x / W, y / H, phi / pi)`` per vessel and the core's discrete actions."""
-    if isinstance(core, FormationCore):
-        lo, hi = core.observation_bounds()
-    else:
-        lo = np.array([0.0, 0.0, -1.0], np.float32)
-        hi = np.ones(3, np.float32)
+def make_formation_core(num_envs: int, autoreset: bool = True, **kwargs: Any) -> FormationCore:
+    """:func:`make_task_core` of the formation."""
+    core = make_task_core("formation", num_envs, autoreset, **kwargs)
+    assert isinstance(core, FormationCore)
+    return core
+
+
+def _spaces(core: BatchedCore) -> tuple[spaces.Box, spaces.Discrete]:
+    """The core's observation box and discrete actions."""
+    lo, hi = core.observation_bounds()
     return spaces.Box(lo, hi, dtype=np.float32), spaces.Discrete(core.n_actions)
 
 
@@ -130,7 +122,7 @@ class _CoreEnv(gym.Env[NDArray[np.float32], np.int64]):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     @staticmethod
-    def _make(num_envs: int, autoreset: bool, **kwargs: Any) -> SingleUSVCore | FormationCore:
+    def _make(num_envs: int, autoreset: bool, **kwargs: Any) -> BatchedCore:
         raise NotImplementedError
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
@@ -153,7 +145,11 @@ class _CoreEnv(gym.Env[NDArray[np.float32], np.int64]):
         start = (options or {}).get("start")
         self.core.reset_envs(np.arange(1), start=tuple(start) if start is not None else None)
         self._trail = [self._poses()]
-        return self.core.observe()[0], {}
+        return self.core.observe()[0], {"action_mask": self.action_masks().astype(np.int8)}
+
+    def action_masks(self) -> NDArray[np.bool_]:
+        """The actions allowed now (all unless the env is shielded): what sb3-contrib's ``MaskablePPO`` asks."""
+        return self.core.mask[0].copy()
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
         out = self.core.step(np.asarray([action], np.int64).reshape(1))
@@ -162,6 +158,7 @@ class _CoreEnv(gym.Env[NDArray[np.float32], np.int64]):
             "success": bool(out.success[0]),
             "collision": bool(out.collision[0]),
             "reward_terms": {k: float(v[0]) for k, v in out.terms.items()},
+            "action_mask": out.mask[0].astype(np.int8),
         }
         return out.obs[0], float(out.reward[0]), bool(out.terminated[0]), bool(out.truncated[0]), info
 
@@ -223,16 +220,22 @@ class SingleUSVEnv(_CoreEnv):
     ### Truncation
     After ``max_episode_steps`` steps (default 150).
 
+    ## Action Masks
+    ``info["action_mask"]`` (int8, 13) and :meth:`action_masks` (bool): all ones (the single USV is unshielded);
+    the same interface as the shielded formation, for mask-aware learners.
+
     ## Arguments
-    ``map`` (name, ``.png``/``.npy`` path or :class:`OccupancyGrid`, default ``"complex"``), ``speed`` (px/step,
-    default 30), ``max_episode_steps``, ``rewards`` (config or dict of coefficients), ``start``, ``goal``,
-    ``goal_half``, ``random_start``, ``render_mode`` (``"rgb_array"``).
+    ``map`` (name, ``.png``/``.npy`` path or :class:`OccupancyGrid`, default ``"complex"``), ``start``, ``goal``,
+    ``goal_half`` (default: the map's mission), ``render_mode`` (``"rgb_array"``), and any field of
+    :class:`usvnav.envs.SingleUSVConfig` by name: ``speed`` (px/step, default 50), ``max_episode_steps`` (or
+    ``max_steps``), ``rewards`` (config or dict of coefficients), ``safety_half``, ``random_start``.
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version. The default ``speed`` is 50 px/step (Fig. 10(d)), as for ``usvnav train single``;
+      builds before the configuration refactor defaulted this env to 30.
     """
 
-    _make = staticmethod(lambda num_envs, autoreset, **kw: make_core(num_envs, autoreset=autoreset, **kw))
+    _make = staticmethod(lambda num_envs, autoreset, **kw: make_single_core(num_envs, autoreset, **kw))
 
 
 class FormationUSVEnv(_CoreEnv):
@@ -269,16 +272,23 @@ class FormationUSVEnv(_CoreEnv):
     ### Truncation
     After ``max_episode_steps`` steps (default 150).
 
+    ## Action Masks
+    With ``shield=K`` the safety shield forbids joint actions after which some vessel has no collision-free
+    continuation of K steps; ``info["action_mask"]`` (int8, 27, in :meth:`reset` and :meth:`step`) and
+    :meth:`action_masks` (bool) say which are allowed (all ones without a shield). sb3-contrib's
+    ``MaskablePPO`` trains on it directly.
+
     ## Arguments
-    ``map``, ``mode`` ("fixed" or "flexible", default "flexible"), ``speed`` (default 30), ``max_episode_steps``,
-    ``rewards``, ``ranges``, ``offsets``, ``min_separation``, ``start``, ``goal``, ``goal_half``,
-    ``random_start``, ``render_mode``.
+    ``map``, ``start``, ``goal``, ``goal_half``, ``render_mode``, and any field of
+    :class:`usvnav.envs.FormationConfig` by name: ``mode`` ("fixed" or "flexible", default "flexible"),
+    ``speed`` (default 30), ``max_episode_steps``, ``rewards``, ``ranges``, ``offsets``, ``min_separation``,
+    ``random_start``, ``observation``, ``shield``, ``viability``, ``progress_metric``, ...
 
     ## Version History
     * v0: initial version.
     """
 
-    _make = staticmethod(lambda num_envs, autoreset, **kw: make_formation_core(num_envs, autoreset=autoreset, **kw))
+    _make = staticmethod(lambda num_envs, autoreset, **kw: make_formation_core(num_envs, autoreset, **kw))
 
 
 class _CoreVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]):
@@ -286,7 +296,8 @@ class _CoreVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[n
 
     When sub-env ``i`` ends, the returned observation is already the first of its next episode; the final
     observation is in ``info["final_obs"][i]`` (Gymnasium's ``AutoresetMode.SAME_STEP``). ``info`` also carries
-    ``success``, ``collision`` and ``reward_terms`` as arrays.
+    ``success``, ``collision`` and ``reward_terms`` as arrays, ``action_mask`` (N, n_actions) of the returned
+    observations and, where episodes ended, ``final_action_mask`` of the final ones.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -307,17 +318,23 @@ class _CoreVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[n
         super().reset(seed=seed)
         self.core.rng = self.np_random
         self.core.reset_envs(np.arange(self.num_envs))
-        return self.core.observe(), {}
+        return self.core.observe(), {"action_mask": self.core.mask.astype(np.int8)}
 
     def step(  # type: ignore[override]
         self, actions: NDArray[np.int64]
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         out = self.core.step(np.asarray(actions, np.int64))
-        info: dict[str, Any] = {"success": out.success, "collision": out.collision, "reward_terms": out.terms}
+        info: dict[str, Any] = {
+            "success": out.success,
+            "collision": out.collision,
+            "reward_terms": out.terms,
+            "action_mask": out.mask.astype(np.int8),
+        }
         done = out.terminated | out.truncated
         if done.any():
             info["final_obs"] = out.final_obs  # rows where ``_final_obs`` is False equal ``obs``
             info["_final_obs"] = done
+            info["final_action_mask"] = out.final_mask.astype(np.int8)
         return out.obs, out.reward, out.terminated, out.truncated, info
 
 
@@ -339,6 +356,7 @@ __all__ = [
     "FormationUSVVectorEnv",
     "SingleUSVEnv",
     "SingleUSVVectorEnv",
-    "make_core",
     "make_formation_core",
+    "make_single_core",
+    "make_task_core",
 ]

@@ -13,18 +13,18 @@ FloatArray = NDArray[np.float64]
 def wrap_angle(a: FloatArray) -> FloatArray:
     """Wrap radians into (-pi, pi]."""
     w = np.remainder(np.asarray(a, np.float64) + math.pi, 2.0 * math.pi) - math.pi
-    # remainder maps the (-pi) end to -pi; SPEC 1 keeps (-pi, pi].
+    # remainder maps the (-pi) end to -pi; the world frame keeps (-pi, pi] (README, "Frames and maps").
     result: FloatArray = np.where(w <= -math.pi, w + 2.0 * math.pi, w)
     return result
 
 
 def advance(
-    x: FloatArray, y: FloatArray, phi: FloatArray, dphi: FloatArray, speed: float | FloatArray
+    x: FloatArray, y: FloatArray, phi: FloatArray, dphi: float | FloatArray, speed: float | FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """One step: turn by ``dphi`` rad, then move ``speed`` px along the new heading.
 
     ``phi' = wrap(phi + dphi); x' = x + v cos(phi'); y' = y + v sin(phi')``. The paper's eq. (8) prints
-    ``x' = x + x cos(phi')`` (and eq. 12 drops the ``x +``); the speed ``v`` is meant (SPEC 2).
+    ``x' = x + x cos(phi')`` (and eq. 12 drops the ``x +``); the speed ``v`` is meant.
     """
     phi_next = wrap_angle(phi + dphi)
     return x + speed * np.cos(phi_next), y + speed * np.sin(phi_next), phi_next

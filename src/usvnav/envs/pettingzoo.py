@@ -3,7 +3,10 @@
 A thin wrapper over :class:`usvnav.envs.formation.FormationCore` (N = 1): the three agents' actions are
 assembled into the joint action ``9 * a_leader + 3 * a_follower_1 + a_follower_2`` of the centralised MDP. Every
 agent observes the full 9-feature formation state and receives the shared team reward, as in the paper's
-centralised scheme; ``infos[agent]`` carries ``success``, ``collision`` and ``reward_terms``.
+centralised scheme; ``infos[agent]`` carries ``success``, ``collision``, ``reward_terms`` and, from the shield
+(``shield=K``), ``action_mask``: the agent's own actions (int8, 3) that some allowed joint action uses, and
+``joint_action_mask`` (int8, 27), the allowed joint actions themselves (a per-agent mask alone cannot say which
+combinations are safe; a centralised controller should use the joint one).
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from usvnav.envs.formation import VESSEL_NAMES, joint_action
+from usvnav.envs.formation import JOINT_TABLE, VESSEL_NAMES, joint_action
 from usvnav.envs.gym import _spaces, make_formation_core
 
 
@@ -49,7 +52,13 @@ class FormationParallelEnv(ParallelEnv[str, np.ndarray, int]):
         self.core.reset_envs(np.arange(1), start=tuple(start) if start is not None else None)
         self.agents = list(self.possible_agents)
         obs = self.core.observe()[0]
-        return {a: obs.copy() for a in self.agents}, {a: {} for a in self.agents}
+        return {a: obs.copy() for a in self.agents}, {a: self._masks(k) for k, a in enumerate(self.agents)}
+
+    def _masks(self, vessel: int) -> dict[str, np.ndarray]:
+        joint = self.core.mask[0]
+        own = np.zeros(3, np.int8)
+        own[JOINT_TABLE[joint, vessel]] = 1
+        return {"action_mask": own, "joint_action_mask": joint.astype(np.int8)}
 
     def step(self, actions: dict[str, int]) -> tuple[dict, dict, dict, dict, dict]:
         missing = [a for a in self.agents if a not in actions]
@@ -72,7 +81,7 @@ class FormationParallelEnv(ParallelEnv[str, np.ndarray, int]):
             {a: reward for a in agents},
             {a: term for a in agents},
             {a: trunc for a in agents},
-            {a: dict(info) for a in agents},
+            {a: {**info, **self._masks(k)} for k, a in enumerate(agents)},
         )
         if term or trunc:
             self.agents = []

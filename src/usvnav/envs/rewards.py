@@ -18,9 +18,6 @@ from usvnav.envs.kinematics import wrap_angle
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-TERM_NAMES = ("terminal", "obstacle", "heading", "distance", "safety")
-"""The keys of ``info["reward_terms"]`` for the single USV, in the paper's order."""
-
 
 @dataclass(frozen=True)
 class SingleRewardConfig:
@@ -87,5 +84,6 @@ def distance_term(x: FloatArray, y: FloatArray, gx: float, gy: float, cfg: Singl
 
 
 def safety_term(unsafe: BoolArray, value: float) -> FloatArray:
-    """r_sur when an obstacle lies in the safety square (side 21 px) around the next position, else 0."""
+    """r_sur when an obstacle lies in the safety square around the next position (side ``2 * safety_half + 1``
+    px, the paper's 21 px by default), else 0."""
     return np.where(unsafe, value, 0.0)

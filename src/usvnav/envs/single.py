@@ -1,4 +1,5 @@
-"""The batched single-USV MDP (paper III-B, SPEC 3): N independent vessels advanced in one array step.
+"""The batched single-USV MDP (paper III-B): N independent vessels advanced in one array step (README, "The paper,
+module by module").
 
 This is the only implementation of the physics and rewards; the Gymnasium env, its vector env and the trainers
 are thin wrappers over :class:`SingleUSVCore`.
@@ -8,16 +9,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.envs import rewards as R
+from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.envs.kinematics import advance, wrap_angle
 from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box, start_pool
-from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+from usvnav.maps.grid import OccupancyGrid, Scenario
+from usvnav.validate import positive_int
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -32,8 +35,12 @@ OBS_DIM = 3
 class SingleUSVConfig:
     """Everything that defines a single-USV task besides the map."""
 
-    speed: float = 30.0
-    """Surge speed v in px per step (the paper uses 30 and 50)."""
+    kind: ClassVar[str] = "single"
+    max_turn_deg: ClassVar[float] = 60.0
+    """The largest heading change in one step (deg)."""
+
+    speed: float = 50.0
+    """Surge speed v in px per step (the paper uses 30 and 50; 50 is Fig. 10(d), the default scenario)."""
     max_steps: int = 150
     """Episode truncation length in steps."""
     rewards: R.SingleRewardConfig = field(default_factory=R.SingleRewardConfig)
@@ -46,89 +53,8 @@ class SingleUSVConfig:
     def __post_init__(self) -> None:
         if isinstance(self.speed, bool) or not (math.isfinite(self.speed) and self.speed > 0):
             raise ValueError(f"speed must be a positive number of px per step, got {self.speed}")
-        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
-            raise ValueError(f"max_steps must be a positive integer, got {self.max_steps}")
-        if isinstance(self.safety_half, bool) or not isinstance(self.safety_half, int) or self.safety_half < 0:
-            raise ValueError(f"safety_half must be a non-negative integer, got {self.safety_half}")
-
-
-class StepBatch(NamedTuple):
-    """What :meth:`SingleUSVCore.step` returns, all arrays of length N.
-
-    ``obs`` is the observation to act on next (after auto-reset where an episode ended); ``final_obs`` is the
-    observation reached by this step (what the TD target bootstraps from).
-    """
-
-    obs: NDArray[np.float32]
-    final_obs: NDArray[np.float32]
-    reward: FloatArray
-    terminated: BoolArray
-    truncated: BoolArray
-    success: BoolArray
-    collision: BoolArray
-    terms: dict[str, FloatArray]
-
-
-class BatchedCore:
-    """What every batched core shares: validation, the episode counters, seeding and the end of a step
-    (termination, truncation, same-step auto-reset). Subclasses own the state arrays and the physics."""
-
-    vessel_names: tuple[str, ...] = ()
-    obs_dim = 0
-    n_actions = 0
-
-    def __init__(
-        self, grid: OccupancyGrid, num_envs: int, config: Any, scenario: Scenario | None, autoreset: bool
-    ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs}")
-        scenario = scenario or grid.scenario
-        if scenario is None:
-            raise MapError(f"map {grid.name!r} has no default start/goal; give a scenario")
-        self.grid = grid
-        self.config = config
-        self.scenario = scenario
-        self.num_envs = num_envs
-        self.autoreset = autoreset
-        self.steps = np.zeros(num_envs, np.int64)
-        self.rng = np.random.default_rng()
-
-    def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
-        raise NotImplementedError
-
-    def observe(self) -> NDArray[np.float32]:
-        raise NotImplementedError
-
-    def reset(self, seed: int | None = None) -> NDArray[np.float32]:
-        """Restart all N episodes; ``seed`` reseeds the generator behind random starts."""
-        if seed is not None:
-            self.rng = np.random.default_rng(seed)
-        self.reset_envs(np.arange(self.num_envs))
-        return self.observe()
-
-    def _check_actions(self, actions: NDArray[np.integer]) -> NDArray[np.integer]:
-        a = np.asarray(actions)
-        if a.shape != (self.num_envs,):
-            raise ValueError(f"expected {self.num_envs} actions, got shape {a.shape}")
-        if a.size and (a.min() < 0 or a.max() >= self.n_actions):
-            raise ValueError(f"actions must be in 0..{self.n_actions - 1}")
-        return a
-
-    def _end_step(
-        self, reward: FloatArray, success: BoolArray, collision: BoolArray, terms: dict[str, FloatArray]
-    ) -> StepBatch:
-        """Count the step, decide termination and truncation, auto-reset finished episodes."""
-        self.steps += 1
-        terminated = success | collision
-        truncated = (self.steps >= self.config.max_steps) & ~terminated
-        final_obs = self.observe()
-        obs = final_obs
-        if self.autoreset:
-            done = np.flatnonzero(terminated | truncated)
-            if done.size:
-                self.reset_envs(done)
-                obs = self.observe()
-        return StepBatch(obs, final_obs, reward, terminated, truncated, success, collision, terms)
+        positive_int("max_steps", self.max_steps)
+        positive_int("safety_half", self.safety_half, minimum=0)
 
 
 class SingleUSVCore(BatchedCore):
@@ -139,6 +65,7 @@ class SingleUSVCore(BatchedCore):
     ``final_obs``). Randomness (random starts only) comes from the generator seeded in :meth:`reset`.
     """
 
+    kind = "single"
     vessel_names = ("usv",)
     obs_dim = OBS_DIM
     n_actions = int(SINGLE_ACTIONS_DEG.size)
@@ -187,6 +114,9 @@ class SingleUSVCore(BatchedCore):
         else:
             self.x[idx], self.y[idx], self.phi[idx] = self.scenario.start
         self.steps[idx] = 0
+
+    def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        return np.array([0.0, 0.0, -1.0], np.float32), np.ones(OBS_DIM, np.float32)
 
     def observe(self) -> NDArray[np.float32]:
         """Normalised observations ``(x / W, y / H, phi / pi)``, shape (N, 3), clipped to the observation box."""

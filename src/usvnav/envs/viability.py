@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
+from usvnav.envs.kinematics import advance
 from usvnav.maps.geometry import CollisionRaster, in_box
 from usvnav.maps.grid import OccupancyGrid, Scenario
 
@@ -73,7 +74,7 @@ class ViabilityTable:
         sx, sy = px[on_water], py[on_water]
         for hb1 in range(N_HEADINGS):
             phi = self._angle(hb1)
-            ex, ey = sx + speed * math.cos(phi), sy + speed * math.sin(phi)
+            ex, ey, _ = advance(sx, sy, np.full_like(sx, phi), 0.0, speed)
             ix, iy = np.floor(ex / cell).astype(np.int64), np.floor(ey / cell).astype(np.int64)
             ok = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny) & ~raster.segment_blocked(sx, sy, ex, ey)
             succ[hb1, on_water[ok]] = hb1 * n_cells + iy[ok] * self.nx + ix[ok]

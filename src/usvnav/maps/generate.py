@@ -1,4 +1,4 @@
-"""Seeded irregular obstacle maps and the named paper maps (SPEC 6, paper Fig. 10, 12, 14).
+"""Seeded irregular obstacle maps and the named paper maps (paper Figs. 10, 12, 14).
 
 Obstacles are star-shaped blobs whose radius is a random low-order Fourier series of the bearing,
 ``r(theta) = R * (1 + sum_k a_k cos(k theta + p_k))``, k = 2..6, with amplitudes decaying in k: smooth, irregular

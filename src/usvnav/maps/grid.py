@@ -1,6 +1,7 @@
 """The occupancy-grid type.
 
-Frame (SPEC 1): world coordinates ``(x, y)`` in pixels, origin at the map's south-west corner, x east, y north.
+Frame (README, "Frames and maps"): world coordinates ``(x, y)`` in pixels, origin at the map's south-west corner,
+x east, y north.
 The grid is ``occ[iy, ix]`` with ``iy = floor(y)``, ``ix = floor(x)``; row 0 is the *southern* edge and
 ``True`` means obstacle (land, shallow water). Image files store row 0 = north; the flip happens in
 :mod:`usvnav.maps.io` only.

@@ -1,48 +1,25 @@
 """Reading and writing maps: PNG (black = obstacle, row 0 = north) and ``.npy`` (``occ[iy, ix]``, row 0 = south).
 
-The north-up / south-up flip happens here and nowhere else (SPEC 1). A georeferenced PNG ``NAME.png`` may carry
-a sidecar ``NAME.json`` (``crs``, ``transform``, ``metres_per_px``, ``bbox``, ``source``, optional ``scenario``).
+The north-up / south-up flip happens here and nowhere else (README, "Frames and maps"). A georeferenced PNG
+``NAME.png`` may carry a sidecar ``NAME.json`` (``crs``, ``transform``, ``metres_per_px``, ``bbox``, ``source``,
+optional ``scenario``).
 Every problem a user's file can have raises :class:`MapError` with one line naming the file and the problem.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from usvnav.io import atomic_write_bytes
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
 
 MAX_SIDE = 20000
 """Largest accepted map side in px (a 20000 x 20000 grid is 400 MB of bool; anything bigger is a mistake)."""
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a written file gets the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _check_grid_array(arr: NDArray[Any], where: str) -> NDArray[np.bool_]:
@@ -102,7 +79,7 @@ def _image_to_occ(img: Any, where: str) -> NDArray[np.bool_]:
         raise MapError(
             f"{where}: image is not binary (found {values.size} grey levels; expected only black 0 and white 255)"
         )
-    # Image row 0 is north; the grid's row 0 is south (SPEC 1).
+    # Image row 0 is north; the grid's row 0 is south.
     result: NDArray[np.bool_] = (gray == 0)[::-1]
     return result
 

@@ -15,9 +15,15 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from usvnav import runs
+from usvnav.envs import ENV_CONFIGS
+from usvnav.evaluate import finish_run
+from usvnav.experiments.scenarios import SCENARIOS, scenario_config
+from usvnav.io import atomic_write_bytes
 from usvnav.maps import load_map
-from usvnav.maps.io import atomic_write_bytes
-from usvnav.scenarios import SCENARIOS
+from usvnav.planners import fmm_plan, grid_plan, plan_json
+from usvnav.plots import plot_trajectories
+from usvnav.train import train
 
 
 @dataclass(frozen=True)
@@ -64,7 +70,6 @@ FIGURES["Figs. 16, 17: real harbours (formations from exploring starts)"] = (
         Claim("fig17b", "Plymouth, flexible shape: succeeds with a shorter path and larger clearance than fixed"),
     ],
 )
-NOT_AVAILABLE: dict[str, str] = {}
 
 QUICK_EPISODES = {"single": 40_000, "formation": 200_000}
 FULL_EPISODES = {"single": 40_000, "fixed": 100_000, "flexible": 600_000}
@@ -79,34 +84,27 @@ def _budget(kind: str, mode: str | None, full: bool) -> int:
 
 def run_scenario(name: str, root: Path, full: bool, seed: int, log: Any) -> dict[str, Any]:
     """Train (or resume, or reuse) one scenario and return its eval JSON."""
-    from usvnav.cli import _finish_run
-    from usvnav.evaluate import load_config
-    from usvnav.train import scenario_config, train
-
     sc = SCENARIOS[name]
     run = root / "runs" / name
     if (run / "eval.json").is_file() and (run / "summary.json").is_file():
         log(f"{name}: done earlier, reused")
         return dict(json.loads((run / "eval.json").read_text()))
-    cfg = scenario_config(name, None, seed=seed, episodes=_budget(sc.kind, sc.mode, full))
+    cfg = scenario_config(name, seed=seed, episodes=_budget(sc.kind, sc.mode, full))
     t0 = time.perf_counter()
     if (run / "checkpoint.safetensors").is_file():
         log(f"{name}: resuming from its checkpoint")
-        train(replace(load_config(run), episodes=cfg.episodes), run, progress=True, resume=True)
+        train(replace(runs.load_config(run), episodes=cfg.episodes), run, progress=True, resume=True)
     else:
         if run.exists():
             shutil.rmtree(run)  # started but no checkpoint yet: nothing worth keeping
         log(f"{name}: training ({sc.description}, budget {cfg.episodes:,} episodes)")
         train(cfg, run, progress=True)
-    result = _finish_run(run)
+    result = finish_run(run)
     log(f"{name}: {'success' if result['success'] else 'no success'} after {time.perf_counter() - t0:.0f} s")
     return result
 
 
 def baseline(map_name: str, speed: float, max_turn: float, root: Path) -> dict[str, dict[str, Any]]:
-    from usvnav.planners import fmm_plan, grid_plan, plan_json
-    from usvnav.plots import plot_trajectories
-
     grid = load_map(map_name)
     scenario = grid.scenario
     assert scenario is not None  # every named map has one
@@ -120,11 +118,9 @@ def baseline(map_name: str, speed: float, max_turn: float, root: Path) -> dict[s
 
 def decision_latency_s(run: Path) -> float:
     """Seconds per greedy decision of a trained policy (one observation, one forward pass)."""
-    from usvnav.evaluate import load_agent, load_config
-
-    cfg = load_config(run)
+    cfg = runs.load_config(run)
     core = cfg.make_core(load_map(cfg.map), 1, evaluation=True)
-    agent = load_agent(run, cfg, core.obs_dim, core.n_actions)
+    agent = runs.load_agent(run, cfg, core.obs_dim, core.n_actions)
     obs = core.observe()
     for _ in range(50):
         agent.greedy(obs)
@@ -192,7 +188,7 @@ def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) ->
             sc = SCENARIOS[c.scenario]
             r = run_scenario(c.scenario, out, full, seed, log)
             summary = json.loads((out / "runs" / c.scenario / "summary.json").read_text())
-            base = baseline(sc.map, sc.speed, 10.0 if kind == "formation" else 60.0, out)
+            base = baseline(sc.map, sc.speed, ENV_CONFIGS[kind].max_turn_deg, out)
             geodesic = base["fmm"]["metrics"]["geodesic_px"]
             fig = out / "figures" / f"{c.scenario}.png"
             shutil.copyfile(out / "runs" / c.scenario / "trajectory.png", fig)
@@ -211,8 +207,6 @@ def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) ->
                 f"{_verdict(c.scenario, r, results)} | {cells[0]} | {cells[1]} | [png](figures/{fig.name}) |"
             )
         lines.append("")
-    for title, why in NOT_AVAILABLE.items():
-        lines += [f"## {title}", "", f"Not run: {why}.", ""]
     trained = sum(json.loads((out / "runs" / n / "summary.json").read_text())["wall_s"] for n in results)
     lines.append(
         f"Training wall time summed over the {len(results)} runs: {trained:.0f} s; this invocation "

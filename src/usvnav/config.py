@@ -1,0 +1,243 @@
+"""The typed configuration of a training run: ``TrainConfig(env=SingleUSVConfig | FormationConfig,
+dqn=DQNConfig, loop settings)``, its JSON form (``RUN/config.json``) and how defaults, presets, scenarios and a
+user's settings combine into one.
+
+Every value has one default, in the dataclass that owns it; validation happens once, in that dataclass's
+``__post_init__``. A *setting* is a leaf field addressed by its name (``speed``, ``lr``, ``progress``): names are
+unique across the nested configs of one task, so ``{"speed": 30, "lr": 0.01}`` needs no paths (dotted paths such
+as ``env.rewards.progress`` are accepted too). The ``usvnav train`` flags are these settings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+from usvnav.dqn import DQNConfig
+from usvnav.envs import ENV_CONFIGS, EnvConfig, make_core
+from usvnav.envs.core import BatchedCore
+from usvnav.envs.single import SingleUSVConfig
+from usvnav.maps import DEFAULT_MAP, OccupancyGrid
+from usvnav.presets import paper_preset_for, preset
+from usvnav.validate import positive_int
+
+CONFIG_FORMAT = "usvnav-config-2"
+"""``format`` of ``config.json``; files without one are the flat layout of usvnav 0.1 and are migrated."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A fully resolved training run; written to ``RUN/config.json``."""
+
+    env: EnvConfig = field(default_factory=SingleUSVConfig)
+    """The task: a single USV or a formation, with its speed, rewards, episode length and learning aids."""
+    dqn: DQNConfig = field(default_factory=DQNConfig)
+    """Learner hyperparameters."""
+    map: str = DEFAULT_MAP
+    """Named map or path to a .png/.npy map."""
+    preset: str = "usvnav"
+    """The preset the values came from ("usvnav" = the defaults here)."""
+    episodes: int = 40_000
+    """Episode budget; training stops earlier once solved (see ``solved_evals``)."""
+    seed: int = 0
+    """Seed of every random number in the run."""
+    num_envs: int = field(default=32, metadata={"flag": "envs"})
+    """Vessels (episodes) stepped in lockstep."""
+    updates_per_step: int = 4
+    """Gradient updates after each vector step."""
+    memory: int = 20_000
+    """Replay memory capacity in transitions."""
+    epsilon: float = 0.1
+    """Exploration rate (fixed, as in the paper)."""
+    learning_starts: int = 1_000
+    """Env steps collected before the first gradient update."""
+    eval_every: int = 5_000
+    """Env steps between greedy evaluations from the scenario start."""
+    solved_evals: int = 3
+    """Stop once this many consecutive greedy evaluations solve the task (0: use the whole budget)."""
+    n_step: int = 1
+    """n-step returns: each transition's target sums n discounted rewards before bootstrapping (1: the paper)."""
+    init_from: str | None = None
+    """Start from the policy of another run directory (same network shape), e.g. a flexible formation from a
+    fixed-shape one: a curriculum. None: random initialisation."""
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "num_envs", "updates_per_step", "memory", "eval_every", "n_step"):
+            positive_int(name, getattr(self, name))
+        for name in ("learning_starts", "solved_evals", "seed"):
+            positive_int(name, getattr(self, name), minimum=0)
+        eps = self.epsilon
+        if isinstance(eps, bool) or not (isinstance(eps, int | float) and 0.0 <= eps <= 1.0):
+            raise ValueError(f"epsilon must be a number in [0, 1], got {eps!r}")
+        if not isinstance(self.env, tuple(ENV_CONFIGS.values())):
+            raise ValueError(f"env must be one of {', '.join(c.__name__ for c in ENV_CONFIGS.values())}")
+
+    @property
+    def kind(self) -> str:
+        """ "single" or "formation"."""
+        return self.env.kind
+
+    @property
+    def replay_ratio(self) -> float:
+        """Sample-gradients per env step."""
+        return self.dqn.batch_size * self.updates_per_step / self.num_envs
+
+    def make_core(self, grid: OccupancyGrid, num_envs: int, evaluation: bool = False) -> BatchedCore:
+        """The batched core of this run (``evaluation``: scenario start, no auto-reset)."""
+        env = replace(self.env, random_start=False) if evaluation else self.env
+        return make_core(env, grid, num_envs, autoreset=not evaluation)
+
+    def to_json(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        return {"format": CONFIG_FORMAT, "kind": self.kind, **d}
+
+    @staticmethod
+    def from_json(d: Any) -> TrainConfig:
+        """Rebuild from ``config.json`` (either layout); unknown keys or bad values raise ValueError naming them."""
+        import dacite
+
+        if not isinstance(d, dict):
+            raise ValueError(f"config must be a JSON object, got {type(d).__name__}")
+        if "format" in d and d["format"] != CONFIG_FORMAT:
+            raise ValueError(f"config.format must be {CONFIG_FORMAT!r}, got {d['format']!r}")
+        d = dict(d) if "format" in d else _migrate_flat(d)
+        d.pop("format")
+        kind = d.pop("kind", None)
+        if not isinstance(kind, str) or kind not in ENV_CONFIGS:
+            raise ValueError(f"config.kind must be one of {', '.join(map(repr, ENV_CONFIGS))}, got {kind!r}")
+        if not isinstance(d.get("env", {}), dict):
+            raise ValueError(f"config.env must be a JSON object, got {type(d['env']).__name__}")
+        config = dacite.Config(strict=True, cast=[tuple], type_hooks={float: _int_to_float})
+        try:
+            # The kind chose the task config, so ``env`` goes in built (dacite keeps a value of the union's type).
+            env = dacite.from_dict(ENV_CONFIGS[kind], d.pop("env", {}), config=config)
+            return dacite.from_dict(TrainConfig, {**d, "env": env}, config=config)
+        except (dacite.DaciteError, ValueError, TypeError) as exc:
+            text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(exc))  # one line, whatever the keys
+            raise ValueError(f"config: {text}") from None
+
+
+def _int_to_float(value: Any) -> Any:
+    """JSON writes 30.0 as 30 at times (hand-edited files): take an int where a float is due, nothing else."""
+    return float(value) if isinstance(value, int) and not isinstance(value, bool) else value
+
+
+LEGACY_ENV_KEYS = {
+    "single": {"speed": "speed", "max_steps": "max_steps", "random_start": "random_start",
+               "safety_half": "safety_half", "rewards": "rewards"},
+    "formation": {"speed": "speed", "max_steps": "max_steps", "random_start": "random_start", "mode": "mode",
+                  "formation_rewards": "rewards", "min_in_shape": "min_in_shape", "shield": "shield",
+                  "viability": "viability", "viability_cell": "viability_cell",
+                  "progress_metric": "progress_metric", "observation": "observation"},
+}  # fmt: skip
+"""Where the flat usvnav 0.1 ``config.json`` kept each task field (old key -> field of the task config)."""
+LEGACY_DROPPED = {"epsilon_start": None, "epsilon_decay_steps": 0}
+"""Flat keys that no setting replaces; a run that used them (a value other than this) cannot be read."""
+
+
+def _migrate_flat(d: dict[str, Any]) -> dict[str, Any]:
+    """The nested layout of a flat usvnav 0.1 ``config.json`` (task fields gathered under ``env``)."""
+    d = dict(d)
+    kind = d.pop("kind", "single")
+    if not isinstance(kind, str) or kind not in LEGACY_ENV_KEYS:
+        raise ValueError(f"config.kind must be 'single' or 'formation', got {kind!r}")
+    for key, unused in LEGACY_DROPPED.items():
+        if key in d and d.pop(key) not in (unused,):
+            raise ValueError(f"config.{key} is no longer supported (a linear epsilon schedule)")
+    env = {new: d.pop(old) for old, new in LEGACY_ENV_KEYS[kind].items() if old in d}
+    for other in set(LEGACY_ENV_KEYS["single"]) ^ set(LEGACY_ENV_KEYS["formation"]):
+        d.pop(other, None)  # the other task's fields: their defaults (0.1 validated them)
+    return {**d, "format": CONFIG_FORMAT, "kind": kind, "env": env}
+
+
+# ------------------------------------------------------------------------------------------- settings
+def leaf_fields(cls: type, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field[Any], type]]:
+    """``(dotted path, field, owner class)`` of every leaf field of a (nested) config dataclass. A field holding
+    a config dataclass is descended into; one holding a union of them (``TrainConfig.env``) is skipped, its
+    members being per task (see :func:`setting_paths`)."""
+    hints = typing.get_type_hints(cls)
+    for f in fields(cls):
+        tp = hints[f.name]
+        if dataclasses.is_dataclass(tp):
+            yield from leaf_fields(tp, f"{prefix}{f.name}.")  # type: ignore[arg-type]
+        elif not all(dataclasses.is_dataclass(a) for a in typing.get_args(tp) or [None]):
+            yield f"{prefix}{f.name}", f, cls
+
+
+def setting_paths(kind: str) -> dict[str, str]:
+    """Setting name -> dotted path in the :class:`TrainConfig` of a task (names are unique; tested)."""
+    out: dict[str, str] = {}
+    for path, f, _ in train_leaves(kind):
+        if f.name in out:
+            raise AssertionError(f"setting {f.name!r} is ambiguous: {out[f.name]} and {path}")  # pragma: no cover
+        out[f.name] = path
+    return out
+
+
+def train_leaves(kind: str) -> Iterator[tuple[str, dataclasses.Field[Any], type]]:
+    """:func:`leaf_fields` of the :class:`TrainConfig` of a task (its ``env`` config's fields under ``env.``)."""
+    yield from leaf_fields(TrainConfig)  # the task union ``env`` is no leaf: its fields follow
+    yield from leaf_fields(ENV_CONFIGS[kind], "env.")
+
+
+def apply_settings(cfg: TrainConfig, settings: Mapping[str, Any]) -> TrainConfig:
+    """``cfg`` with the given settings replaced (names or dotted paths; None values are ignored)."""
+    paths = setting_paths(cfg.kind)
+    nested: dict[str, Any] = {}
+    for key, value in settings.items():
+        if value is None:
+            continue
+        path = key if "." in key else paths.get(key)
+        if path is None or path.split(".")[-1] not in paths or paths[path.split(".")[-1]] != path:
+            raise ValueError(f"unknown setting {key!r} for a {cfg.kind} run")
+        nested[path] = value
+    return _replace_paths(cfg, nested)
+
+
+def _replace_paths(obj: Any, values: Mapping[str, Any]) -> Any:
+    direct: dict[str, Any] = {}
+    deeper: dict[str, dict[str, Any]] = {}
+    for path, value in values.items():
+        head, _, rest = path.partition(".")
+        if rest:
+            deeper.setdefault(head, {})[rest] = value
+        else:
+            direct[head] = tuple(value) if isinstance(value, list) else value
+    for head, sub in deeper.items():
+        direct[head] = _replace_paths(getattr(obj, head), sub)
+    return replace(obj, **direct) if direct else obj
+
+
+def usvnav_defaults(kind: str, speed: float, mode: str = "flexible") -> TrainConfig:
+    """usvnav's defaults for a task: the paper's network for this speed (Tables 1, 2, 4), gamma, epsilon, batch
+    and memory, with 32 vessels in lockstep, 4 updates per vector step (replay ratio 8), lr 0.01, the target
+    copied every 500 updates and the Double DQN target (``benchmarks/scenarios.py`` measures the effect)."""
+    dqn = DQNConfig(**{**preset(paper_preset_for(kind, speed, mode))["dqn"], "lr": 1e-2, "double_dqn": True})
+    base = TrainConfig(env=ENV_CONFIGS[kind](), dqn=replace(dqn, target_update=500))
+    if kind == "formation":  # 27 joint actions and 9 features: a larger memory and budget (Tables 2, 4)
+        base = replace(base, memory=100_000, episodes=200_000)
+    return base
+
+
+def resolve_config(kind: str, preset_name: str | None = None, settings: Mapping[str, Any] | None = None) -> TrainConfig:
+    """The defaults of the task, then the preset (None or "usvnav": usvnav's defaults), then ``settings``."""
+    if kind not in ENV_CONFIGS:
+        raise ValueError(f"kind must be one of {', '.join(map(repr, ENV_CONFIGS))}, got {kind!r}")
+    given = {k.split(".")[-1]: v for k, v in (settings or {}).items() if v is not None}
+    if preset_name and preset_name != "usvnav":
+        p = preset(preset_name)
+        if p["kind"] != kind:
+            raise ValueError(f"preset {preset_name!r} is for {p['kind']}, not {kind}")
+        mode = p["env"].get("mode")
+        if mode is not None and given.get("mode", mode) != mode:
+            raise ValueError(f"preset {preset_name!r} is for the {mode} shape, not {given['mode']}")
+        base = TrainConfig(
+            env=ENV_CONFIGS[kind](**p["env"]), dqn=DQNConfig(**p["dqn"]), preset=preset_name, **p["loop"]
+        )
+    else:
+        speed = given.get("speed", ENV_CONFIGS[kind]().speed)
+        base = usvnav_defaults(kind, float(speed), str(given.get("mode", "flexible")))
+    return apply_settings(base, settings or {})

@@ -1,0 +1,155 @@
+"""What every batched core shares: the step result, validation, the episode counters, seeding, action masks and
+the end of a step (termination, truncation, same-step auto-reset).
+
+A core holds N independent episodes as a struct of arrays (``x``, ``y``, ``phi`` of shape (N,) for one vessel
+per episode, (N, V) for V vessels) and advances all of them in one :meth:`BatchedCore.step`. Subclasses own the
+physics and the rewards; the trainers, the Gymnasium vector env and the PettingZoo view see only this interface.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from usvnav.maps.geometry import CollisionRaster
+from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+class StepBatch(NamedTuple):
+    """What :meth:`BatchedCore.step` returns, all arrays of length N.
+
+    ``obs`` is the observation to act on next (after auto-reset where an episode ended); ``final_obs`` is the
+    observation reached by this step (what the TD target bootstraps from). ``mask`` and ``final_mask`` (N,
+    n_actions) are the actions allowed in ``obs`` and in ``final_obs``: all True unless the core is shielded.
+    """
+
+    obs: NDArray[np.float32]
+    final_obs: NDArray[np.float32]
+    reward: FloatArray
+    terminated: BoolArray
+    truncated: BoolArray
+    success: BoolArray
+    collision: BoolArray
+    terms: dict[str, FloatArray]
+    mask: BoolArray
+    final_mask: BoolArray
+
+
+class BatchedCore:
+    """The shared part of the batched MDPs (see the module docstring)."""
+
+    kind: ClassVar[str] = ""
+    """"single" or "formation": the name of the task in run configs and eval JSON."""
+    vessel_names: ClassVar[tuple[str, ...]] = ()
+    n_actions: ClassVar[int] = 0
+    obs_dim = 0
+    x: FloatArray
+    y: FloatArray
+    phi: FloatArray
+    raster: CollisionRaster
+    """The map's exact collision raster, shared by the physics, the shield and the metrics."""
+
+    def __init__(
+        self, grid: OccupancyGrid, num_envs: int, config: Any, scenario: Scenario | None, autoreset: bool
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs}")
+        scenario = scenario or grid.scenario
+        if scenario is None:
+            raise MapError(f"map {grid.name!r} has no default start/goal; give a scenario")
+        self.grid = grid
+        self.config = config
+        self.scenario = scenario
+        self.num_envs = num_envs
+        self.autoreset = autoreset
+        self.steps = np.zeros(num_envs, np.int64)
+        self.rng = np.random.default_rng()
+        self.shielded = False
+        """Whether ``mask`` can forbid actions (learners then act and bootstrap among the allowed ones only)."""
+        self.mask = np.ones((num_envs, self.n_actions), bool)
+        """The actions allowed in the current state of each env."""
+        self.final_mask = self.mask
+        """The actions allowed in the state each env reached in the last step (before any auto-reset)."""
+
+    # ------------------------------------------------------------ subclass API
+    def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
+        raise NotImplementedError
+
+    def observe(self) -> NDArray[np.float32]:
+        raise NotImplementedError
+
+    def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Lower and upper bounds of every observation feature."""
+        raise NotImplementedError
+
+    def step(self, actions: NDArray[np.integer]) -> StepBatch:
+        raise NotImplementedError
+
+    def in_shape_fraction(self, path: FloatArray) -> float:
+        """Fraction of the poses of a rollout ``path`` (T + 1, vessels, 3) in which the vessels keep their
+        formation (1.0 for a single vessel)."""
+        return 1.0
+
+    def solves(self, success: bool, path: FloatArray) -> bool:
+        """Whether a rollout that ended with ``success`` along ``path`` solves the task (goal reached
+        collision-free; subclasses may ask more)."""
+        return bool(success)
+
+    def _refresh_masks(self) -> None:
+        """Recompute ``mask`` after the state arrays were replaced (shielded cores)."""
+
+    # ----------------------------------------------------------------- shared
+    def reset(self, seed: int | None = None) -> NDArray[np.float32]:
+        """Restart all N episodes; ``seed`` reseeds the generator behind random starts."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.reset_envs(np.arange(self.num_envs))
+        return self.observe()
+
+    def poses(self, env: int) -> FloatArray:
+        """(vessels, 3) poses ``(x, y, phi)`` of env ``env``."""
+        return np.stack([self.x[env], self.y[env], self.phi[env]], axis=-1).reshape(-1, 3)
+
+    def state_arrays(self) -> dict[str, NDArray[Any]]:
+        """The arrays that define the N episodes' current states (for checkpoints)."""
+        return {"x": self.x, "y": self.y, "phi": self.phi, "steps": self.steps}
+
+    def load_state_arrays(self, arrays: dict[str, NDArray[Any]]) -> None:
+        """Restore :meth:`state_arrays` (shapes must match); the masks are recomputed from them."""
+        for name, target in self.state_arrays().items():
+            value = np.asarray(arrays[name])
+            if value.shape != target.shape:
+                raise ValueError(f"state array {name!r} has shape {value.shape}, expected {target.shape}")
+            target[...] = value
+        self._refresh_masks()
+
+    def _check_actions(self, actions: NDArray[np.integer]) -> NDArray[np.integer]:
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs,):
+            raise ValueError(f"expected {self.num_envs} actions, got shape {a.shape}")
+        if a.size and (a.min() < 0 or a.max() >= self.n_actions):
+            raise ValueError(f"actions must be in 0..{self.n_actions - 1}")
+        return a
+
+    def _end_step(
+        self, reward: FloatArray, success: BoolArray, collision: BoolArray, terms: dict[str, FloatArray]
+    ) -> StepBatch:
+        """Count the step, decide termination and truncation, auto-reset finished episodes."""
+        self.steps += 1
+        terminated = success | collision
+        truncated = (self.steps >= self.config.max_steps) & ~terminated
+        final_obs = self.observe()
+        obs = final_obs
+        if self.autoreset:
+            done = np.flatnonzero(terminated | truncated)
+            if done.size:
+                self.reset_envs(done)
+                obs = self.observe()
+        return StepBatch(
+            obs, final_obs, reward, terminated, truncated, success, collision, terms, self.mask, self.final_mask
+        )

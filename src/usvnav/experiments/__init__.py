@@ -1,0 +1,1 @@
+"""The paper's experiments: named scenarios (data) and the reproduction report."""

@@ -1,0 +1,117 @@
+"""The paper's experiments as named scenarios (data, not logic): the task and the settings that make each one."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from usvnav.config import TrainConfig, resolve_config
+
+
+@dataclass(frozen=True)
+class NamedScenario:
+    """One paper experiment: the task and the settings (of :class:`usvnav.config.TrainConfig`, by name) that
+    make it, over the task's defaults."""
+
+    name: str
+    figure: str
+    kind: str
+    description: str
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    """Settings by name (``map``, ``speed``, ``mode``, ``random_start``, learning aids); the rest stay default."""
+
+    @property
+    def map(self) -> str:
+        return str(self.settings["map"])
+
+    @property
+    def speed(self) -> float:
+        return float(self.settings["speed"])
+
+    @property
+    def mode(self) -> str | None:
+        mode = self.settings.get("mode")
+        return None if mode is None else str(mode)
+
+
+FORMATION_SPEED = 30.0
+"""px/step of the formation scenarios. The paper's 50 px/step with turns of at most 10 deg/step means a turning
+radius of 286 px, over half the 500 px map: on the 3- and 5-obstacle maps no collision-free path exists for the
+rigid triangle at all (a breadth-first search over all heading sequences finds none, tests/test_formation.py),
+while at 30 px/step (radius 172 px) one does. The paper presets keep 50 px/step."""
+
+FLEXIBLE_PROGRESS = 0.005
+"""Geodesic progress reward per px of the flexible-formation scenarios (0.1-0.15 per step at 20-30 px/step, below
+the -0.25 of one broken position rule)."""
+FLEXIBLE_SHIELD = 3
+"""Safety-shield lookahead (steps) of the flexible-formation scenarios."""
+NARROW_VIABILITY = 25
+"""Horizon (steps) of the viability lattice behind the shield of the flexible scenarios that thread narrow gaps
+(the dense map, the Portsmouth entrance): each follower must have clear water for as long as the leader's
+turning-limited time to go (about 22 steps from the start), capped here. On the 1-, 3- and 5-obstacle maps the
+3-step shield alone trains and the lattice lengthened the path (docs/results/formation_learning_aids.md)."""
+
+
+def _formation(fig: int, letter: str, map_name: str, mode: str) -> NamedScenario:
+    settings: dict[str, Any] = {"map": map_name, "speed": FORMATION_SPEED, "mode": mode}
+    if mode == "flexible":
+        settings.update(progress=FLEXIBLE_PROGRESS, shield=FLEXIBLE_SHIELD)
+        if map_name in ("complex", "dense"):  # exploring starts where the scenario start alone did not train
+            settings["random_start"] = True
+        if map_name == "dense":
+            settings["viability"] = NARROW_VIABILITY
+    return NamedScenario(
+        f"fig{fig}{letter}", f"Fig. {fig}({letter})", "formation", f"formation, {mode} shape, map {map_name}", settings
+    )
+
+
+# Real harbours (20 px = 260-320 m per step): from the scenario start alone the formations collide, so these
+# train from exploring starts (README, docs/results/random_start_formation_runs.md).
+_HARBOUR = {"speed": 20.0, "random_start": True}
+
+SCENARIOS: dict[str, NamedScenario] = {
+    s.name: s
+    for s in (
+        *(
+            NamedScenario(f"fig10{letter}", f"Fig. 10({letter})", "single", f"single USV, {what}, {v:g} px/step",
+                          {"map": m, "speed": v})
+            for letter, m, what, v in (
+                ("a", "simple", "1 obstacle", 30.0),
+                ("b", "intermediate", "3 obstacles", 30.0),
+                ("c", "complex", "complex map", 30.0),
+                ("d", "complex", "complex map", 50.0),
+            )
+        ),
+        *(
+            _formation(fig, letter, m, mode)
+            for fig, mode in ((12, "fixed"), (14, "flexible"))
+            for letter, m in zip("abcd", ("simple", "intermediate", "complex", "dense"))
+        ),
+        NamedScenario(
+            "fig16", "Fig. 16", "formation", "flexible formation through the Portsmouth Harbour entrance",
+            {"map": "portsmouth", **_HARBOUR, "mode": "flexible", "progress": FLEXIBLE_PROGRESS,
+             "shield": FLEXIBLE_SHIELD, "viability": NARROW_VIABILITY},
+        ),
+        NamedScenario(
+            "fig17a", "Fig. 17 (fixed)", "formation", "fixed formation around the Plymouth breakwater",
+            {"map": "plymouth", **_HARBOUR, "mode": "fixed"},
+        ),
+        NamedScenario(
+            "fig17b", "Fig. 17 (flexible)", "formation", "flexible formation around the Plymouth breakwater",
+            {"map": "plymouth", **_HARBOUR, "mode": "flexible"},
+        ),
+    )
+}  # fmt: skip
+
+
+def scenario(name: str) -> NamedScenario:
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; known scenarios: {', '.join(SCENARIOS)}")
+    return SCENARIOS[name]
+
+
+def scenario_config(name: str, preset_name: str | None = None, **settings: Any) -> TrainConfig:
+    """The resolved config of a named paper scenario, then ``settings`` (by name; None values are ignored)."""
+    sc = scenario(name)
+    return resolve_config(sc.kind, preset_name, {**sc.settings, **settings})

@@ -1,0 +1,114 @@
+"""A run directory: the names of its files, and reading and writing its config and policy.
+
+``RUN/config.json`` (the resolved :class:`usvnav.config.TrainConfig`), ``metrics.csv`` (one row per episode),
+``policy.safetensors`` + ``policy.json`` (the trained online network and its metadata), ``checkpoint.safetensors``
+(everything to resume, :mod:`usvnav.checkpoint`), ``summary.json``, and after evaluation ``eval.json`` and the
+figures. Nothing is pickled; every write is atomic.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from usvnav.config import TrainConfig
+from usvnav.dqn import DQNAgent
+from usvnav.io import atomic_write_bytes, atomic_write_json
+
+CONFIG = "config.json"
+METRICS = "metrics.csv"
+POLICY = "policy.safetensors"
+POLICY_META = "policy.json"
+SUMMARY = "summary.json"
+EVAL = "eval.json"
+METRICS_COLUMNS = ("episode", "steps", "return", "success", "collision", "wall_s")
+POLICY_FORMAT = "usvnav-policy-1"
+
+
+class RunError(ValueError):
+    """A run directory that cannot be used (missing or malformed files); one line naming the problem."""
+
+
+def write_config(run: Path, cfg: TrainConfig) -> None:
+    atomic_write_json(run / CONFIG, cfg.to_json())
+
+
+def load_config(run_dir: str | Path) -> TrainConfig:
+    """The run's resolved config (either ``config.json`` layout); :class:`RunError` naming the problem."""
+    path = Path(run_dir) / CONFIG
+    if not Path(run_dir).is_dir():
+        raise RunError(f"run directory not found: {run_dir}")
+    if not path.is_file():
+        raise RunError(f"{path} not found: not a usvnav run directory")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise RunError(f"{path}: not readable JSON ({exc})") from None
+    try:
+        return TrainConfig.from_json(data)
+    except (ValueError, TypeError) as exc:
+        raise RunError(f"{path}: {exc}") from None
+
+
+def read_policy_tensors(path: Path, what: str) -> dict[str, NDArray[np.float32]]:
+    """The tensors of a ``policy.safetensors`` (safetensors only, never pickle); :class:`RunError` if unusable."""
+    from safetensors import SafetensorError
+    from safetensors.numpy import load_file
+
+    if not path.is_file():
+        raise RunError(f"{what}: {path} not found")
+    try:
+        return load_file(str(path))
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise RunError(f"{what}: not a readable safetensors file ({exc})") from None
+
+
+def load_agent(run_dir: str | Path, cfg: TrainConfig, obs_dim: int, n_actions: int) -> DQNAgent:
+    """The trained online network of a run, from ``policy.safetensors``."""
+    path = Path(run_dir) / POLICY
+    if not path.is_file():
+        raise RunError(f"{path} not found: the run has no trained policy yet")
+    agent = DQNAgent(obs_dim, n_actions, cfg.dqn, np.random.default_rng(0))
+    load_policy_into(agent, path, str(path))
+    return agent
+
+
+def load_policy_into(agent: DQNAgent, path: Path, what: str) -> None:
+    """Online network from a policy file (shapes must match the agent's); :class:`RunError` naming ``what``."""
+    tensors = read_policy_tensors(path, what)
+    try:
+        agent.online.load_state_dict(tensors)
+    except ValueError as exc:
+        raise RunError(f"{what}: {exc}") from None
+
+
+def save_policy(
+    out: Path, tensors: dict[str, NDArray[np.float32]], cfg: TrainConfig, agent: DQNAgent, env_steps: int, episodes: int
+) -> None:
+    """``policy.safetensors`` (the online network, torch ``nn.Sequential`` names) + ``policy.json``."""
+    from safetensors.numpy import save
+
+    meta: dict[str, Any] = {
+        "format": POLICY_FORMAT,
+        "kind": cfg.kind,
+        "preset": cfg.preset,
+        "map": cfg.map,
+        "speed": cfg.env.speed,
+        "network": [int(v) for v in agent.online.sizes],  # the layer widths (9 outputs when factored)
+        "n_actions": agent.n_actions,
+        "activation": "relu",
+        "env_steps": env_steps,
+        "episodes": episodes,
+        "updates": agent.updates,
+    }
+    # One metadata key: safetensors stores its metadata map in arbitrary order, so several keys would make two
+    # identical policies differ byte for byte.
+    blob = save(
+        {k: np.ascontiguousarray(v) for k, v in tensors.items()}, metadata={"usvnav": json.dumps(meta, sort_keys=True)}
+    )
+    atomic_write_bytes(out / POLICY, blob)
+    atomic_write_json(out / POLICY_META, meta)

@@ -1,0 +1,38 @@
+"""Checks shared by the typed configs: one place for what a field's annotation already says."""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from typing import Any, Literal
+
+
+def literal_choices(tp: Any) -> tuple[Any, ...] | None:
+    """The allowed values of a ``Literal[...]`` annotation (``X | None`` included), or None for other types."""
+    if typing.get_origin(tp) is Literal:
+        return typing.get_args(tp)
+    args = [a for a in typing.get_args(tp) if a is not type(None)]
+    if len(args) == 1 and typing.get_origin(args[0]) is Literal:
+        return typing.get_args(args[0])
+    return None
+
+
+def check_literals(obj: Any) -> None:
+    """ValueError naming the first field of dataclass ``obj`` whose value its ``Literal`` annotation forbids."""
+    hints = typing.get_type_hints(type(obj))
+    for f in dataclasses.fields(obj):
+        choices = literal_choices(hints[f.name])
+        value = getattr(obj, f.name)
+        if (
+            choices is not None
+            and value not in choices
+            and not (value is None and None in typing.get_args(hints[f.name]))
+        ):
+            raise ValueError(f"{f.name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
+
+
+def positive_int(name: str, value: Any, minimum: int = 1) -> None:
+    """ValueError unless ``value`` is an int (not a bool) of at least ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        what = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
+        raise ValueError(f"{name} must be {what}, got {value!r}")
