@@ -3,7 +3,8 @@
 The layers, lowest first (a module may import its own layer and those below, never one above):
 
     io, validate                                    small shared helpers
-    maps                                            grids, files, generation, coastlines, geometry, geodesic
+    maps                                            grids, files, generation, coastlines, geometry, geodesic,
+                                                    ray casting, procedural maps, missions
     envs                                            kinematics, rewards, the batched cores, Gymnasium/PettingZoo
     dqn                                             network, replay, agent
     presets, config, rollout, metrics, runs,        where the task and the learner meet

@@ -47,6 +47,8 @@ class BatchedCore:
     """"single" or "formation": the name of the task in run configs and eval JSON."""
     vessel_names: ClassVar[tuple[str, ...]] = ()
     n_actions: ClassVar[int] = 0
+    needs_scenario: ClassVar[bool] = True
+    """Whether the core plays the map's one mission (False: the core draws its own missions)."""
     obs_dim = 0
     x: FloatArray
     y: FloatArray
@@ -60,11 +62,11 @@ class BatchedCore:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs}")
         scenario = scenario or grid.scenario
-        if scenario is None:
+        if scenario is None and self.needs_scenario:
             raise MapError(f"map {grid.name!r} has no default start/goal; give a scenario")
         self.grid = grid
         self.config = config
-        self.scenario = scenario
+        self.scenario: Scenario = scenario  # type: ignore[assignment]  # None only where needs_scenario is False
         self.num_envs = num_envs
         self.autoreset = autoreset
         self.steps = np.zeros(num_envs, np.int64)
@@ -82,6 +84,10 @@ class BatchedCore:
 
     def observe(self) -> NDArray[np.float32]:
         raise NotImplementedError
+
+    def observe_rows(self, idx: NDArray[np.intp]) -> NDArray[np.float32]:
+        """The observations of the envs ``idx`` only (cores with costly sensors compute just those)."""
+        return self.observe()[idx]
 
     def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """Lower and upper bounds of every observation feature."""
@@ -149,7 +155,8 @@ class BatchedCore:
             done = np.flatnonzero(terminated | truncated)
             if done.size:
                 self.reset_envs(done)
-                obs = self.observe()
+                obs = final_obs.copy()
+                obs[done] = self.observe_rows(done)
         return StepBatch(
             obs, final_obs, reward, terminated, truncated, success, collision, terms, self.mask, self.final_mask
         )

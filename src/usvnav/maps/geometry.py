@@ -34,6 +34,7 @@ EPS = 1e-9
 _PAD = 2
 _RASTERS: weakref.WeakKeyDictionary[OccupancyGrid, dict[int, CollisionRaster]] = weakref.WeakKeyDictionary()
 _PREFILTER_SAMPLES = 5
+_RAY_TABLES: weakref.WeakKeyDictionary[CollisionRaster, NDArray[np.uint8]] = weakref.WeakKeyDictionary()
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -211,6 +212,41 @@ class CollisionRaster:
         result: FloatArray = np.minimum(t, max_range).reshape(shape)
         return result
 
+    def exact_ray_ranges(self, x: FloatArray, y: FloatArray, phi: FloatArray, max_range: float) -> FloatArray:
+        """Range (px) along heading ``phi`` from each point to the first obstacle or off-map square it touches,
+        capped at ``max_range``: exact under the collision semantics (``usvnav.maps.raycast``), one compiled pass
+        over all rays. The formation's sensor keeps :meth:`ray_ranges`."""
+        from usvnav.maps.raycast import cast_rays
+
+        x, y, phi = np.broadcast_arrays(*(np.asarray(v, np.float64) for v in (x, y, phi)))
+        out = np.empty(x.size)
+        cast_rays(self._ray_table(), _PAD, x.ravel(), y.ravel(), phi.ravel(), float(max_range), EPS, out)
+        return out.reshape(x.shape)
+
+    def exact_ray_fans(
+        self, x: FloatArray, y: FloatArray, phi: FloatArray, angles: FloatArray, max_range: float
+    ) -> FloatArray:
+        """(N, K) :meth:`exact_ray_ranges` of N vessels at ``(x, y)`` heading ``phi``, one ray at each bearing
+        ``angles`` (K, rad) relative to the heading: the range-sensor fan of every vessel in one call."""
+        from usvnav.maps.raycast import cast_fans
+
+        x, y, phi = (np.ascontiguousarray(v, np.float64).ravel() for v in (x, y, phi))
+        out = np.empty((x.size, len(angles)))
+        cast_fans(self._ray_table(), _PAD, x, y, phi, np.asarray(angles, np.float64), float(max_range), EPS, out)
+        return out
+
+    def _ray_table(self) -> NDArray[np.uint8]:
+        """The padded grid for rays in one byte per cell: ``raycast.LAND`` on obstacles, elsewhere the lower bound
+        of the obstacle distance rounded down to whole px (still a lower bound, capped at 254). Built on first use."""
+        from usvnav.maps.raycast import LAND
+
+        table = _RAY_TABLES.get(self)
+        if table is None:
+            table = np.floor(np.clip(self._lower_bound, 0.0, LAND - 1)).astype(np.uint8)
+            table[self._flat[: self._wp * self._hp].reshape(self._hp, self._wp)] = LAND
+            _RAY_TABLES[self] = table
+        return table
+
     # ---------------------------------------------------------------- segments
     def segment_blocked(
         self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray, prefilter: bool = True
@@ -314,9 +350,16 @@ class CollisionRaster:
 
 
 def segment_hits_box(
-    x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray, cx: float, cy: float, half: float
+    x0: FloatArray,
+    y0: FloatArray,
+    x1: FloatArray,
+    y1: FloatArray,
+    cx: float | FloatArray,
+    cy: float | FloatArray,
+    half: float | FloatArray,
 ) -> BoolArray:
-    """True where the segment meets the closed axis-aligned square of half-size ``half`` centred at (cx, cy).
+    """True where the segment meets the closed axis-aligned square of half-size ``half`` centred at (cx, cy)
+    (one square for all segments, or one per segment).
 
     Slab (Liang-Barsky) clipping, batched.
     """

@@ -1,0 +1,63 @@
+"""Throughput of the generalist's environment: vessel-steps/s at N vessels spread over M generated maps, with the
+exact range-sensor fan in every observation and random actions (so episodes end, and restart with new missions,
+often: the expensive case).
+
+Usage::
+
+    python benchmarks/generalist_env_throughput.py [--envs 1024] [--maps 64] [--rays 24] [--chart]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numba
+import numpy as np
+
+from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
+from usvnav.maps.procedural import generated_map
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--envs", type=int, default=1024)
+    ap.add_argument("--maps", type=int, default=64)
+    ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--rays", type=int, default=24)
+    ap.add_argument("--chart", action="store_true")
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=2, help="numba threads of the ray caster")
+    args = ap.parse_args()
+    numba.set_num_threads(args.threads)
+    t0 = time.perf_counter()
+    maps = [generated_map(seed, size=args.size) for seed in range(args.maps)]
+    t1 = time.perf_counter()
+    cfg = GeneralistConfig(n_rays=args.rays, chart=args.chart, goals_per_map=4)
+    core = GeneralistCore(maps, args.envs, cfg)
+    t2 = time.perf_counter()
+    core.reset(seed=0)
+    actions = np.random.default_rng(0).integers(0, core.n_actions, (args.steps, args.envs))
+    core.step(actions[0])  # compile and warm up
+    rates, ended = [], 0
+    for _ in range(args.repeats):
+        t = time.perf_counter()
+        for a in actions:
+            out = core.step(a)
+            ended += int((out.terminated | out.truncated).sum())
+        rates.append(args.steps * args.envs / (time.perf_counter() - t))
+    print(
+        f"{args.maps} maps of {args.size} px generated in {t1 - t0:.1f} s; atlas + mission pool "
+        f"({core.pool.size} goals) in {t2 - t1:.1f} s; N = {args.envs}, {args.rays} rays, chart {args.chart}, "
+        f"{args.threads} ray threads"
+    )
+    per_step = ended / (args.repeats * args.steps)
+    print(
+        f"vessel-steps/s over {args.repeats} x {args.steps} steps: best {max(rates):,.0f}, median "
+        f"{float(np.median(rates)):,.0f}, worst {min(rates):,.0f}; episodes ended per step {per_step:.0f}"
+    )
+
+
+if __name__ == "__main__":
+    main()

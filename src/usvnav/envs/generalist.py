@@ -1,0 +1,231 @@
+"""The goal-conditioned single-USV MDP of the generalist planner: one policy for any map and any mission.
+
+The paper's state is the vessel's own pose on one map, so a trained policy is one memorised route. Here the
+observation is what a vessel senses and knows of its mission, in its own frame, with no absolute position:
+
+- ``n_rays`` ranges: the exact range to land
+  (:meth:`usvnav.maps.geometry.CollisionRaster.exact_ray_fans`) over a full fan of bearings relative to the
+  heading, dead ahead first, divided by ``sensor_range`` (0..1);
+- the goal: ``cos``, ``sin`` of its bearing relative to the heading and ``d / (d + sensor_range)`` of its
+  distance;
+- the previous heading change / 60 deg;
+- with ``chart=True`` the chart too: ``cos``, ``sin`` of the fast-marching geodesic's descent relative to the
+  heading and ``g / (g + sensor_range)`` of the geodesic distance to go.
+
+Vessels on many maps step in one array call: the maps are tiled into one :class:`usvnav.maps.missions.Atlas`
+with land between them, so the exact segment test and the rays of one raster serve every map. Each episode
+draws a mission from a :class:`usvnav.maps.missions.MissionPool` (a goal with its geodesic field and a start
+connected to it through navigable water). The actions and kinematics are the paper's single USV (13 heading
+changes of -60..+60 deg, constant speed; :func:`usvnav.envs.kinematics.advance`).
+
+Rewards: ``terminal`` on entering the goal area, ``collision`` on touching land or leaving the map (both end
+the episode), ``progress`` per step length gained on the geodesic distance to go (potential-based shaping,
+capped at +-2 step lengths), and ``step`` every step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from usvnav.envs.core import BatchedCore, StepBatch
+from usvnav.envs.kinematics import advance, wrap_angle
+from usvnav.envs.single import SINGLE_ACTIONS_DEG, SINGLE_ACTIONS_RAD
+from usvnav.maps.geometry import CollisionRaster, segment_hits_box
+from usvnav.maps.grid import OccupancyGrid
+from usvnav.maps.missions import Atlas, MissionPool, build_pool, tile_maps
+from usvnav.validate import positive_int
+
+FloatArray = NDArray[np.float64]
+PROGRESS_CAP = 2.0
+"""Largest progress (in step lengths) one step can earn or lose."""
+
+
+@dataclass(frozen=True)
+class GeneralistRewardConfig:
+    """Coefficients of the generalist's reward."""
+
+    terminal: float = 10.0
+    """Reward on entering the goal area."""
+    collision: float = -10.0
+    """Reward on touching land or leaving the map."""
+    progress: float = 1.0
+    """Reward per step length gained on the geodesic distance to the goal area."""
+    step: float = -0.05
+    """Reward of every step (a time cost)."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if not math.isfinite(getattr(self, f.name)):
+                raise ValueError(f"generalist reward {f.name} must be finite")
+        if self.terminal <= 0 or self.collision >= 0 or self.progress < 0 or self.step > 0:
+            raise ValueError("generalist rewards need terminal > 0, collision < 0, progress >= 0, step <= 0")
+
+
+@dataclass(frozen=True)
+class GeneralistConfig:
+    """Everything that defines the generalist's task besides its maps."""
+
+    kind: ClassVar[str] = "generalist"
+    max_turn_deg: ClassVar[float] = 60.0
+
+    speed: float = 20.0
+    """Surge speed in px per step."""
+    max_steps: int = 200
+    """Episode truncation length in steps."""
+    n_rays: int = 24
+    """Range readings, evenly spread over 360 deg starting dead ahead."""
+    sensor_range: float = 120.0
+    """Range (px) of the range sensor."""
+    chart: bool = False
+    """Also observe the chart: the fast-marching geodesic's descent direction and distance to go."""
+    goal_half: float = 10.0
+    """Half-size (px) of the goal areas."""
+    mission_px: tuple[float, float] = (40.0, 400.0)
+    """Geodesic length (px) of the missions drawn: least and most."""
+    goals_per_map: int = 8
+    """Goals per map in the mission pool."""
+    rewards: GeneralistRewardConfig = field(default_factory=GeneralistRewardConfig)
+    """Reward coefficients."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.speed, bool) or not (math.isfinite(self.speed) and 0 < self.speed <= 200):
+            raise ValueError(f"speed must be a number of px per step in (0, 200], got {self.speed!r}")
+        positive_int("max_steps", self.max_steps)
+        positive_int("n_rays", self.n_rays)
+        positive_int("goals_per_map", self.goals_per_map)
+        if not (math.isfinite(self.sensor_range) and self.sensor_range > 0):
+            raise ValueError(f"sensor_range must be a positive number of px, got {self.sensor_range!r}")
+        lo, hi = self.mission_px
+        if not (0 <= lo < hi and math.isfinite(hi)):
+            raise ValueError(f"mission_px must be 0 <= least < most, got {self.mission_px!r}")
+        if not (math.isfinite(self.goal_half) and self.goal_half > 0):
+            raise ValueError(f"goal_half must be a positive number of px, got {self.goal_half!r}")
+
+    @property
+    def obs_dim(self) -> int:
+        return self.n_rays + 4 + (3 if self.chart else 0)
+
+
+class GeneralistCore(BatchedCore):
+    """N single-USV episodes spread over many maps, each with its own mission, stepped together.
+
+    State per env: the map (``map_id``), the pool entry of its mission (``entry``: goal and geodesic field),
+    the pose ``x, y, phi`` in its map's frame, the previous action and the geodesic distance to go.
+    """
+
+    kind = "generalist"
+    vessel_names = ("usv",)
+    n_actions = int(SINGLE_ACTIONS_DEG.size)
+    needs_scenario = False
+
+    def __init__(
+        self,
+        maps: list[OccupancyGrid],
+        num_envs: int = 1,
+        config: GeneralistConfig | None = None,
+        autoreset: bool = True,
+        pool_seed: int = 0,
+        pool: MissionPool | None = None,
+    ) -> None:
+        config = config or GeneralistConfig()
+        self.atlas: Atlas = tile_maps(maps)
+        super().__init__(self.atlas.grid, num_envs, config, None, autoreset)
+        self.config: GeneralistConfig
+        self.maps = maps
+        lo, hi = config.mission_px
+        self.pool = pool or build_pool(
+            maps, config.goals_per_map, np.random.default_rng(pool_seed), config.goal_half, lo, hi
+        )
+        self.raster = CollisionRaster.build(self.atlas.grid, 0)
+        self.obs_dim = config.obs_dim
+        self._angles = np.linspace(0.0, 2.0 * math.pi, config.n_rays, endpoint=False)
+        if config.chart:
+            gy, gx = np.gradient(np.where(np.isfinite(self.pool.fields), self.pool.fields, np.nan), axis=(1, 2))
+            self._descent = np.nan_to_num(np.arctan2(-gy, -gx)).astype(np.float32)
+        self.x, self.y, self.phi = np.zeros(num_envs), np.zeros(num_envs), np.zeros(num_envs)
+        self.entry = np.zeros(num_envs, np.int64)
+        self.prev_action = np.full(num_envs, 6, np.int64)
+        self.to_go = np.zeros(num_envs)
+
+    # ---------------------------------------------------------------- resets
+    def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
+        """New missions for the envs ``idx`` from the pool (``start`` is not used: missions come with starts)."""
+        if idx.size == 0:
+            return
+        entry, xy = self.pool.sample(self.rng, idx.size)
+        self.entry[idx] = entry
+        self.x[idx], self.y[idx] = xy[:, 0], xy[:, 1]
+        goal = self.pool.goals[entry]
+        bearing = np.arctan2(goal[:, 1] - xy[:, 1], goal[:, 0] - xy[:, 0])
+        self.phi[idx] = wrap_angle(bearing + self.rng.uniform(-math.pi / 2, math.pi / 2, idx.size))
+        self.prev_action[idx] = 6
+        self.to_go[idx] = self.pool.geodesic(entry, xy[:, 0], xy[:, 1])
+        self.steps[idx] = 0
+
+    def state_arrays(self) -> dict[str, NDArray[np.generic]]:
+        return {**super().state_arrays(), "entry": self.entry, "prev_action": self.prev_action, "to_go": self.to_go}
+
+    # ------------------------------------------------------------ observation
+    def _atlas_xy(self, x: FloatArray, y: FloatArray, entry: NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
+        origin = self.atlas.origins[self.pool.map_index[entry]]
+        return x + origin[:, 0], y + origin[:, 1]
+
+    def observe(self) -> NDArray[np.float32]:
+        return self.observe_rows(np.arange(self.num_envs))
+
+    def observe_rows(self, idx: NDArray[np.intp]) -> NDArray[np.float32]:
+        cfg = self.config
+        x, y, phi, entry = self.x[idx], self.y[idx], self.phi[idx], self.entry[idx]
+        ax, ay = self._atlas_xy(x, y, entry)
+        r = cfg.sensor_range
+        rays = self.raster.exact_ray_fans(ax, ay, phi, self._angles, r)
+        goal = self.pool.goals[entry]
+        dx, dy = goal[:, 0] - x, goal[:, 1] - y
+        d = np.hypot(dx, dy)
+        rel = np.arctan2(dy, dx) - phi
+        parts = [rays / r, np.cos(rel)[:, None], np.sin(rel)[:, None], (d / (d + r))[:, None]]
+        parts.append((SINGLE_ACTIONS_DEG[self.prev_action[idx]] / 60.0)[:, None])
+        if cfg.chart:
+            _, h, w = self.pool.fields.shape
+            ix, iy = np.clip(np.floor(x).astype(np.int64), 0, w - 1), np.clip(np.floor(y).astype(np.int64), 0, h - 1)
+            down = self._descent[entry, iy, ix] - phi
+            g = np.minimum(self.to_go[idx], 1e6)
+            parts += [np.cos(down)[:, None], np.sin(down)[:, None], (g / (g + r))[:, None]]
+        return np.concatenate(parts, axis=1).astype(np.float32)
+
+    def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        lo = np.concatenate([np.zeros(self.config.n_rays), [-1.0, -1.0, 0.0, -1.0]])
+        if self.config.chart:
+            lo = np.concatenate([lo, [-1.0, -1.0, 0.0]])
+        return lo.astype(np.float32), np.ones(self.obs_dim, np.float32)
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: NDArray[np.integer]) -> StepBatch:
+        """Advance all N vessels by one heading change each (indices into the 13 actions)."""
+        a = self._check_actions(actions)
+        cfg, rc = self.config, self.config.rewards
+        x, y, phi, entry = self.x, self.y, self.phi, self.entry
+        x1, y1, phi1 = advance(x, y, phi, SINGLE_ACTIONS_RAD[a], cfg.speed)
+        ax0, ay0 = self._atlas_xy(x, y, entry)
+        ax1, ay1 = self._atlas_xy(x1, y1, entry)
+        collision, _ = self.raster.move_checks(ax0, ay0, ax1, ay1)
+        goal = self.pool.goals[entry]
+        success = segment_hits_box(x, y, x1, y1, goal[:, 0], goal[:, 1], self.pool.goal_half) & ~collision
+        to_go = self.pool.geodesic(entry, x1, y1)
+        gain = np.where(collision | ~np.isfinite(to_go), 0.0, self.to_go - to_go) / cfg.speed
+        terms = {
+            "terminal": np.where(success, rc.terminal, 0.0),
+            "collision": np.where(collision, rc.collision, 0.0),
+            "progress": rc.progress * np.clip(np.nan_to_num(gain), -PROGRESS_CAP, PROGRESS_CAP),
+            "step": np.full(a.shape, rc.step),
+        }
+        reward = terms["terminal"] + terms["collision"] + terms["progress"] + terms["step"]
+        self.x, self.y, self.phi = x1, y1, phi1
+        self.to_go = np.where(np.isfinite(to_go), to_go, self.to_go)
+        self.prev_action = a.astype(np.int64)
+        return self._end_step(reward, success, collision, terms)

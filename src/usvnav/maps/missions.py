@@ -1,0 +1,141 @@
+"""Missions on many maps: goals with their fast-marching fields, and the starts each goal admits.
+
+A :class:`MissionPool` holds, for ``goals_per_map`` goals on each of a set of equal-sized maps, the geodesic
+distance (px) from every cell to the goal area through water kept ``margin`` px from land (scikit-fmm), and the
+cells a mission may start from: water ``start_clearance`` px clear of land whose geodesic distance to the goal
+area lies in ``[min_px, max_px]``. A mission is then one gather: pick a pool entry, pick one of its starts. Every
+mission of a pool is connected through navigable water by construction (tested).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from usvnav.maps.geodesic import geodesic_field
+from usvnav.maps.geometry import reachable_mask
+from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+
+
+@dataclass(frozen=True)
+class MissionPool:
+    """Goals on a set of maps (P entries) with their geodesic fields and admissible starts."""
+
+    map_index: NDArray[np.int64]
+    """(P,) the map of each goal."""
+    goals: NDArray[np.float64]
+    """(P, 2) goal centres (px, the map's own frame)."""
+    goal_half: float
+    """Half-size (px) of every goal area."""
+    fields: NDArray[np.float32]
+    """(P, H, W) geodesic distance (px) from each cell to the goal area; ``inf`` where water is not connected."""
+    starts: NDArray[np.int64]
+    """Admissible start cells (``iy * W + ix``) of all goals, concatenated in pool order."""
+    offsets: NDArray[np.int64]
+    """(P + 1,) goal ``p``'s starts are ``starts[offsets[p]:offsets[p + 1]]``."""
+
+    @property
+    def size(self) -> int:
+        return int(self.goals.shape[0])
+
+    def sample(self, rng: np.random.Generator, n: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """``n`` missions: pool entries (P indices) and start points (n, 2), uniform over entries, then over each
+        entry's start cells (a point uniform within the cell)."""
+        entry = rng.integers(0, self.size, n)
+        count = self.offsets[entry + 1] - self.offsets[entry]
+        cell = self.starts[self.offsets[entry] + (rng.random(n) * count).astype(np.int64)]
+        w = self.fields.shape[2]
+        iy, ix = np.divmod(cell, w)
+        xy = np.stack([ix + rng.random(n), iy + rng.random(n)], axis=1)
+        return entry, xy
+
+    def geodesic(self, entry: NDArray[np.int64], x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray:
+        """Geodesic distance (px) to each entry's goal area from the cell under each point (``inf`` off the map
+        and on land)."""
+        _, h, w = self.fields.shape
+        ix, iy = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+        inside = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
+        out = np.full(np.shape(x), np.inf)
+        out[inside] = self.fields[entry[inside], iy[inside], ix[inside]]
+        return out
+
+
+def build_pool(
+    grids: list[OccupancyGrid],
+    goals_per_map: int,
+    rng: np.random.Generator,
+    goal_half: float = 10.0,
+    min_px: float = 40.0,
+    max_px: float = 400.0,
+    margin: int = 2,
+    start_clearance: int = 4,
+) -> MissionPool:
+    """A pool of ``goals_per_map`` goals on each map (all maps of one size); see the module docstring. A goal
+    whose admissible starts are empty is redrawn (up to 20 times, then the map is refused)."""
+    if not grids:
+        raise MapError("a mission pool needs at least one map")
+    shape = grids[0].occ.shape
+    if any(g.occ.shape != shape for g in grids):
+        raise MapError("the maps of a mission pool must all have the same size")
+    h, w = shape
+    entries: list[tuple[int, float, float, NDArray[np.float32], NDArray[np.int64]]] = []
+    for m, grid in enumerate(grids):
+        goal_cells = np.flatnonzero(reachable_mask(grid.occ, int(np.ceil(goal_half)) // 2 + margin)[1])
+        clear = reachable_mask(grid.occ, start_clearance)[1].ravel()
+        if goal_cells.size == 0 or not clear.any():
+            raise MapError(f"map {grid.name!r} has no water clear enough for missions")
+        for _ in range(goals_per_map):
+            for _attempt in range(20):
+                gy, gx = np.divmod(int(rng.choice(goal_cells)), w)
+                goal = (gx + 0.5, gy + 0.5)
+                d = geodesic_field(grid, Scenario((goal[0], goal[1], 0.0), goal, goal_half), margin)
+                field = np.asarray(d.filled(np.inf), np.float32)
+                flat = field.ravel()
+                starts = np.flatnonzero(clear & (flat >= min_px) & (flat <= max_px))
+                if starts.size:
+                    entries.append((m, goal[0], goal[1], field, starts))
+                    break
+            else:
+                raise MapError(f"map {grid.name!r}: no goal with starts {min_px:g}-{max_px:g} px away")
+    counts = np.array([e[4].size for e in entries])
+    return MissionPool(
+        map_index=np.array([e[0] for e in entries], np.int64),
+        goals=np.array([(e[1], e[2]) for e in entries], np.float64),
+        goal_half=float(goal_half),
+        fields=np.stack([e[3] for e in entries]),
+        starts=np.concatenate([e[4] for e in entries]).astype(np.int64),
+        offsets=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+    )
+
+
+@dataclass(frozen=True)
+class Atlas:
+    """Maps of one size tiled into one grid with land between them, so the exact raster geometry of one grid
+    (segment test, range rays) serves vessels on every map in one batched call. A vessel on map ``m`` at
+    ``(x, y)`` is at ``origins[m] + (x, y)`` in the atlas; leaving its map means touching land, which is what
+    leaving a map is anyway."""
+
+    grid: OccupancyGrid
+    origins: NDArray[np.float64]
+    """(M, 2) south-west corner of each map in the atlas (px)."""
+
+
+def tile_maps(grids: list[OccupancyGrid], gap: int = 4) -> Atlas:
+    """The atlas of equal-sized maps: a near-square arrangement, ``gap`` px of land between and around them."""
+    if not grids:
+        raise MapError("an atlas needs at least one map")
+    h, w = grids[0].occ.shape
+    if any(g.occ.shape != (h, w) for g in grids):
+        raise MapError("the maps of an atlas must all have the same size")
+    cols = int(np.ceil(np.sqrt(len(grids))))
+    rows = int(np.ceil(len(grids) / cols))
+    occ = np.ones((gap + rows * (h + gap), gap + cols * (w + gap)), bool)
+    origins = np.zeros((len(grids), 2))
+    for m, g in enumerate(grids):
+        r, c = divmod(m, cols)
+        oy, ox = gap + r * (h + gap), gap + c * (w + gap)
+        occ[oy : oy + h, ox : ox + w] = g.occ
+        origins[m] = (ox, oy)
+    return Atlas(OccupancyGrid(occ, f"atlas-{len(grids)}"), origins)

@@ -1,0 +1,196 @@
+"""The generalist's world: exact range rays, generated maps, mission pools, the multi-map core."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
+from usvnav.maps import named_map
+from usvnav.maps.geometry import CollisionRaster, reachable_mask
+from usvnav.maps.grid import OccupancyGrid
+from usvnav.maps.missions import build_pool, tile_maps
+from usvnav.maps.procedural import FAMILIES, MARGIN_PX, generated_map
+
+
+def bisected_ranges(raster, x, y, phi, max_range, iters=60):
+    """Brute force: the largest t for which the exact segment test says the move (x, y) -> + t (cos, sin) is free."""
+    c, s = np.cos(phi), np.sin(phi)
+    free_all = ~raster.segment_blocked(x, y, x + max_range * c, y + max_range * s)
+    lo, hi = np.zeros(x.size), np.full(x.size, max_range)
+    for _ in range(iters):
+        mid = (lo + hi) / 2
+        hit = raster.segment_blocked(x, y, x + mid * c, y + mid * s)
+        hi, lo = np.where(hit, mid, hi), np.where(hit, lo, mid)
+    out = np.where(free_all, max_range, hi)
+    out[raster.point_blocked(x, y)] = 0.0
+    return out
+
+
+def water_points(grid, n, rng, near_land=False):
+    occ = grid.occ
+    if near_land:  # water cells next to land: where rays graze corners and edges
+        from scipy import ndimage
+
+        occ = ~(ndimage.binary_dilation(grid.occ) & ~grid.occ)
+    cells = np.argwhere(~occ)
+    pick = cells[rng.integers(0, len(cells), n)]
+    return pick[:, 1] + rng.random(n), pick[:, 0] + rng.random(n)
+
+
+@pytest.mark.parametrize("name", ["dense", "complex"])
+@pytest.mark.parametrize("near_land", [False, True])
+def test_exact_rays_match_bisection_on_the_segment_test(name, near_land):
+    grid = named_map(name)
+    raster = CollisionRaster.build(grid, 0)
+    rng = np.random.default_rng(7)
+    x, y = water_points(grid, 1500, rng, near_land)
+    phi = rng.uniform(-math.pi, math.pi, x.size)
+    got = raster.exact_ray_ranges(x, y, phi, 150.0)
+    ref = bisected_ranges(raster, x, y, phi, 150.0)
+    np.testing.assert_allclose(got, ref, atol=1e-6)
+    # the sphere tracer of the formation's sensor is never past the exact reading and at most 2 px short
+    old = raster.ray_ranges(x, y, phi, 150.0)
+    assert np.all(old <= got + 1e-9) and np.all(got - old <= 2.0 + 1e-9)
+
+
+def test_axis_aligned_and_diagonal_rays_by_hand():
+    occ = np.zeros((20, 20), bool)
+    occ[10, 15] = True  # one obstacle square [15, 16] x [10, 11]
+    raster = CollisionRaster.build(OccupancyGrid(occ, "one"), 0)
+    x = np.array([5.5, 5.5, 5.5, 14.0, 5.0])
+    y = np.array([10.5, 11.0, 12.0, 9.0, 5.0])
+    phi = np.array([0.0, 0.0, 0.0, math.pi / 4, math.pi / 4])
+    got = raster.exact_ray_ranges(x, y, phi, 30.0)
+    # through the middle of the square's row: its west edge at x = 15 (9.5 px); along its top edge (y = 11,
+    # the edge counts as touching): 9.5 px; one row up: misses, runs to the east map edge at x = 20 (14.5 px);
+    # diagonal from (14, 9) touches the square's corner (15, 10) at sqrt 2; from (5, 5) along the diagonal:
+    # reaches the corner (20, 20) of the map after 15 sqrt 2
+    np.testing.assert_allclose(got, [9.5, 9.5, 14.5, math.sqrt(2), 15 * math.sqrt(2)], atol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.floats(10.0, 300.0))
+def test_ray_fans_are_the_rays(seed, max_range):
+    grid = generated_map(seed, size=128)
+    raster = CollisionRaster.build(grid, 0)
+    rng = np.random.default_rng(seed)
+    x, y = water_points(grid, 40, rng)
+    phi = rng.uniform(-math.pi, math.pi, 40)
+    angles = np.linspace(0, 2 * math.pi, 12, endpoint=False)
+    fan = raster.exact_ray_fans(x, y, phi, angles, max_range)
+    assert fan.shape == (40, 12) and np.all((fan >= 0) & (fan <= max_range))
+    ref = bisected_ranges(raster, np.repeat(x, 12), np.repeat(y, 12), (phi[:, None] + angles).ravel(), max_range)
+    np.testing.assert_allclose(fan.ravel(), ref, atol=1e-6)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_generated_maps_are_reproducible_and_connected(family):
+    for seed in range(8):
+        a, b = generated_map(seed, family, 128), generated_map(seed, family, 128)
+        np.testing.assert_array_equal(a.occ, b.occ)
+        labels, navigable = reachable_mask(a.occ, MARGIN_PX)
+        assert navigable.any() and labels.max() == 1, (family, seed)  # one basin of navigable water
+        assert (~a.occ).mean() >= 0.3
+    assert not np.array_equal(generated_map(0, family, 128).occ, generated_map(1, family, 128).occ)
+
+
+def test_mission_pools_are_connected_and_reproducible():
+    maps = [generated_map(s, size=128) for s in range(4)]
+    a = build_pool(maps, 3, np.random.default_rng(5), min_px=30.0, max_px=200.0)
+    b = build_pool(maps, 3, np.random.default_rng(5), min_px=30.0, max_px=200.0)
+    for name in ("map_index", "goals", "fields", "starts", "offsets"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    entry, xy = a.sample(np.random.default_rng(1), 500)
+    g = a.geodesic(entry, xy[:, 0], xy[:, 1])
+    assert np.all(np.isfinite(g)) and np.all((g >= 30.0) & (g <= 200.0))
+    for e, (x, y) in zip(entry[:50], xy[:50]):  # start on water, clear of land, goal on water
+        grid = maps[a.map_index[e]]
+        assert not grid.occ[int(y), int(x)]
+        gx, gy = a.goals[e]
+        assert not grid.occ[int(gy), int(gx)]
+
+
+def test_atlas_keeps_maps_apart_and_every_ray_in_its_map():
+    maps = [generated_map(s, "open", 64) for s in range(5)]
+    atlas = tile_maps(maps, gap=4)
+    for m, g in enumerate(maps):
+        ox, oy = atlas.origins[m].astype(int)
+        np.testing.assert_array_equal(atlas.grid.occ[oy : oy + 64, ox : ox + 64], g.occ)
+    raster = CollisionRaster.build(atlas.grid, 0)
+    # a ray east from the middle of an empty map stops at its own edge, not in the next map
+    ox, oy = atlas.origins[1]
+    r = raster.exact_ray_ranges(np.array([ox + 32.0]), np.array([oy + 32.0]), np.array([0.0]), 500.0)
+    single = CollisionRaster.build(maps[1], 0).exact_ray_ranges(
+        np.array([32.0]), np.array([32.0]), np.array([0.0]), 500
+    )
+    np.testing.assert_allclose(r, single)
+
+
+def small_core(n=64, **cfg):
+    maps = [generated_map(s, size=128) for s in range(6)]
+    config = GeneralistConfig(goals_per_map=2, mission_px=(30.0, 200.0), **cfg)
+    return GeneralistCore(maps, n, config)
+
+
+def test_core_steps_all_maps_at_once_and_reseeds_identically():
+    core = small_core(chart=True)
+    obs = core.reset(seed=3)
+    assert obs.shape == (64, 24 + 4 + 3) and np.isfinite(obs).all()
+    lo, hi = core.observation_bounds()
+    rng = np.random.default_rng(0)
+    acts = rng.integers(0, 13, (60, 64))
+    trace = []
+    for a in acts:
+        out = core.step(a)
+        assert np.all(out.obs >= lo - 1e-6) and np.all(out.obs <= hi + 1e-6)
+        trace.append(out.reward.copy())
+    assert len(set(core.pool.map_index[core.entry])) > 1  # vessels on several maps in one step
+    again = small_core(chart=True)
+    again.reset(seed=3)
+    for a, r in zip(acts, trace):
+        np.testing.assert_array_equal(again.step(a).reward, r)
+
+
+def test_rewards_by_hand_in_open_water():
+    occ = np.zeros((100, 100), bool)
+    grid = OccupancyGrid(occ, "water")
+    cfg = GeneralistConfig(speed=10.0, goals_per_map=1, mission_px=(20.0, 60.0), goal_half=5.0)
+    core = GeneralistCore([grid], 1, cfg, autoreset=False)
+    core.reset(seed=0)
+    gx, gy = core.pool.goals[core.entry[0]]
+    # put the vessel 30.5 px from the goal area's edge on the side towards the map centre, heading at it
+    side = -1.0 if gx > 50 else 1.0
+    core.x[:], core.y[:], core.phi[:] = gx + side * (5.0 + 30.5), gy, (0.0 if side < 0 else math.pi)
+    core.to_go[:] = core.pool.geodesic(core.entry, core.x, core.y)
+    out = core.step(np.array([6]))
+    t = {k: float(v[0]) for k, v in out.terms.items()}
+    # the fast-marching field is the straight-line distance in open water (to within the march's error)
+    assert t["progress"] == pytest.approx(1.0, abs=0.05) and t["step"] == -0.05 and t["terminal"] == 0.0
+    for _ in range(2):
+        out = core.step(np.array([6]))
+    assert not out.success[0]
+    out = core.step(np.array([6]))  # 40 px travelled: inside the goal area
+    assert out.success[0] and out.terms["terminal"][0] == 10.0 and out.terminated[0]
+
+
+def test_observation_is_invariant_to_rotating_the_whole_scene():
+    base = generated_map(11, "blobs", 128)
+    # np.rot90 on occ[iy, ix] (row 0 south) turns the world 90 deg clockwise: (x, y) -> (y, H - x)
+    rot = OccupancyGrid(np.rot90(base.occ).copy(), "rotated")
+    cfg = GeneralistConfig(goals_per_map=1, mission_px=(30.0, 150.0))
+    a = GeneralistCore([base], 1, cfg, autoreset=False)
+    b = GeneralistCore([rot], 1, cfg, autoreset=False)
+    a.reset(seed=0)
+    b.reset(seed=0)
+    h = base.occ.shape[0]
+    gx, gy = a.pool.goals[0]
+    b.pool.goals[0] = (gy, h - gx)
+    b.entry[:], a.entry[:] = 0, 0
+    a.x[:], a.y[:], a.phi[:] = 40.3, 60.7, 0.4
+    b.x[:], b.y[:], b.phi[:] = 60.7, h - 40.3, 0.4 - math.pi / 2
+    np.testing.assert_allclose(a.observe(), b.observe(), atol=1e-5)
