@@ -140,7 +140,7 @@ def small_core(n=64, **cfg):
 def test_core_steps_all_maps_at_once_and_reseeds_identically():
     core = small_core(chart=True)
     obs = core.reset(seed=3)
-    assert obs.shape == (64, 24 + 4 + 3) and np.isfinite(obs).all()
+    assert obs.shape == (64, 24 + 5 + 3) and np.isfinite(obs).all()
     lo, hi = core.observation_bounds()
     rng = np.random.default_rng(0)
     acts = rng.integers(0, 13, (60, 64))
@@ -159,7 +159,7 @@ def test_core_steps_all_maps_at_once_and_reseeds_identically():
 def test_rewards_by_hand_in_open_water():
     occ = np.zeros((100, 100), bool)
     grid = OccupancyGrid(occ, "water")
-    cfg = GeneralistConfig(speed=10.0, goals_per_map=1, mission_px=(20.0, 60.0), goal_half=5.0)
+    cfg = GeneralistConfig(speed=(10.0, 10.0), goals_per_map=1, mission_px=(20.0, 60.0), goal_half=5.0)
     core = GeneralistCore([grid], 1, cfg, autoreset=False)
     core.reset(seed=0)
     gx, gy = core.pool.goals[core.entry[0]]
@@ -170,7 +170,7 @@ def test_rewards_by_hand_in_open_water():
     out = core.step(np.array([6]))
     t = {k: float(v[0]) for k, v in out.terms.items()}
     # the fast-marching field is the straight-line distance in open water (to within the march's error)
-    assert t["progress"] == pytest.approx(1.0, abs=0.05) and t["step"] == -0.05 and t["terminal"] == 0.0
+    assert t["progress"] == pytest.approx(1.0, abs=0.05) and t["step_cost"] == -0.05 and t["terminal"] == 0.0
     for _ in range(2):
         out = core.step(np.array([6]))
     assert not out.success[0]
@@ -182,7 +182,7 @@ def test_observation_is_invariant_to_rotating_the_whole_scene():
     base = generated_map(11, "blobs", 128)
     # np.rot90 on occ[iy, ix] (row 0 south) turns the world 90 deg clockwise: (x, y) -> (y, H - x)
     rot = OccupancyGrid(np.rot90(base.occ).copy(), "rotated")
-    cfg = GeneralistConfig(goals_per_map=1, mission_px=(30.0, 150.0))
+    cfg = GeneralistConfig(goals_per_map=1, mission_px=(30.0, 150.0), speed=(20.0, 20.0))
     a = GeneralistCore([base], 1, cfg, autoreset=False)
     b = GeneralistCore([rot], 1, cfg, autoreset=False)
     a.reset(seed=0)
@@ -194,3 +194,28 @@ def test_observation_is_invariant_to_rotating_the_whole_scene():
     a.x[:], a.y[:], a.phi[:] = 40.3, 60.7, 0.4
     b.x[:], b.y[:], b.phi[:] = 60.7, h - 40.3, 0.4 - math.pi / 2
     np.testing.assert_allclose(a.observe(), b.observe(), atol=1e-5)
+
+
+def test_shield_allows_exactly_the_moves_the_segment_test_clears():
+    core = small_core(n=200)
+    core.reset(seed=4)
+    rng = np.random.default_rng(2)
+    checked_rows = stuck_rows = 0
+    for _ in range(15):
+        mask = core.mask.copy()
+        ax, ay = core._atlas_xy(core.x, core.y, core.entry)
+        hit = np.stack(
+            [
+                core.raster.segment_blocked(ax, ay, ax + core.speed * np.cos(phi), ay + core.speed * np.sin(phi))
+                for phi in (core.phi + np.deg2rad(d) for d in range(-60, 61, 10))
+            ],
+            axis=1,
+        )
+        some_clear = (~hit).any(axis=1)
+        np.testing.assert_array_equal(mask[some_clear], ~hit[some_clear])  # exact where a clear move exists
+        assert mask[~some_clear].any(axis=1).all()  # never an empty mask
+        checked_rows += int(some_clear.sum())
+        stuck_rows += int((~some_clear).sum())
+        out = core.step(np.array([rng.choice(np.flatnonzero(m)) for m in mask]))
+        assert not out.collision[some_clear].any()  # an allowed move never collides
+    assert checked_rows > 2000

@@ -39,11 +39,6 @@ def _number(text: str, kind: type, ok: Any, what: str) -> Any:
     return v
 
 
-def _non_negative_float(text: str) -> float:
-    result: float = _number(text, float, lambda v: v >= 0, "a number >= 0")
-    return result
-
-
 def _positive_float(text: str) -> float:
     result: float = _number(text, float, lambda v: v > 0, "a positive number")
     return result
@@ -61,16 +56,22 @@ def _seed(text: str) -> int:
 
 def _train_parser(t: argparse.ArgumentParser, kind: str) -> None:
     """``usvnav train KIND``: the run options, then one flag per setting of the task (``usvnav.flags``)."""
+    from usvnav.envs import ENV_CONFIGS
     from usvnav.experiments.scenarios import SCENARIOS
     from usvnav.flags import add_setting_flags
     from usvnav.presets import PRESETS
 
-    src = t.add_mutually_exclusive_group()
-    own = ", ".join(sorted(n for n, sc in SCENARIOS.items() if sc.kind == kind))
-    src.add_argument(
-        "--scenario", choices=sorted(SCENARIOS), help=f"a paper experiment (its map, speed and learning aids): {own}"
-    )
-    src.add_argument("--map", help="named map (usvnav maps list) or a .png/.npy file")
+    if ENV_CONFIGS[kind].uses_map:
+        src = t.add_mutually_exclusive_group()
+        own = ", ".join(sorted(n for n, sc in SCENARIOS.items() if sc.kind == kind))
+        src.add_argument(
+            "--scenario",
+            choices=sorted(SCENARIOS),
+            help=f"a paper experiment (its map, speed and learning aids): {own}",
+        )
+        src.add_argument("--map", help="named map (usvnav maps list) or a .png/.npy file")
+    else:
+        t.set_defaults(scenario=None, map=None)
     presets = ["usvnav", *(n for n, p in PRESETS.items() if p["kind"] == kind)]
     t.add_argument("--preset", choices=presets, help="hyperparameter set (default: usvnav)")
     t.add_argument("--out", type=Path, help="run directory to create")
@@ -96,7 +97,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("train", help="train a DQN policy and write a run directory")
     kinds = t.add_subparsers(dest="kind", required=True, parser_class=_Parser)
-    for kind, what in (("single", "one USV"), ("formation", "a three-USV leader-follower formation")):
+    for kind, what in (
+        ("single", "one USV on one map and mission"),
+        ("formation", "a three-USV leader-follower formation on one map and mission"),
+        ("generalist", "one USV policy for any map and mission (generated maps, range sensors)"),
+    ):
         _train_parser(kinds.add_parser(kind, help=f"train {what}"), kind)
 
     e = sub.add_parser("eval", help="greedy rollout of a trained run from its scenario start")
@@ -138,8 +143,16 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--waypoints", type=Path, help="ArduPilot / QGroundControl mission (QGC WPL 110)")
     ex.add_argument("--csv", type=Path)
 
-    pn = sub.add_parser("plan", help="classical baseline: fast marching or 8-connected grid shortest path")
-    pn.add_argument("method", choices=["fmm", "astar"])
+    pn = sub.add_parser(
+        "plan", help="plan one mission: a trained generalist (rl), fast marching or an 8-connected grid path"
+    )
+    pn.add_argument("method", choices=["rl", "fmm", "astar", "apf"])
+    pn.add_argument("--policy", type=Path, metavar="RUN", help="generalist run directory (rl)")
+    pn.add_argument(
+        "--start", type=float, nargs=3, metavar=("X", "Y", "HEADING_DEG"), help="start (px, deg CCW from +x)"
+    )
+    pn.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), help="goal centre (px)")
+    pn.add_argument("--goal-half", type=_positive_float, metavar="PX", help="goal area half-size (default 10)")
     psrc = pn.add_mutually_exclusive_group()
     psrc.add_argument("--scenario", choices=sorted(SCENARIOS), help="a paper experiment (sets map and speed)")
     psrc.add_argument("--map", help="named map or a .png/.npy file (default: complex)")
@@ -147,6 +160,15 @@ def build_parser() -> argparse.ArgumentParser:
     pn.add_argument("--margin", type=int, default=2, help="inflate land by this many px before planning (default 2)")
     pn.add_argument("--json", type=Path, help="write the path JSON (the shape of usvnav eval)")
     pn.add_argument("--plot", type=Path, help="write the path figure")
+
+    bn = sub.add_parser("bench", help="a fixed-seed mission suite on unseen maps, every method on the same missions")
+    bn.add_argument("suite", choices=["generated", "paper", "harbours"])
+    bn.add_argument("--n", type=_positive_int, default=200, help="missions (default 200)")
+    bn.add_argument("--methods", default="rl,fmm,astar,apf", help="comma-separated: rl, fmm, astar, apf (default all)")
+    bn.add_argument("--policy", type=Path, metavar="RUN", help="generalist run directory (rl)")
+    bn.add_argument("--maps", nargs="*", default=None, help="more harbour maps (names or files) for 'harbours'")
+    bn.add_argument("--seed", type=_seed, default=0, help="seed of the mission set (default 0)")
+    bn.add_argument("--out", type=Path, required=True, help="folder for results.json and RESULTS.md")
 
     rp = sub.add_parser("reproduce", help="every paper scenario with the baselines, as DIR/REPORT.md")
     budget = rp.add_mutually_exclusive_group()
@@ -296,7 +318,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.out is None:
             raise CliError("--out RUN_DIR is required (or --resume RUN to continue a run)")
         cfg, run = _train_config(args), args.out
-        load_map(cfg.map)  # fail before creating anything
+        if cfg.env.uses_map:
+            load_map(cfg.map)  # fail before creating anything
         if (run / runs.CONFIG).exists():
             raise CliError(f"run directory {run} already holds a run; choose another --out or use --resume")
     try:
@@ -323,6 +346,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def _describe(result: dict[str, Any]) -> str:
+    if "success_rate" in result:
+        return (
+            f"{result['success_rate']:.1%} of {result['missions']} held-out missions arrive collision-free, "
+            f"{result['collision_rate']:.1%} collide, {result['mean_steps']:.1f} steps on average"
+        )
     m = result["metrics"]
     outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
     metres = f" ({m['path_length_m']:.1f} m)" if result.get("metres_per_px", 1.0) != 1.0 else ""
@@ -344,7 +372,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     result = write_eval(args.run, args.json, args.plot)
     print(_describe(result))
     print(f"wrote {args.json or args.run / 'eval.json'} and {args.plot or args.run / 'trajectory.png'}")
-    return 0 if result["metrics"]["solved"] else 1
+    solved = result["metrics"]["solved"] if "metrics" in result else result["success_rate"] >= 0.97
+    return 0 if solved else 1
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
@@ -367,7 +396,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from usvnav.experiments.scenarios import scenario
     from usvnav.io import atomic_write_json
     from usvnav.maps import DEFAULT_MAP, load_map
-    from usvnav.planners import fmm_plan, grid_plan, plan_json
+    from usvnav.planners import apf_plan, fmm_plan, grid_plan, plan_json
     from usvnav.plots import plot_trajectories
 
     map_name, speed, task = args.map or DEFAULT_MAP, args.speed, ENV_CONFIGS["single"]
@@ -375,13 +404,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
         sc = scenario(args.scenario)
         map_name, speed, task = sc.map, speed or sc.speed, ENV_CONFIGS[sc.kind]
     max_turn = task.max_turn_deg
+    default_speed = float(getattr(task(), "speed", 30.0)) if task.uses_map else 30.0
     if args.margin < 0:
         raise CliError(f"--margin must be >= 0, got {args.margin}")
     grid = load_map(map_name)
-    if grid.scenario is None:
-        raise CliError(f"map {map_name!r} has no start/goal scenario (add one in its sidecar JSON)")
-    plan = (fmm_plan if args.method == "fmm" else grid_plan)(grid, grid.scenario, margin=args.margin)
-    result = plan_json(grid, grid.scenario, plan, map_name, speed or task().speed, max_turn)
+    mission = _mission(args, grid, map_name)
+    if args.method == "rl":
+        return _plan_rl(args, grid, mission, map_name, speed)
+    plan = {"fmm": fmm_plan, "astar": grid_plan, "apf": apf_plan}[args.method](grid, mission, margin=args.margin)
+    result = plan_json(grid, mission, plan, map_name, speed or default_speed, max_turn)
     if args.json:
         atomic_write_json(args.json, result, indent=1)
     if args.plot:
@@ -395,6 +426,74 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"planned in {m['planning_s'] * 1000:.0f} ms"
     )
     return 0 if result["success"] else 1
+
+
+def _mission(args: argparse.Namespace, grid: Any, map_name: str) -> Any:
+    """The mission of ``plan``: ``--start`` / ``--goal``, else the map's own; checked on water and connected."""
+    from dataclasses import replace
+
+    from usvnav.maps.generate import check_scenario
+    from usvnav.maps.grid import Scenario
+
+    if (args.start is None) != (args.goal is None):
+        raise CliError("give both --start X Y HEADING_DEG and --goal X Y, or neither")
+    if args.start is None:
+        if grid.scenario is None:
+            raise CliError(f"map {map_name!r} has no mission of its own: give --start X Y HEADING_DEG --goal X Y")
+        mission = grid.scenario if args.goal_half is None else replace(grid.scenario, goal_half=args.goal_half)
+    else:
+        x, y, heading = args.start
+        mission = Scenario((x, y, math.radians(heading)), tuple(args.goal), args.goal_half or 10.0)
+    check_scenario(grid, mission, margin=2)
+    return mission
+
+
+def _plan_rl(args: argparse.Namespace, grid: Any, mission: Any, map_name: str, speed: float | None) -> int:
+    """``usvnav plan rl``: the generalist's greedy episode on one mission, as eval JSON (lat/lon when georeferenced)."""
+    from usvnav.evaluate import plan_missions
+    from usvnav.experiments.bench import _load_policy
+    from usvnav.export import add_lat_lon
+    from usvnav.io import atomic_write_json
+    from usvnav.metrics import path_metrics
+    from usvnav.plots import plot_trajectories
+
+    agent, cfg = _load_policy(args.policy)
+    v = float(speed or 25.0)
+    ro, core = plan_missions(agent, cfg, grid, [mission], v)
+    n = int(ro.steps[0])
+    path = ro.paths[: n + 1, 0]
+    metrics = {**path_metrics(grid, path, core.raster), "decision_s_per_step": ro.decision_s / max(n, 1)}
+    result = add_lat_lon(
+        {
+            "map": map_name, "kind": "plan", "method": "rl", "goal": list(mission.goal), "goal_half": mission.goal_half,
+            "speed": v, "metres_per_px": grid.metres_per_px, "success": bool(ro.success[0]),
+            "collision": bool(ro.collision[0]), "steps": n,
+            "vessels": [{"name": "usv", "path": [[float(c) for c in p] for p in path]}], "metrics": metrics,
+        },
+        grid,
+    )  # fmt: skip
+    if args.json:
+        atomic_write_json(args.json, result, indent=1)
+    if args.plot:
+        plot_trajectories(grid, result, args.plot, title=f"{map_name}: generalist")
+    outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
+    print(
+        f"rl: {outcome} in {n} steps, path {metrics['path_length_px']:.1f} px, min clearance "
+        f"{metrics['min_clearance_px']:.1f} px, {metrics['decision_s_per_step'] * 1e6:.0f} us per decision"
+    )
+    return 0 if result["success"] else 1
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from usvnav.experiments.bench import bench
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = sorted(set(methods) - {"rl", "fmm", "astar", "apf"})
+    if unknown:
+        raise CliError(f"unknown method(s) {unknown}; known: rl, fmm, astar, apf")
+    summary = bench(args.suite, args.n, methods, args.policy, args.out, args.seed, args.maps)
+    print((args.out / "RESULTS.md").read_text().rstrip())
+    return 0 if summary else 1
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -451,6 +550,7 @@ def main(argv: list[str] | None = None) -> int:
         "plot": cmd_plot,
         "plan": cmd_plan,
         "reproduce": cmd_reproduce,
+        "bench": cmd_bench,
         "export": cmd_export,
         "demo": cmd_demo,
     }

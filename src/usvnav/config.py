@@ -19,6 +19,7 @@ from typing import Any
 from usvnav.dqn import DQNConfig
 from usvnav.envs import ENV_CONFIGS, EnvConfig, make_core
 from usvnav.envs.core import BatchedCore
+from usvnav.envs.formation import FormationConfig
 from usvnav.envs.single import SingleUSVConfig
 from usvnav.maps import DEFAULT_MAP, OccupancyGrid
 from usvnav.presets import paper_preset_for, preset
@@ -63,12 +64,21 @@ class TrainConfig:
     init_from: str | None = None
     """Start from the policy of another run directory (same network shape), e.g. a flexible formation from a
     fixed-shape one: a curriculum. None: random initialisation."""
+    max_env_steps: int | None = field(default=None, metadata={"flag": "steps"})
+    """Env-step budget as well as the episode budget (None: episodes only)."""
+    device: str = "cpu"
+    """Torch device of the torch learner ("cpu", "cuda", "cuda:1", ...; the numpy learner runs on the CPU)."""
+    torch_threads: int = 2
+    """Threads of torch's CPU kernels (torch learner only; the machine's cores, not more)."""
 
     def __post_init__(self) -> None:
         for name in ("episodes", "num_envs", "updates_per_step", "memory", "eval_every", "n_step"):
             positive_int(name, getattr(self, name))
         for name in ("learning_starts", "solved_evals", "seed"):
             positive_int(name, getattr(self, name), minimum=0)
+        positive_int("torch_threads", self.torch_threads)
+        if self.max_env_steps is not None:
+            positive_int("max_env_steps", self.max_env_steps)
         eps = self.epsilon
         if isinstance(eps, bool) or not (isinstance(eps, int | float) and 0.0 <= eps <= 1.0):
             raise ValueError(f"epsilon must be a number in [0, 1], got {eps!r}")
@@ -85,10 +95,17 @@ class TrainConfig:
         """Sample-gradients per env step."""
         return self.dqn.batch_size * self.updates_per_step / self.num_envs
 
-    def make_core(self, grid: OccupancyGrid, num_envs: int, evaluation: bool = False) -> BatchedCore:
-        """The batched core of this run (``evaluation``: scenario start, no auto-reset)."""
-        env = replace(self.env, random_start=False) if evaluation else self.env
-        return make_core(env, grid, num_envs, autoreset=not evaluation)
+    @property
+    def eval_envs(self) -> int:
+        """Episodes of one greedy evaluation: the scenario start for a map's task, many missions otherwise."""
+        return int(getattr(self.env, "eval_missions", 1))
+
+    def make_core(self, grid: OccupancyGrid | None, num_envs: int, evaluation: bool = False) -> BatchedCore:
+        """The batched core of this run (``evaluation``: scenario start or held-out missions, no auto-reset)."""
+        env = self.env
+        if evaluation and isinstance(env, SingleUSVConfig | FormationConfig):
+            env = replace(env, random_start=False)
+        return make_core(env, grid, num_envs, autoreset=not evaluation, evaluation=evaluation)
 
     def to_json(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -222,6 +239,23 @@ def usvnav_defaults(kind: str, speed: float, mode: str = "flexible") -> TrainCon
     return base
 
 
+GENERALIST_DQN = DQNConfig(
+    hidden=(256, 256), lr=3e-4, gamma=0.98, batch_size=256, target_update=2000, double_dqn=True,
+    loss="huber", max_grad_norm=10.0, backend="torch", dueling=True, optimizer="adam",
+)  # fmt: skip
+"""The generalist's learner: a dueling Double DQN over a 256-256 MLP, Adam, Huber loss (torch)."""
+
+
+def generalist_defaults() -> TrainConfig:
+    """The generalist's defaults: 256 vessels in lockstep over 64 generated maps, 3-step returns, a memory of
+    a million transitions, evaluation every 100,000 env steps on 256 held-out missions."""
+    return TrainConfig(
+        env=ENV_CONFIGS["generalist"](), dqn=GENERALIST_DQN, map="generated", episodes=10_000_000,
+        num_envs=256, updates_per_step=2, memory=1_000_000, epsilon=0.05, learning_starts=20_000,
+        eval_every=100_000, solved_evals=3, n_step=3, max_env_steps=20_000_000,
+    )  # fmt: skip
+
+
 def resolve_config(kind: str, preset_name: str | None = None, settings: Mapping[str, Any] | None = None) -> TrainConfig:
     """The defaults of the task, then the preset (None or "usvnav": usvnav's defaults), then ``settings``."""
     if kind not in ENV_CONFIGS:
@@ -237,6 +271,8 @@ def resolve_config(kind: str, preset_name: str | None = None, settings: Mapping[
         base = TrainConfig(
             env=ENV_CONFIGS[kind](**p["env"]), dqn=DQNConfig(**p["dqn"]), preset=preset_name, **p["loop"]
         )
+    elif kind == "generalist":
+        base = generalist_defaults()
     else:
         speed = given.get("speed", ENV_CONFIGS[kind]().speed)
         base = usvnav_defaults(kind, float(speed), str(given.get("mode", "flexible")))

@@ -6,16 +6,18 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from usvnav import runs
 from usvnav.config import TrainConfig
 from usvnav.envs.core import BatchedCore
 from usvnav.export import add_lat_lon
 from usvnav.io import atomic_write_json
 from usvnav.maps import load_map
-from usvnav.maps.grid import MapError, OccupancyGrid
+from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
 from usvnav.metrics import rollout_metrics
 from usvnav.plots import plot_pair_distances, plot_training_curve, plot_trajectories, write_joint_actions_csv
-from usvnav.rollout import Rollout, greedy_rollout
+from usvnav.rollout import MissionRollouts, Rollout, greedy_missions, greedy_paths, greedy_rollout
 
 
 def rollout_json(cfg: TrainConfig, core: BatchedCore, ro: Rollout) -> dict[str, Any]:
@@ -41,6 +43,32 @@ def rollout_json(cfg: TrainConfig, core: BatchedCore, ro: Rollout) -> dict[str, 
     return add_lat_lon(result, core.grid)
 
 
+def evaluate_missions(run_dir: str | Path) -> dict[str, Any]:
+    """Greedy episodes of a generalist run on its held-out evaluation missions (the ones training evaluated)."""
+    cfg = runs.load_config(run_dir)
+    core = cfg.make_core(None, cfg.eval_envs, evaluation=True)
+    agent = runs.load_agent(run_dir, cfg, core.obs_dim, core.n_actions)
+    outcome = greedy_missions(core, agent)
+    return {"map": cfg.map, "kind": cfg.kind, "speed": cfg.env.speed, "missions": core.num_envs, **outcome}
+
+
+def plan_missions(
+    agent: Any, cfg: TrainConfig, grid: OccupancyGrid, scenarios: list[Scenario], speed: float
+) -> tuple[MissionRollouts, BatchedCore]:
+    """A trained generalist's greedy episodes on given missions of one map, all at once (one env each)."""
+    from dataclasses import replace
+
+    from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
+    from usvnav.maps.missions import mission_pool
+
+    assert isinstance(cfg.env, GeneralistConfig)
+    env = replace(cfg.env, speed=(float(speed), float(speed)))
+    core = GeneralistCore([grid], len(scenarios), env, autoreset=False, pool=mission_pool(grid, scenarios))
+    start = np.array([sc.start for sc in scenarios], np.float64)
+    core.set_missions(np.arange(len(scenarios)), start, np.full(len(scenarios), float(speed)))
+    return greedy_paths(core, agent), core
+
+
 def evaluate_run(run_dir: str | Path) -> tuple[dict[str, Any], OccupancyGrid]:
     """Greedy rollout from the scenario start of a trained run. Returns the eval JSON dict and the map."""
     cfg = runs.load_config(run_dir)
@@ -55,7 +83,12 @@ def evaluate_run(run_dir: str | Path) -> tuple[dict[str, Any], OccupancyGrid]:
 
 def write_eval(run: Path, json_path: Path | None = None, plot_path: Path | None = None) -> dict[str, Any]:
     """Evaluate a run and write its eval JSON and trajectory figure (default: in the run directory), plus the
-    pair-distance figure and joint-action table (the paper's Table 3) of a formation."""
+    pair-distance figure and joint-action table (the paper's Table 3) of a formation. A generalist run is
+    judged on its held-out missions (no single trajectory to draw)."""
+    if not runs.load_config(run).env.uses_map:
+        result = evaluate_missions(run)
+        atomic_write_json(json_path or run / runs.EVAL, result, indent=1)
+        return result
     result, grid = evaluate_run(run)
     atomic_write_json(json_path or run / runs.EVAL, result, indent=1)
     plot_trajectories(grid, result, plot_path or run / "trajectory.png")

@@ -100,8 +100,9 @@ def _argparse_kwargs(tp: Any, f: dataclasses.Field[Any]) -> dict[str, Any] | Non
         return {"type": _number(base), "metavar": f.name.upper() if base is int else "X"}
     if base is str:
         return {"type": str}
-    if typing.get_origin(base) is tuple and typing.get_args(base) == (int, int):
-        return {"type": _number(int), "nargs": 2, "metavar": ("H1", "H2")}
+    if typing.get_origin(base) is tuple and typing.get_args(base) in ((int, int), (float, float)):
+        kind = typing.get_args(base)[0]
+        return {"type": _number(kind), "nargs": 2, "metavar": ("H1", "H2") if kind is int else ("LO", "HI")}
     return None
 
 

@@ -42,3 +42,65 @@ def greedy_rollout(core: BatchedCore, agent: DQNAgent) -> Rollout:
 def rollout_solves(core: BatchedCore, r: Rollout) -> bool:
     """Goal reached collision-free; a fixed-shape formation must also have kept its shape."""
     return core.solves(r.success, r.path)
+
+
+def greedy_missions(core: BatchedCore, agent: DQNAgent, seed: int = 0) -> dict[str, float]:
+    """Greedy episodes of every env of a core that draws its own missions (no auto-reset), from the missions
+    ``reset(seed)`` draws: the same ones for the same core and seed. Returns the fractions that arrived
+    collision-free and that collided, and the mean episode length."""
+    core.reset(seed=seed)
+    running = np.ones(core.num_envs, bool)
+    success = np.zeros(core.num_envs, bool)
+    collision = np.zeros(core.num_envs, bool)
+    steps = np.zeros(core.num_envs, np.int64)
+    for _ in range(core.config.max_steps):
+        out = core.step(agent.greedy(core.observe(), core.mask if core.shielded else None))
+        success |= running & out.success
+        collision |= running & out.collision
+        steps += running
+        running &= ~(out.terminated | out.truncated)
+        if not running.any():
+            break
+    return {
+        "success_rate": float(success.mean()),
+        "collision_rate": float(collision.mean()),
+        "mean_steps": float(steps.mean()),
+    }
+
+
+class MissionRollouts(NamedTuple):
+    """Greedy episodes of every env of a core from its current state."""
+
+    success: NDArray[np.bool_]
+    collision: NDArray[np.bool_]
+    steps: NDArray[np.int64]
+    paths: NDArray[np.float64]
+    """(T + 1, N, 3) poses, start first; an env's poses after its episode ended repeat its last one."""
+    decision_s: float
+    """Wall time of the policy's decisions (the forward passes) over the whole rollout."""
+
+
+def greedy_paths(core: BatchedCore, agent: DQNAgent) -> MissionRollouts:
+    """Greedy episodes of all N envs at once from their current state (no auto-reset), with their paths."""
+    import time
+
+    n = core.num_envs
+    running = np.ones(n, bool)
+    success, collision = np.zeros(n, bool), np.zeros(n, bool)
+    steps = np.zeros(n, np.int64)
+    poses = [np.stack([core.x, core.y, core.phi], axis=-1).reshape(n, 3)]
+    decide = 0.0
+    for _ in range(core.config.max_steps):
+        t0 = time.perf_counter()
+        a = agent.greedy(core.observe(), core.mask if core.shielded else None)
+        decide += time.perf_counter() - t0
+        out = core.step(a)
+        success |= running & out.success
+        collision |= running & out.collision
+        steps += running
+        now = np.stack([core.x, core.y, core.phi], axis=-1).reshape(n, 3)
+        poses.append(np.where(running[:, None], now, poses[-1]))
+        running &= ~(out.terminated | out.truncated)
+        if not running.any():
+            break
+    return MissionRollouts(success, collision, steps, np.array(poses), decide)

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.config import TrainConfig
-from usvnav.dqn import DQNAgent
+from usvnav.dqn import make_agent
 from usvnav.io import atomic_write_bytes, atomic_write_json
 
 CONFIG = "config.json"
@@ -67,17 +67,17 @@ def read_policy_tensors(path: Path, what: str) -> dict[str, NDArray[np.float32]]
         raise RunError(f"{what}: not a readable safetensors file ({exc})") from None
 
 
-def load_agent(run_dir: str | Path, cfg: TrainConfig, obs_dim: int, n_actions: int) -> DQNAgent:
-    """The trained online network of a run, from ``policy.safetensors``."""
+def load_agent(run_dir: str | Path, cfg: TrainConfig, obs_dim: int, n_actions: int) -> Any:
+    """The trained online network of a run, from ``policy.safetensors`` (the torch learner's on the CPU)."""
     path = Path(run_dir) / POLICY
     if not path.is_file():
         raise RunError(f"{path} not found: the run has no trained policy yet")
-    agent = DQNAgent(obs_dim, n_actions, cfg.dqn, np.random.default_rng(0))
+    agent = make_agent(obs_dim, n_actions, cfg.dqn, np.random.default_rng(0), "cpu")
     load_policy_into(agent, path, str(path))
     return agent
 
 
-def load_policy_into(agent: DQNAgent, path: Path, what: str) -> None:
+def load_policy_into(agent: Any, path: Path, what: str) -> None:
     """Online network from a policy file (shapes must match the agent's); :class:`RunError` naming ``what``."""
     tensors = read_policy_tensors(path, what)
     try:
@@ -87,7 +87,7 @@ def load_policy_into(agent: DQNAgent, path: Path, what: str) -> None:
 
 
 def save_policy(
-    out: Path, tensors: dict[str, NDArray[np.float32]], cfg: TrainConfig, agent: DQNAgent, env_steps: int, episodes: int
+    out: Path, tensors: dict[str, NDArray[np.float32]], cfg: TrainConfig, agent: Any, env_steps: int, episodes: int
 ) -> None:
     """``policy.safetensors`` (the online network, torch ``nn.Sequential`` names) + ``policy.json``."""
     from safetensors.numpy import save

@@ -27,11 +27,11 @@ from usvnav import checkpoint as ckpt
 from usvnav import runs
 from usvnav.checkpoint import LoopState
 from usvnav.config import TrainConfig
-from usvnav.dqn import DQNAgent, ReplayMemory
+from usvnav.dqn import DQNAgent, ReplayMemory, make_agent
 from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.io import atomic_write_json
 from usvnav.maps import load_map
-from usvnav.rollout import greedy_rollout
+from usvnav.rollout import greedy_missions, greedy_rollout
 
 
 @dataclass
@@ -79,10 +79,11 @@ def train(
     state, agent, core, memory = s.state, s.agent, s.core, s.memory
     reporter = Reporter(cfg, out, progress, tensorboard, state, resume)
     obs, mask, masked = s.obs, core.mask, core.shielded
+    step_budget = min(max_env_steps or math.inf, cfg.max_env_steps or math.inf)
     last_ckpt = time.perf_counter()
     try:
         with StopSignals() as stop:
-            while not state.solved and state.episodes < cfg.episodes and state.env_steps < (max_env_steps or math.inf):
+            while not state.solved and state.episodes < cfg.episodes and state.env_steps < step_budget:
                 # ---- collect: one batched forward pass, one batched env step
                 actions = agent.act(obs, cfg.epsilon, s.rng_act, mask if masked else None)
                 step = core.step(actions)
@@ -131,13 +132,17 @@ class Session:
 
     def __init__(self, cfg: TrainConfig, out: Path, resume: bool) -> None:
         self.cfg, self.out = cfg, out
-        grid = load_map(cfg.map)
+        grid = load_map(cfg.map) if cfg.env.uses_map else None
         self.core: BatchedCore = cfg.make_core(grid, cfg.num_envs)
-        self.evaluator = GreedyEvaluator(cfg.make_core(grid, 1, evaluation=True), cfg.solved_evals)
+        self.evaluator = GreedyEvaluator(cfg.make_core(grid, cfg.eval_envs, evaluation=True), cfg.solved_evals)
         rng_agent, self.rng_act, self.rng_replay = (
             np.random.default_rng(s) for s in np.random.SeedSequence(cfg.seed).spawn(3)
         )
-        self.agent = DQNAgent(self.core.obs_dim, self.core.n_actions, cfg.dqn, rng_agent)
+        if cfg.dqn.backend == "torch":
+            import torch
+
+            torch.set_num_threads(cfg.torch_threads)
+        self.agent = make_agent(self.core.obs_dim, self.core.n_actions, cfg.dqn, rng_agent, cfg.device)
         if cfg.init_from is not None and not resume:
             runs.load_policy_into(self.agent, Path(cfg.init_from) / runs.POLICY, f"--init-from {cfg.init_from}")
             self.agent.sync_target()
@@ -243,18 +248,17 @@ class GreedyEvaluator:
     def evaluate(self, agent: DQNAgent, state: LoopState, wall_s: float) -> dict[str, Any]:
         """One greedy rollout; updates the loop state (streak, solved, first solve), appends its entry to
         ``state.evals`` and returns it. The caller schedules the next one."""
-        ro = greedy_rollout(self.core, agent)
-        ok = self.core.solves(ro.success, ro.path)
-        entry = {
-            "env_steps": state.env_steps,
-            "episodes": state.episodes,
-            "wall_s": wall_s,
-            "success": ro.success,
-            "collision": ro.collision,
-            "steps": ro.steps,
-            "in_shape": self.core.in_shape_fraction(ro.path),
-            "solves": ok,
-        }
+        entry: dict[str, Any] = {"env_steps": state.env_steps, "episodes": state.episodes, "wall_s": wall_s}
+        if self.core.needs_scenario:  # one mission: the scenario start
+            ro = greedy_rollout(self.core, agent)
+            ok = self.core.solves(ro.success, ro.path)
+            entry.update(success=ro.success, collision=ro.collision, steps=ro.steps)
+            entry.update(in_shape=self.core.in_shape_fraction(ro.path), solves=ok)
+        else:  # the core's own held-out missions, all at once
+            outcome = greedy_missions(self.core, agent)
+            ok = outcome["success_rate"] >= self.core.config.solve_rate
+            entry.update(success=outcome["success_rate"], collision=outcome["collision_rate"], in_shape=1.0)
+            entry.update(steps=outcome["mean_steps"], solves=ok)
         state.evals.append(entry)
         if ok:
             self.best_policy = agent.online.state_dict()

@@ -44,6 +44,13 @@ class DQNConfig:
     """RMSProp smoothing constant (PyTorch's default)."""
     rms_eps: float = 1e-8
     """RMSProp denominator epsilon (PyTorch's default)."""
+    backend: Literal["numpy", "torch"] = "numpy"
+    """"numpy": the paper's tiny MLPs with a hand-derived backward pass (fastest at that size); "torch": PyTorch
+    networks (:mod:`usvnav.dqn.torch_agent`) for larger ones, on the run's ``device``."""
+    dueling: bool = False
+    """Dueling head ``Q = V + A - mean(A)`` (Wang et al. 2016; torch backend only)."""
+    optimizer: Literal["rmsprop", "adam"] = "rmsprop"
+    """The optimiser: RMSProp as in the paper, or Adam (torch backend only)."""
     factored: int = field(default=0, metadata={"const": 3})
     """0: one output per joint action (the paper). k > 0: the joint action is k per-vessel actions of equal size
     (a formation: 3 vessels x 3 turns, index ``9 a0 + 3 a1 + a2``) and the network has one output per vessel
@@ -72,6 +79,8 @@ class DQNConfig:
             raise ValueError(f"factored must be a non-negative integer, got {self.factored!r}")
         if not (math.isfinite(self.rms_eps) and self.rms_eps > 0):
             raise ValueError(f"rms_eps must be positive, got {self.rms_eps}")
+        if self.backend == "numpy" and (self.dueling or self.optimizer != "rmsprop"):
+            raise ValueError("the numpy learner has no dueling head and uses RMSProp; choose backend 'torch'")
 
 
 def _number(v: object) -> bool:

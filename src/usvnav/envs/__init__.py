@@ -6,6 +6,7 @@ import gymnasium as gym
 
 from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.envs.formation import FormationConfig, FormationCore, FormationRewardConfig
+from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
 from usvnav.envs.rewards import SingleRewardConfig
 from usvnav.envs.single import SINGLE_ACTIONS_DEG, SingleUSVConfig, SingleUSVCore
 from usvnav.maps.grid import OccupancyGrid, Scenario
@@ -13,21 +14,32 @@ from usvnav.maps.grid import OccupancyGrid, Scenario
 SINGLE_ID = "usvnav/SingleUSV-v0"
 FORMATION_ID = "usvnav/FormationUSV-v0"
 
-EnvConfig = SingleUSVConfig | FormationConfig
+EnvConfig = SingleUSVConfig | FormationConfig | GeneralistConfig
 """The config of one task: what defines it besides the map."""
-ENV_CONFIGS: dict[str, type[SingleUSVConfig] | type[FormationConfig]] = {
+ENV_CONFIGS: dict[str, type[SingleUSVConfig] | type[FormationConfig] | type[GeneralistConfig]] = {
     "single": SingleUSVConfig,
     "formation": FormationConfig,
+    "generalist": GeneralistConfig,
 }
 """Task name -> its config class (the ``kind`` of run configs and eval JSON)."""
-_CORES: dict[str, type[BatchedCore]] = {"single": SingleUSVCore, "formation": FormationCore}
+_CORES: dict[str, type[BatchedCore]] = {
+    "single": SingleUSVCore,
+    "formation": FormationCore,
+    "generalist": GeneralistCore,
+}
 
 
 def make_core(
-    config: EnvConfig, grid: OccupancyGrid, num_envs: int, scenario: Scenario | None = None, autoreset: bool = True
+    config: EnvConfig,
+    grid: OccupancyGrid | None,
+    num_envs: int,
+    scenario: Scenario | None = None,
+    autoreset: bool = True,
+    evaluation: bool = False,
 ) -> BatchedCore:
-    """The batched core of the task ``config`` on ``grid`` (the map's own start and goal unless ``scenario``)."""
-    return _CORES[config.kind](grid, num_envs, config, scenario, autoreset)  # type: ignore[call-arg]
+    """The batched core of the task ``config`` on ``grid`` (the map's own start and goal unless ``scenario``;
+    the generalist makes its own maps and missions)."""
+    return _CORES[config.kind].build(config, grid, num_envs, scenario, autoreset, evaluation)
 
 
 def register_envs() -> None:

@@ -109,6 +109,21 @@ class BatchedCore:
     def _refresh_masks(self) -> None:
         """Recompute ``mask`` after the state arrays were replaced (shielded cores)."""
 
+    @classmethod
+    def build(
+        cls,
+        config: Any,
+        grid: OccupancyGrid | None,
+        num_envs: int,
+        scenario: Scenario | None = None,
+        autoreset: bool = True,
+        evaluation: bool = False,
+    ) -> BatchedCore:
+        """The core of task ``config`` on ``grid`` (``evaluation``: the core a trained policy is judged on)."""
+        if grid is None:
+            raise ValueError(f"the {cls.kind} task needs a map")
+        return cls(grid, num_envs, config, scenario, autoreset)  # type: ignore[call-arg]
+
     # ----------------------------------------------------------------- shared
     def reset(self, seed: int | None = None) -> NDArray[np.float32]:
         """Restart all N episodes; ``seed`` reseeds the generator behind random starts."""

@@ -103,6 +103,7 @@ class FormationConfig:
     """Everything that defines a formation task besides the map."""
 
     kind: ClassVar[str] = "formation"
+    uses_map: ClassVar[bool] = True
     max_turn_deg: ClassVar[float] = 10.0
     """The largest heading change of one vessel in one step (deg)."""
 

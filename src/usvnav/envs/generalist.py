@@ -8,7 +8,7 @@ observation is what a vessel senses and knows of its mission, in its own frame, 
   heading, dead ahead first, divided by ``sensor_range`` (0..1);
 - the goal: ``cos``, ``sin`` of its bearing relative to the heading and ``d / (d + sensor_range)`` of its
   distance;
-- the previous heading change / 60 deg;
+- the previous heading change / 60 deg, and the speed / ``sensor_range``;
 - with ``chart=True`` the chart too: ``cos``, ``sin`` of the fast-marching geodesic's descent relative to the
   heading and ``g / (g + sensor_range)`` of the geodesic distance to go.
 
@@ -20,7 +20,7 @@ changes of -60..+60 deg, constant speed; :func:`usvnav.envs.kinematics.advance`)
 
 Rewards: ``terminal`` on entering the goal area, ``collision`` on touching land or leaving the map (both end
 the episode), ``progress`` per step length gained on the geodesic distance to go (potential-based shaping,
-capped at +-2 step lengths), and ``step`` every step.
+capped at +-2 step lengths), and ``step_cost`` every step.
 """
 
 from __future__ import annotations
@@ -38,11 +38,15 @@ from usvnav.envs.single import SINGLE_ACTIONS_DEG, SINGLE_ACTIONS_RAD
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box
 from usvnav.maps.grid import OccupancyGrid
 from usvnav.maps.missions import Atlas, MissionPool, build_pool, tile_maps
+from usvnav.maps.procedural import generated_map
 from usvnav.validate import positive_int
 
 FloatArray = NDArray[np.float64]
 PROGRESS_CAP = 2.0
 """Largest progress (in step lengths) one step can earn or lose."""
+EVAL_MAP_SEED = 1_000_000
+"""Seeds of the generated maps evaluated during training start here, far from any training seed."""
+EVAL_POOL_SEED = 12345
 
 
 @dataclass(frozen=True)
@@ -55,15 +59,15 @@ class GeneralistRewardConfig:
     """Reward on touching land or leaving the map."""
     progress: float = 1.0
     """Reward per step length gained on the geodesic distance to the goal area."""
-    step: float = -0.05
+    step_cost: float = -0.05
     """Reward of every step (a time cost)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
             if not math.isfinite(getattr(self, f.name)):
                 raise ValueError(f"generalist reward {f.name} must be finite")
-        if self.terminal <= 0 or self.collision >= 0 or self.progress < 0 or self.step > 0:
-            raise ValueError("generalist rewards need terminal > 0, collision < 0, progress >= 0, step <= 0")
+        if self.terminal <= 0 or self.collision >= 0 or self.progress < 0 or self.step_cost > 0:
+            raise ValueError("generalist rewards need terminal > 0, collision < 0, progress >= 0, step_cost <= 0")
 
 
 @dataclass(frozen=True)
@@ -71,10 +75,13 @@ class GeneralistConfig:
     """Everything that defines the generalist's task besides its maps."""
 
     kind: ClassVar[str] = "generalist"
+    uses_map: ClassVar[bool] = False
+    """The generalist makes its own maps (generated) and missions."""
     max_turn_deg: ClassVar[float] = 60.0
 
-    speed: float = 20.0
-    """Surge speed in px per step."""
+    speed: tuple[float, float] = (15.0, 50.0)
+    """Surge speed (px per step) of each episode: uniform between the two (equal: one speed). The vessel
+    observes its speed, so one policy serves every speed in the range."""
     max_steps: int = 200
     """Episode truncation length in steps."""
     n_rays: int = 24
@@ -83,18 +90,36 @@ class GeneralistConfig:
     """Range (px) of the range sensor."""
     chart: bool = False
     """Also observe the chart: the fast-marching geodesic's descent direction and distance to go."""
+    shield: bool = True
+    """Publish the action mask of the moves that stay clear of land this step (exact: a heading change is allowed
+    iff the range along its new heading exceeds the speed); learners act and bootstrap among those. Where none
+    is clear, the ones reaching farthest are allowed."""
     goal_half: float = 10.0
     """Half-size (px) of the goal areas."""
     mission_px: tuple[float, float] = (40.0, 400.0)
     """Geodesic length (px) of the missions drawn: least and most."""
     goals_per_map: int = 8
     """Goals per map in the mission pool."""
+    train_maps: int = 64
+    """Generated maps trained on: seeds ``map_seed`` .. ``map_seed + train_maps - 1`` (all families)."""
+    map_size: int = 256
+    """Side (px) of the generated maps."""
+    map_seed: int = 0
+    """First seed of the training maps."""
+    eval_maps: int = 16
+    """Generated maps of the greedy evaluation during training, seeds from ``EVAL_MAP_SEED`` on (never trained
+    on)."""
+    eval_missions: int = 256
+    """Missions of each greedy evaluation during training (fixed: the same ones every time)."""
+    solve_rate: float = 0.97
+    """A greedy evaluation solves the task when this fraction of its missions arrives collision-free."""
     rewards: GeneralistRewardConfig = field(default_factory=GeneralistRewardConfig)
     """Reward coefficients."""
 
     def __post_init__(self) -> None:
-        if isinstance(self.speed, bool) or not (math.isfinite(self.speed) and 0 < self.speed <= 200):
-            raise ValueError(f"speed must be a number of px per step in (0, 200], got {self.speed!r}")
+        lo, hi = self.speed
+        if not (0 < lo <= hi <= 200):
+            raise ValueError(f"speed must be least <= most px per step in (0, 200], got {self.speed!r}")
         positive_int("max_steps", self.max_steps)
         positive_int("n_rays", self.n_rays)
         positive_int("goals_per_map", self.goals_per_map)
@@ -105,10 +130,16 @@ class GeneralistConfig:
             raise ValueError(f"mission_px must be 0 <= least < most, got {self.mission_px!r}")
         if not (math.isfinite(self.goal_half) and self.goal_half > 0):
             raise ValueError(f"goal_half must be a positive number of px, got {self.goal_half!r}")
+        for name in ("train_maps", "eval_maps", "eval_missions"):
+            positive_int(name, getattr(self, name))
+        positive_int("map_size", self.map_size, minimum=64)
+        positive_int("map_seed", self.map_seed, minimum=0)
+        if not (isinstance(self.solve_rate, int | float) and 0.0 <= self.solve_rate <= 1.0):
+            raise ValueError(f"solve_rate must be in [0, 1], got {self.solve_rate!r}")
 
     @property
     def obs_dim(self) -> int:
-        return self.n_rays + 4 + (3 if self.chart else 0)
+        return self.n_rays + 5 + (3 if self.chart else 0)
 
 
 class GeneralistCore(BatchedCore):
@@ -151,6 +182,29 @@ class GeneralistCore(BatchedCore):
         self.entry = np.zeros(num_envs, np.int64)
         self.prev_action = np.full(num_envs, 6, np.int64)
         self.to_go = np.zeros(num_envs)
+        self.speed = np.full(num_envs, config.speed[0])
+        """Surge speed (px per step) of each env's episode."""
+        self.shielded = config.shield
+        self.final_mask = self.mask.copy()
+
+    @classmethod
+    def build(
+        cls,
+        config: GeneralistConfig,
+        grid: OccupancyGrid | None,
+        num_envs: int,
+        scenario: object = None,
+        autoreset: bool = True,
+        evaluation: bool = False,
+    ) -> GeneralistCore:
+        """The core of a training run on its generated maps, or (``evaluation``) on the held-out evaluation
+        maps with a fixed mission pool; ``grid`` and ``scenario`` are not used (missions come from the pool)."""
+        if evaluation:
+            seeds = range(EVAL_MAP_SEED, EVAL_MAP_SEED + config.eval_maps)
+            maps = [generated_map(seed, size=config.map_size) for seed in seeds]
+            return cls(maps, num_envs, config, autoreset, pool_seed=EVAL_POOL_SEED)
+        seeds = range(config.map_seed, config.map_seed + config.train_maps)
+        return cls([generated_map(seed, size=config.map_size) for seed in seeds], num_envs, config, autoreset)
 
     # ---------------------------------------------------------------- resets
     def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
@@ -165,10 +219,40 @@ class GeneralistCore(BatchedCore):
         self.phi[idx] = wrap_angle(bearing + self.rng.uniform(-math.pi / 2, math.pi / 2, idx.size))
         self.prev_action[idx] = 6
         self.to_go[idx] = self.pool.geodesic(entry, xy[:, 0], xy[:, 1])
+        lo, hi = self.config.speed
+        self.speed[idx] = self.rng.uniform(lo, hi, idx.size) if hi > lo else lo
         self.steps[idx] = 0
+        if self.shielded:
+            self.mask[idx] = self.clear_moves(idx)
+
+    def clear_moves(self, idx: NDArray[np.intp]) -> NDArray[np.bool_]:
+        """(len(idx), 13) the heading changes whose move stays clear of land (see ``shield``)."""
+        ax, ay = self._atlas_xy(self.x[idx], self.y[idx], self.entry[idx])
+        speed = self.speed[idx]
+        reach = self.raster.exact_ray_fans(ax, ay, self.phi[idx], SINGLE_ACTIONS_RAD, float(speed.max()) + 1.0)
+        clear = reach > speed[:, None]
+        stuck = ~clear.any(axis=1)
+        clear[stuck] = reach[stuck] >= reach[stuck].max(axis=1, keepdims=True)
+        return clear
+
+    def _refresh_masks(self) -> None:
+        if self.shielded:
+            self.mask = self.clear_moves(np.arange(self.num_envs))
+
+    def set_missions(self, entry: NDArray[np.int64], start: FloatArray, speed: FloatArray) -> None:
+        """Put every env on a given mission: pool entries (N,), start poses (N, 3) ``(x, y, phi)``, speeds (N,)."""
+        self.entry[:] = entry
+        self.x, self.y, self.phi = (np.array(start[:, k], np.float64) for k in range(3))
+        self.phi = wrap_angle(self.phi)
+        self.speed = np.broadcast_to(np.asarray(speed, np.float64), (self.num_envs,)).copy()
+        self.prev_action[:] = 6
+        self.to_go = self.pool.geodesic(self.entry, self.x, self.y)
+        self.steps[:] = 0
+        self._refresh_masks()
 
     def state_arrays(self) -> dict[str, NDArray[np.generic]]:
-        return {**super().state_arrays(), "entry": self.entry, "prev_action": self.prev_action, "to_go": self.to_go}
+        extra = {"entry": self.entry, "prev_action": self.prev_action, "to_go": self.to_go, "speed": self.speed}
+        return {**super().state_arrays(), **extra}
 
     # ------------------------------------------------------------ observation
     def _atlas_xy(self, x: FloatArray, y: FloatArray, entry: NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
@@ -190,6 +274,7 @@ class GeneralistCore(BatchedCore):
         rel = np.arctan2(dy, dx) - phi
         parts = [rays / r, np.cos(rel)[:, None], np.sin(rel)[:, None], (d / (d + r))[:, None]]
         parts.append((SINGLE_ACTIONS_DEG[self.prev_action[idx]] / 60.0)[:, None])
+        parts.append((self.speed[idx] / r)[:, None])
         if cfg.chart:
             _, h, w = self.pool.fields.shape
             ix, iy = np.clip(np.floor(x).astype(np.int64), 0, w - 1), np.clip(np.floor(y).astype(np.int64), 0, h - 1)
@@ -199,33 +284,38 @@ class GeneralistCore(BatchedCore):
         return np.concatenate(parts, axis=1).astype(np.float32)
 
     def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        lo = np.concatenate([np.zeros(self.config.n_rays), [-1.0, -1.0, 0.0, -1.0]])
+        lo = np.concatenate([np.zeros(self.config.n_rays), [-1.0, -1.0, 0.0, -1.0, 0.0]])
         if self.config.chart:
             lo = np.concatenate([lo, [-1.0, -1.0, 0.0]])
-        return lo.astype(np.float32), np.ones(self.obs_dim, np.float32)
+        hi = np.ones(self.obs_dim, np.float32)
+        hi[self.config.n_rays + 4] = self.config.speed[1] / self.config.sensor_range
+        return lo.astype(np.float32), hi
 
     # ------------------------------------------------------------------ step
     def step(self, actions: NDArray[np.integer]) -> StepBatch:
         """Advance all N vessels by one heading change each (indices into the 13 actions)."""
         a = self._check_actions(actions)
-        cfg, rc = self.config, self.config.rewards
+        rc = self.config.rewards
         x, y, phi, entry = self.x, self.y, self.phi, self.entry
-        x1, y1, phi1 = advance(x, y, phi, SINGLE_ACTIONS_RAD[a], cfg.speed)
+        x1, y1, phi1 = advance(x, y, phi, SINGLE_ACTIONS_RAD[a], self.speed)
         ax0, ay0 = self._atlas_xy(x, y, entry)
         ax1, ay1 = self._atlas_xy(x1, y1, entry)
         collision, _ = self.raster.move_checks(ax0, ay0, ax1, ay1)
         goal = self.pool.goals[entry]
         success = segment_hits_box(x, y, x1, y1, goal[:, 0], goal[:, 1], self.pool.goal_half) & ~collision
         to_go = self.pool.geodesic(entry, x1, y1)
-        gain = np.where(collision | ~np.isfinite(to_go), 0.0, self.to_go - to_go) / cfg.speed
+        gain = np.where(collision | ~np.isfinite(to_go), 0.0, self.to_go - to_go) / self.speed
         terms = {
             "terminal": np.where(success, rc.terminal, 0.0),
             "collision": np.where(collision, rc.collision, 0.0),
             "progress": rc.progress * np.clip(np.nan_to_num(gain), -PROGRESS_CAP, PROGRESS_CAP),
-            "step": np.full(a.shape, rc.step),
+            "step_cost": np.full(a.shape, rc.step_cost),
         }
-        reward = terms["terminal"] + terms["collision"] + terms["progress"] + terms["step"]
+        reward = terms["terminal"] + terms["collision"] + terms["progress"] + terms["step_cost"]
         self.x, self.y, self.phi = x1, y1, phi1
         self.to_go = np.where(np.isfinite(to_go), to_go, self.to_go)
         self.prev_action = a.astype(np.int64)
+        if self.shielded:
+            self.final_mask = self.clear_moves(np.arange(self.num_envs))
+            self.mask = self.final_mask.copy()  # rows of auto-reset envs are replaced in reset_envs
         return self._end_step(reward, success, collision, terms)

@@ -36,6 +36,7 @@ class SingleUSVConfig:
     """Everything that defines a single-USV task besides the map."""
 
     kind: ClassVar[str] = "single"
+    uses_map: ClassVar[bool] = True
     max_turn_deg: ClassVar[float] = 60.0
     """The largest heading change in one step (deg)."""
 

@@ -110,6 +110,28 @@ def build_pool(
     )
 
 
+def mission_pool(grid: OccupancyGrid, scenarios: list[Scenario], margin: int = 2) -> MissionPool:
+    """A pool of given missions on one map (entry ``k`` = ``scenarios[k]``; each admits just its own start):
+    what a trained generalist is evaluated on. All goal areas must have one half-size."""
+    halves = {float(s.goal_half) for s in scenarios}
+    if len(halves) != 1:
+        raise MapError("the missions of one pool share one goal half-size")
+    fields, starts = [], []
+    w = grid.occ.shape[1]
+    for sc in scenarios:
+        d = geodesic_field(grid, sc, margin)
+        fields.append(np.asarray(d.filled(np.inf), np.float32))
+        starts.append(int(sc.start[1]) * w + int(sc.start[0]))
+    return MissionPool(
+        map_index=np.zeros(len(scenarios), np.int64),
+        goals=np.array([sc.goal for sc in scenarios], np.float64),
+        goal_half=halves.pop(),
+        fields=np.stack(fields),
+        starts=np.array(starts, np.int64),
+        offsets=np.arange(len(scenarios) + 1, dtype=np.int64),
+    )
+
+
 @dataclass(frozen=True)
 class Atlas:
     """Maps of one size tiled into one grid with land between them, so the exact raster geometry of one grid

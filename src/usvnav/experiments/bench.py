@@ -1,0 +1,194 @@
+"""``usvnav bench``: fixed-seed mission sets on maps a policy has never seen, and every method on the same missions.
+
+Suites: ``generated`` (procedural maps from seeds far from any training or evaluation seed), ``paper`` (the five
+named maps of the paper), ``harbours`` (the shipped real-harbour presets and any map files given). A mission is a
+start pose and a goal area connected through water kept 2 px from land (fast marching); the mission set of a suite
+is a function of its seed and size only (tested). Methods: ``rl`` (a trained generalist, greedy, all missions of
+a map in one batch), ``fmm`` (gradient descent on the fast-marching field), ``astar`` (8-connected grid
+shortest path) and ``apf`` (the artificial potential field of the paper's ref. 4). Per method: arrival collision-free, collision, timeout, path length over the geodesic, minimum
+clearance, and the decision time per vessel-step (rl) or the planning time per mission (planners).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
+from usvnav.io import atomic_write_json
+from usvnav.maps import NAMED_MAPS, load_map, named_map
+from usvnav.maps.grid import OccupancyGrid, Scenario
+from usvnav.maps.missions import build_pool
+from usvnav.maps.procedural import generated_map
+
+SUITES = ("generated", "paper", "harbours")
+BENCH_MAP_SEED = 2_000_000
+"""Generated bench maps start at this seed (training uses 0.., evaluation during training 1,000,000..)."""
+HARBOURS = ("portsmouth", "plymouth")
+GOAL_HALF = 10.0
+
+
+@dataclass(frozen=True)
+class SuiteMap:
+    name: str
+    grid: OccupancyGrid
+    speed: float
+    """px per step of the missions on this map."""
+
+
+def suite_maps(suite: str, extra: list[str] | None = None) -> list[SuiteMap]:
+    """The maps of a suite with the speed its missions sail at."""
+    if suite == "generated":
+        return [SuiteMap(f"gen-{s}", generated_map(BENCH_MAP_SEED + s), 25.0) for s in range(20)]
+    if suite == "paper":
+        return [SuiteMap(n, named_map(n), 30.0) for n in NAMED_MAPS]
+    if suite == "harbours":
+        return [SuiteMap(n, load_map(n), 20.0) for n in (*HARBOURS, *(extra or []))]
+    raise ValueError(f"unknown bench suite {suite!r}; known: {', '.join(SUITES)}")
+
+
+def missions(grid: OccupancyGrid, n: int, seed: int, min_px: float = 60.0, max_px: float = 700.0) -> list[Scenario]:
+    """``n`` missions on one map from ``seed``: goals drawn with their fast-marching fields, starts among the
+    cells connected to them within ``min_px``..``max_px`` of geodesic, headings within 90 deg of the goal."""
+    rng = np.random.default_rng(seed)
+    goals = max(1, math.ceil(n / 5))
+    pool = build_pool([grid], goals, rng, GOAL_HALF, min_px, max_px)
+    entry, xy = pool.sample(rng, n)
+    out = []
+    for e, (x, y) in zip(entry, xy):
+        gx, gy = pool.goals[e]
+        phi = math.atan2(gy - y, gx - x) + rng.uniform(-math.pi / 2, math.pi / 2)
+        out.append(Scenario((float(x), float(y), math.remainder(phi, 2 * math.pi)), (float(gx), float(gy)), GOAL_HALF))
+    return out
+
+
+def bench(
+    suite: str,
+    n: int,
+    methods: list[str],
+    policy: Path | None,
+    out: Path,
+    seed: int = 0,
+    extra_maps: list[str] | None = None,
+    log: Any = print,
+) -> dict[str, Any]:
+    """Run a suite and write ``out/results.json`` and ``out/RESULTS.md``; returns the summary."""
+    maps = suite_maps(suite, extra_maps)
+    per_map = [n // len(maps) + (1 if k < n % len(maps) else 0) for k in range(len(maps))]
+    rows: list[dict[str, Any]] = []
+    agent, cfg = _load_policy(policy) if "rl" in methods else (None, None)
+    for k, (sm, count) in enumerate(zip(maps, per_map)):
+        if count == 0:
+            continue
+        mission_set = missions(sm.grid, count, seed * 1000 + k)
+        for method in methods:
+            t0 = time.perf_counter()
+            rows += _run(method, sm, mission_set, agent, cfg)
+            log(f"{suite}: {sm.name} {method}: {count} missions in {time.perf_counter() - t0:.1f} s")
+    summary = {m: _summarise([r for r in rows if r["method"] == m]) for m in methods}
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(
+        out / "results.json", {"suite": suite, "n": n, "seed": seed, "summary": summary, "missions": rows}
+    )
+    (out / "RESULTS.md").write_text(_table(suite, n, seed, summary))
+    return summary
+
+
+def _load_policy(policy: Path | None) -> tuple[Any, Any]:
+    from usvnav import runs
+
+    if policy is None:
+        raise ValueError("the rl method needs --policy RUN (a generalist run directory)")
+    cfg = runs.load_config(policy)
+    if cfg.kind != "generalist":
+        raise ValueError(f"--policy {policy}: a {cfg.kind} run, not a generalist")
+    assert isinstance(cfg.env, GeneralistConfig)
+    return runs.load_agent(policy, cfg, cfg.env.obs_dim, GeneralistCore.n_actions), cfg
+
+
+def _run(method: str, sm: SuiteMap, mission_set: list[Scenario], agent: Any, cfg: Any) -> list[dict[str, Any]]:
+    from usvnav.maps.geodesic import geodesic_field
+    from usvnav.metrics import path_metrics
+
+    geodesic = [_geodesic_at(geodesic_field(sm.grid, sc, 2), sc) for sc in mission_set]
+    rows = []
+    if method == "rl":
+        from usvnav.evaluate import plan_missions
+
+        ro, core = plan_missions(agent, cfg, sm.grid, mission_set, sm.speed)
+        per_step = ro.decision_s / max(int(ro.steps.max()), 1) / len(mission_set)
+        for i, sc in enumerate(mission_set):
+            path = ro.paths[: ro.steps[i] + 1, i]
+            m = path_metrics(sm.grid, path, core.raster) if not ro.collision[i] else {}
+            rows.append(_row(sm, method, sc, bool(ro.success[i]), bool(ro.collision[i]), m, geodesic[i], per_step))
+        return rows
+    from usvnav.planners import apf_plan, fmm_plan, grid_plan, with_headings
+
+    planner = {"fmm": fmm_plan, "astar": grid_plan, "apf": apf_plan}[method]
+    for sc, g in zip(mission_set, geodesic):
+        plan = planner(sm.grid, sc, margin=2)
+        m = path_metrics(sm.grid, with_headings(plan.points, sc.start[2])) if plan.success else {}
+        rows.append(_row(sm, method, sc, plan.success, plan.collision, m, g, plan.planning_s))
+    return rows
+
+
+def _geodesic_at(field: np.ma.MaskedArray, sc: Scenario) -> float:
+    v = field[int(sc.start[1]), int(sc.start[0])]
+    return float("nan") if np.ma.is_masked(v) else float(v)
+
+
+def _row(sm, method, sc, success, collision, m, geodesic, seconds):  # type: ignore[no-untyped-def]
+    length = m.get("path_length_px", float("nan"))
+    return {
+        "map": sm.name,
+        "method": method,
+        "start": list(sc.start),
+        "goal": list(sc.goal),
+        "success": success,
+        "collision": collision,
+        "timeout": not success and not collision,
+        "path_px": length,
+        "geodesic_px": geodesic,
+        "ratio": length / geodesic if success and geodesic > 0 else float("nan"),
+        "min_clearance_px": m.get("min_clearance_px", float("nan")),
+        "seconds": seconds,
+    }
+
+
+def _summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    def rate(key: str) -> float:
+        return float(np.mean([r[key] for r in rows])) if rows else float("nan")
+
+    ratios = [r["ratio"] for r in rows if r["success"] and math.isfinite(r["ratio"])]
+    clear = [r["min_clearance_px"] for r in rows if r["success"]]
+    return {
+        "missions": len(rows),
+        "success": rate("success"),
+        "collision": rate("collision"),
+        "timeout": rate("timeout"),
+        "median_ratio": float(np.median(ratios)) if ratios else float("nan"),
+        "median_clearance_px": float(np.median(clear)) if clear else float("nan"),
+        "median_seconds": float(np.median([r["seconds"] for r in rows])) if rows else float("nan"),
+    }
+
+
+def _table(suite: str, n: int, seed: int, summary: dict[str, Any]) -> str:
+    lines = [
+        f"# usvnav bench {suite} (n = {n}, seed {seed})",
+        "",
+        "| method | missions | arrived | collided | timed out | median path / geodesic | median min clearance px | "
+        "time |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for method, s in summary.items():
+        unit = "per vessel-step" if method == "rl" else "per plan"
+        lines.append(
+            f"| {method} | {s['missions']} | {s['success']:.1%} | {s['collision']:.1%} | {s['timeout']:.1%} | "
+            f"{s['median_ratio']:.3f} | {s['median_clearance_px']:.1f} | {s['median_seconds'] * 1e6:,.0f} us {unit} |"
+        )
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,124 @@
+"""The generalist end to end: the torch learner, resumable training, the held-out evaluation, plan rl, bench."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from safetensors.numpy import load_file
+
+from usvnav.config import resolve_config
+from usvnav.dqn import Batch, DQNConfig, make_agent
+from usvnav.experiments.bench import missions
+from usvnav.maps import named_map
+from usvnav.train import train
+
+SMALL = {
+    "train_maps": 4,
+    "eval_maps": 2,
+    "eval_missions": 16,
+    "goals_per_map": 2,
+    "map_size": 128,
+    "mission_px": (30.0, 150.0),
+    "num_envs": 16,
+    "learning_starts": 200,
+    "eval_every": 800,
+    "memory": 5_000,
+    "batch_size": 32,
+    "hidden": (32, 32),
+    "n_rays": 8,
+}
+
+
+def cli(*argv):
+    return subprocess.run([sys.executable, "-m", "usvnav.cli", *argv], capture_output=True, text=True, timeout=300)
+
+
+def test_torch_agent_learns_a_bandit_and_round_trips_its_state():
+    cfg = DQNConfig(hidden=(16, 16), lr=1e-2, gamma=0.0, batch_size=64, target_update=10, backend="torch",
+                    dueling=True, optimizer="adam", loss="mse")  # fmt: skip
+    agent = make_agent(3, 4, cfg, np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    for _ in range(300):  # reward = 1 for action 2 only, whatever the state; gamma 0: Q(s, a) -> r(a)
+        obs = rng.random((64, 3), dtype=np.float32)
+        act = rng.integers(0, 4, 64)
+        rew = (act == 2).astype(np.float32)
+        agent.update(Batch(obs, act, rew, obs, np.ones(64, np.float32)))
+    q = agent.q_values(rng.random((8, 3), dtype=np.float32))
+    assert (q.argmax(axis=1) == 2).all() and np.allclose(q[:, 2], 1.0, atol=0.15)
+    twin = make_agent(3, 4, cfg, np.random.default_rng(9))
+    twin.load_tensors(agent.tensors())
+    batch = Batch(obs, act, rew, obs, np.ones(64, np.float32))
+    agent.update(batch), twin.update(batch)  # the restored optimiser takes the same step
+    for k, v in agent.tensors().items():
+        np.testing.assert_array_equal(v, twin.tensors()[k], err_msg=k)
+
+
+def test_generalist_training_resumes_bit_identically(tmp_path):
+    cfg = resolve_config("generalist", None, SMALL)
+    train(cfg, tmp_path / "a", progress=False, max_env_steps=2_400)
+    train(cfg, tmp_path / "b", progress=False, max_env_steps=1_200)
+    train(cfg, tmp_path / "b", progress=False, max_env_steps=2_400, resume=True)
+    a = load_file(str(tmp_path / "a" / "checkpoint.safetensors"))
+    b = load_file(str(tmp_path / "b" / "checkpoint.safetensors"))
+    assert set(a) == set(b) and "env.entry" in a and "replay.nstep_obs" in a
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert summary["evals"] and 0.0 <= summary["evals"][-1]["success"] <= 1.0
+
+
+@pytest.mark.slow
+def test_train_generalist_then_plan_and_bench_from_the_command_line(tmp_path):
+    run = tmp_path / "g"
+    flags = [f"--{k.replace('_', '-')}" for k in ("train_maps", "eval_maps", "eval_missions", "map_size")]
+    argv = ["train", "generalist", "--out", str(run), "--steps", "3000", "--quiet", "--envs", "16"]
+    argv += [flags[0], "4", flags[1], "2", flags[2], "16", flags[3], "128", "--hidden", "32", "32"]
+    argv += ["--learning-starts", "200", "--batch-size", "32", "--memory", "5000", "--n-rays", "8"]
+    r = cli(*argv)
+    assert r.returncode == 0, r.stderr
+    ev = json.loads((run / "eval.json").read_text())
+    assert ev["kind"] == "generalist" and ev["missions"] == 16
+    r = cli("plan", "rl", "--policy", str(run), "--map", "simple", "--start", "40", "460", "-45", "--goal", "460", "40",
+            "--json", str(tmp_path / "p.json"), "--speed", "30")  # fmt: skip
+    assert r.returncode in (0, 1), r.stderr
+    p = json.loads((tmp_path / "p.json").read_text())
+    assert p["vessels"][0]["path"][0][:2] == [40.0, 460.0] and len(p["vessels"][0]["path"]) == p["steps"] + 1
+    r = cli("bench", "paper", "--n", "10", "--methods", "rl,fmm", "--policy", str(run), "--out", str(tmp_path / "b"))
+    assert r.returncode == 0, r.stderr
+    res = json.loads((tmp_path / "b" / "results.json").read_text())
+    assert {m["method"] for m in res["missions"]} == {"rl", "fmm"} and len(res["missions"]) == 20
+
+
+def test_plan_rl_bad_inputs_are_one_line_and_exit_2(tmp_path):
+    (tmp_path / "notarun").mkdir()
+    cases = [
+        (["--policy", str(tmp_path / "notarun"), "--map", "simple"], "not a usvnav run directory"),
+        (["--policy", str(tmp_path), "--map", "simple", "--start", "250", "250", "0", "--goal", "460", "40"], "land"),
+        (["--policy", str(tmp_path), "--map", "simple", "--start", "-5", "460", "0", "--goal", "460", "40"], "off"),
+        (["--policy", str(tmp_path), "--map", "simple", "--start", "40", "460", "0"], "both --start"),
+    ]
+    for extra, expected in cases:
+        r = cli("plan", "rl", *extra)
+        assert r.returncode == 2 and expected in r.stderr and "Traceback" not in r.stderr, (extra, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_bench_mission_sets_are_reproducible_from_their_seed():
+    grid = named_map("complex")
+    a, b, c = missions(grid, 12, seed=3), missions(grid, 12, seed=3), missions(grid, 12, seed=4)
+    assert a == b and a != c
+    assert all(not grid.occ[int(s.start[1]), int(s.start[0])] for s in a)
+
+
+def test_generalist_settings_are_flags():
+    out = cli("train", "generalist", "--help").stdout
+    for flag in ("--n-rays", "--sensor-range", "--chart", "--speed", "--steps", "--device", "--dueling"):
+        assert flag in out, flag
+    assert "--scenario" not in out
+    cfg = resolve_config("generalist")
+    assert cfg.dqn.backend == "torch" and replace(cfg, seed=3).kind == "generalist"
