@@ -165,7 +165,7 @@ def apf_plan(
     t0 = time.perf_counter()
     blocked = blocked_with_margin(grid, margin)
     dist = np.asarray(ndimage.distance_transform_edt(~blocked), np.float64)
-    gy_d, gx_d = np.gradient(dist)
+    gy_d, gx_d = (np.asarray(g, np.float64) for g in np.gradient(dist))
     gx, gy = scenario.goal
     geodesic = _geodesic_at(geodesic_field(grid, scenario, margin), scenario.start[0], scenario.start[1])
     limit = max_len_factor * (geodesic if math.isfinite(geodesic) else grid.width + grid.height)

@@ -5,8 +5,9 @@ named maps of the paper), ``harbours`` (the shipped real-harbour presets and any
 start pose and a goal area connected through water kept 2 px from land (fast marching); the mission set of a suite
 is a function of its seed and size only (tested). Methods: ``rl`` (a trained generalist, greedy, all missions of
 a map in one batch), ``fmm`` (gradient descent on the fast-marching field), ``astar`` (8-connected grid
-shortest path) and ``apf`` (the artificial potential field of the paper's ref. 4). Per method: arrival collision-free, collision, timeout, path length over the geodesic, minimum
-clearance, and the decision time per vessel-step (rl) or the planning time per mission (planners).
+shortest path) and ``apf`` (the artificial potential field of the paper's ref. 4). Per method: arrival
+collision-free, collision, timeout, path length over the geodesic, minimum clearance, and the decision time per
+vessel-step (rl) or the planning time per mission (planners).
 """
 
 from __future__ import annotations
