@@ -182,7 +182,7 @@ def test_observation_is_invariant_to_rotating_the_whole_scene():
     base = generated_map(11, "blobs", 128)
     # np.rot90 on occ[iy, ix] (row 0 south) turns the world 90 deg clockwise: (x, y) -> (y, H - x)
     rot = OccupancyGrid(np.rot90(base.occ).copy(), "rotated")
-    cfg = GeneralistConfig(goals_per_map=1, mission_px=(30.0, 150.0), speed=(20.0, 20.0))
+    cfg = GeneralistConfig(goals_per_map=1, mission_px=(30.0, 150.0), speed=(20.0, 20.0), chart=False)
     a = GeneralistCore([base], 1, cfg, autoreset=False)
     b = GeneralistCore([rot], 1, cfg, autoreset=False)
     a.reset(seed=0)

@@ -24,12 +24,17 @@ def cli(*args):
     return subprocess.run([sys.executable, "-m", "usvnav.cli", *args], capture_output=True, text=True, timeout=300)
 
 
-@pytest.mark.parametrize("name", ["portsmouth", "plymouth"])
+@pytest.mark.parametrize("name", sorted(HARBOUR_PRESETS))
 def test_presets_load_without_the_extra_and_carry_their_georeference(name):
     g = load_map(name)
     meta = g.georef
     assert meta["crs"] == "EPSG:32630" and len(meta["transform"]) == 6
-    assert meta["metres_per_px"] == pytest.approx(meta["transform"][0]) and 10 < g.metres_per_px < 20
+    assert meta["metres_per_px"] == pytest.approx(meta["transform"][0])
+    # the longer side of the box sets the extent: its length in metres over the map's side, to within 3%
+    b = meta["bbox"]
+    lat_m = (b["lat_max"] - b["lat_min"]) * 111_320.0
+    lon_m = (b["lon_max"] - b["lon_min"]) * 111_320.0 * np.cos(np.radians((b["lat_min"] + b["lat_max"]) / 2))
+    assert g.metres_per_px == pytest.approx(max(lat_m, lon_m) / g.width, rel=0.03)
     assert set(meta["bbox"]) == {"lat_min", "lat_max", "lon_min", "lon_max"}
     assert {"dataset", "citation", "licence"} <= set(meta["source"])
     # The mission is given in latitude/longitude and converted to px.
@@ -82,7 +87,7 @@ def test_missing_extra_names_what_to_install(monkeypatch):
 
 
 @needs_landmask
-@pytest.mark.parametrize("name", ["portsmouth", "plymouth"])
+@pytest.mark.parametrize("name", sorted(HARBOUR_PRESETS))
 def test_builder_reproduces_the_shipped_preset(name):
     p = HARBOUR_PRESETS[name]
     built = build_harbour(name, p.bbox, p.size, p.source)

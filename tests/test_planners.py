@@ -89,3 +89,19 @@ def test_plan_json_has_the_eval_shape(tmp_path):
     assert r.returncode == 0, r.stderr
     assert json.loads((tmp_path / "a.json").read_text())["success"]
     assert (tmp_path / "a.png").is_file()
+
+
+def test_apf_is_trapped_where_the_obstacle_blocks_the_straight_line_and_arrives_around_a_side_one():
+    from usvnav.maps.grid import OccupancyGrid, Scenario
+    from usvnav.planners import apf_plan
+
+    occ = np.zeros((200, 200), bool)
+    occ[90:110, 90:110] = True  # a square island on the line from start to goal
+    grid = OccupancyGrid(occ, "island")
+    trapped = apf_plan(grid, Scenario((20.0, 100.0, 0.0), (180.0, 100.0), 8.0))
+    assert not trapped.success and not trapped.collision  # the classic local minimum in front of the island
+    assert trapped.points[-1][0] < 90.0
+    around = apf_plan(grid, Scenario((20.0, 60.0, 0.0), (180.0, 60.0), 8.0))  # the island off to one side
+    assert around.success and not around.collision
+    length = float(np.hypot(*np.diff(around.points, axis=0).T).sum())
+    assert 151.0 < length < 1.1 * 152.0  # 152 px straight to the goal area's edge at x = 172

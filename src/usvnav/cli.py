@@ -147,7 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
         "plan", help="plan one mission: a trained generalist (rl), fast marching or an 8-connected grid path"
     )
     pn.add_argument("method", choices=["rl", "fmm", "astar", "apf"])
-    pn.add_argument("--policy", type=Path, metavar="RUN", help="generalist run directory (rl)")
+    pn.add_argument(
+        "--policy", type=Path, metavar="RUN", help="generalist run directory (rl; default: the shipped one)"
+    )
     pn.add_argument(
         "--start", type=float, nargs=3, metavar=("X", "Y", "HEADING_DEG"), help="start (px, deg CCW from +x)"
     )
@@ -165,7 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
     bn.add_argument("suite", choices=["generated", "paper", "harbours"])
     bn.add_argument("--n", type=_positive_int, default=200, help="missions (default 200)")
     bn.add_argument("--methods", default="rl,fmm,astar,apf", help="comma-separated: rl, fmm, astar, apf (default all)")
-    bn.add_argument("--policy", type=Path, metavar="RUN", help="generalist run directory (rl)")
+    bn.add_argument(
+        "--policy", type=Path, metavar="RUN", help="generalist run directory (rl; default: the shipped one)"
+    )
     bn.add_argument("--maps", nargs="*", default=None, help="more harbour maps (names or files) for 'harbours'")
     bn.add_argument("--seed", type=_seed, default=0, help="seed of the mission set (default 0)")
     bn.add_argument("--out", type=Path, required=True, help="folder for results.json and RESULTS.md")
@@ -450,38 +454,30 @@ def _mission(args: argparse.Namespace, grid: Any, map_name: str) -> Any:
 
 def _plan_rl(args: argparse.Namespace, grid: Any, mission: Any, map_name: str, speed: float | None) -> int:
     """``usvnav plan rl``: the generalist's greedy episode on one mission, as eval JSON (lat/lon when georeferenced)."""
-    from usvnav.evaluate import plan_missions
+    from usvnav.evaluate import plan_rl_json
     from usvnav.experiments.bench import _load_policy
-    from usvnav.export import add_lat_lon
     from usvnav.io import atomic_write_json
-    from usvnav.metrics import path_metrics
     from usvnav.plots import plot_trajectories
 
     agent, cfg = _load_policy(args.policy)
-    v = float(speed or 25.0)
-    ro, core = plan_missions(agent, cfg, grid, [mission], v)
-    n = int(ro.steps[0])
-    path = ro.paths[: n + 1, 0]
-    metrics = {**path_metrics(grid, path, core.raster), "decision_s_per_step": ro.decision_s / max(n, 1)}
-    result = add_lat_lon(
-        {
-            "map": map_name, "kind": "plan", "method": "rl", "goal": list(mission.goal), "goal_half": mission.goal_half,
-            "speed": v, "metres_per_px": grid.metres_per_px, "success": bool(ro.success[0]),
-            "collision": bool(ro.collision[0]), "steps": n,
-            "vessels": [{"name": "usv", "path": [[float(c) for c in p] for p in path]}], "metrics": metrics,
-        },
-        grid,
-    )  # fmt: skip
+    result = plan_rl_json(agent, cfg, grid, mission, map_name, float(speed or 25.0))
     if args.json:
         atomic_write_json(args.json, result, indent=1)
     if args.plot:
         plot_trajectories(grid, result, args.plot, title=f"{map_name}: generalist")
-    outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
-    print(
-        f"rl: {outcome} in {n} steps, path {metrics['path_length_px']:.1f} px, min clearance "
-        f"{metrics['min_clearance_px']:.1f} px, {metrics['decision_s_per_step'] * 1e6:.0f} us per decision"
-    )
+    print(_describe_plan(result))
     return 0 if result["success"] else 1
+
+
+def _describe_plan(result: dict[str, Any]) -> str:
+    m = result["metrics"]
+    outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
+    metres = f" ({m['path_length_m']:.0f} m)" if result.get("metres_per_px", 1.0) != 1.0 else ""
+    return (
+        f"rl on {result['map']}: {outcome} in {result['steps']} steps, path {m['path_length_px']:.1f} px{metres} "
+        f"({m['ratio_to_geodesic']:.2f} x geodesic), min clearance {m['min_clearance_px']:.1f} px, "
+        f"{m['decision_s_per_step'] * 1e6:.0f} us per decision"
+    )
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -507,16 +503,33 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+DEMO_MISSIONS = (("portsmouth", 20.0), ("poole", 20.0), ("plymouth", 20.0), ("complex", 50.0), ("simple", 30.0))
+"""The demo's missions for the shipped generalist: each map's own, at its speed (px per step)."""
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
-    from usvnav.maps import NAMED_MAPS, named_map
-    from usvnav.plots import plot_map
+    import shutil
+
+    from usvnav.evaluate import plan_rl_json
+    from usvnav.experiments.bench import SHIPPED_POLICY, _load_policy
+    from usvnav.io import atomic_write_json
+    from usvnav.maps import NAMED_MAPS, load_map, named_map
+    from usvnav.plots import plot_map, plot_trajectories
+    from usvnav.runs import POLICY
 
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     for name in NAMED_MAPS:
         plot_map(named_map(name), out / f"map-{name}.png")
-    import shutil
-
+    if (SHIPPED_POLICY / POLICY).is_file():
+        print("planning harbour and paper missions with the shipped generalist policy (no training) ...")
+        agent, cfg = _load_policy(None)
+        for name, speed in DEMO_MISSIONS:
+            grid = load_map(name)
+            result = plan_rl_json(agent, cfg, grid, grid.scenario, name, speed)  # type: ignore[arg-type]
+            atomic_write_json(out / f"plan-{name}.json", result, indent=1)
+            plot_trajectories(grid, result, out / f"plan-{name}.png", title=f"{name}: shipped generalist")
+            print(f"  {_describe_plan(result)}")
     run, frun = out / f"fig10d-seed{args.seed}", out / f"fig14a-seed{args.seed}"
     for r in (run, frun):
         if (r / "config.json").exists():
@@ -534,7 +547,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         )
     )
     print(
-        f"figures: {run}/trajectory.png, {run}/training_curve.png, {frun}/trajectory.png, "
+        f"figures: {out}/plan-*.png, {run}/trajectory.png, {run}/training_curve.png, {frun}/trajectory.png, "
         f"{frun}/pair_distances.png, {out}/map-*.png"
     )
     return 0

@@ -247,12 +247,13 @@ GENERALIST_DQN = DQNConfig(
 
 
 def generalist_defaults() -> TrainConfig:
-    """The generalist's defaults: 256 vessels in lockstep over 64 generated maps, 3-step returns, a memory of
-    a million transitions, evaluation every 100,000 env steps on 256 held-out missions."""
+    """The generalist's defaults: 256 vessels in lockstep over 192 generated maps, 3-step returns, a memory of
+    a million transitions, evaluation every million env steps on 256 held-out missions, 15 million env steps
+    (about 16 minutes on 2 cores)."""
     return TrainConfig(
         env=ENV_CONFIGS["generalist"](), dqn=GENERALIST_DQN, map="generated", episodes=10_000_000,
         num_envs=256, updates_per_step=2, memory=1_000_000, epsilon=0.05, learning_starts=20_000,
-        eval_every=100_000, solved_evals=3, n_step=3, max_env_steps=20_000_000,
+        eval_every=1_000_000, solved_evals=3, n_step=3, max_env_steps=15_000_000,
     )  # fmt: skip
 
 

@@ -69,6 +69,42 @@ def plan_missions(
     return greedy_paths(core, agent), core
 
 
+def plan_rl_json(
+    agent: Any, cfg: TrainConfig, grid: OccupancyGrid, mission: Scenario, map_name: str, speed: float
+) -> dict[str, Any]:
+    """A trained generalist on one mission, in the shape of ``usvnav eval``'s JSON (lat/lon on georeferenced
+    maps), with the path's length against the fast-marching geodesic and the time per decision."""
+    from usvnav.maps.geodesic import geodesic_field
+    from usvnav.metrics import path_metrics
+
+    ro, core = plan_missions(agent, cfg, grid, [mission], speed)
+    n = int(ro.steps[0])
+    path = ro.paths[: n + 1, 0]
+    geo = geodesic_field(grid, mission, 2)[int(mission.start[1]), int(mission.start[0])]
+    geodesic = float("nan") if np.ma.is_masked(geo) else float(geo)
+    metrics = path_metrics(grid, path, core.raster)
+    metrics.update(
+        geodesic_px=geodesic,
+        ratio_to_geodesic=metrics["path_length_px"] / geodesic if geodesic > 0 else float("nan"),
+        decision_s_per_step=ro.decision_s / max(n, 1),
+    )
+    result = {
+        "map": map_name,
+        "kind": "plan",
+        "method": "rl",
+        "goal": list(mission.goal),
+        "goal_half": mission.goal_half,
+        "speed": speed,
+        "metres_per_px": grid.metres_per_px,
+        "success": bool(ro.success[0]),
+        "collision": bool(ro.collision[0]),
+        "steps": n,
+        "vessels": [{"name": "usv", "path": [[float(c) for c in p] for p in path]}],
+        "metrics": metrics,
+    }
+    return add_lat_lon(result, grid)
+
+
 def evaluate_run(run_dir: str | Path) -> tuple[dict[str, Any], OccupancyGrid]:
     """Greedy rollout from the scenario start of a trained run. Returns the eval JSON dict and the map."""
     cfg = runs.load_config(run_dir)

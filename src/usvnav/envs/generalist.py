@@ -88,8 +88,9 @@ class GeneralistConfig:
     """Range readings, evenly spread over 360 deg starting dead ahead."""
     sensor_range: float = 120.0
     """Range (px) of the range sensor."""
-    chart: bool = False
-    """Also observe the chart: the fast-marching geodesic's descent direction and distance to go."""
+    chart: bool = True
+    """Also observe the chart: the fast-marching geodesic's descent direction and distance to go (what a vessel
+    knows from its chart; off: range sensors and the goal only)."""
     shield: bool = True
     """Publish the action mask of the moves that stay clear of land this step (exact: a heading change is allowed
     iff the range along its new heading exceeds the speed); learners act and bootstrap among those. Where none
@@ -98,9 +99,9 @@ class GeneralistConfig:
     """Half-size (px) of the goal areas."""
     mission_px: tuple[float, float] = (40.0, 400.0)
     """Geodesic length (px) of the missions drawn: least and most."""
-    goals_per_map: int = 8
+    goals_per_map: int = 4
     """Goals per map in the mission pool."""
-    train_maps: int = 64
+    train_maps: int = 192
     """Generated maps trained on: seeds ``map_seed`` .. ``map_seed + train_maps - 1`` (all families)."""
     map_size: int = 256
     """Side (px) of the generated maps."""

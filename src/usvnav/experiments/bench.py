@@ -30,7 +30,8 @@ from usvnav.maps.procedural import generated_map
 SUITES = ("generated", "paper", "harbours")
 BENCH_MAP_SEED = 2_000_000
 """Generated bench maps start at this seed (training uses 0.., evaluation during training 1,000,000..)."""
-HARBOURS = ("portsmouth", "plymouth")
+HARBOURS = ("portsmouth", "plymouth", "poole", "falmouth", "milford-haven")
+"""The shipped real-harbour presets; none is ever trained on."""
 GOAL_HALF = 10.0
 
 
@@ -100,11 +101,18 @@ def bench(
     return summary
 
 
+SHIPPED_POLICY = Path(__file__).resolve().parents[1] / "policies" / "generalist"
+"""The generalist that ships with the package (a run directory: config, policy, provenance)."""
+
+
 def _load_policy(policy: Path | None) -> tuple[Any, Any]:
+    """A generalist run's greedy agent and config; ``None``: the shipped policy."""
     from usvnav import runs
 
     if policy is None:
-        raise ValueError("the rl method needs --policy RUN (a generalist run directory)")
+        if not (SHIPPED_POLICY / runs.POLICY).is_file():
+            raise ValueError("no shipped generalist policy in this install: give --policy RUN")
+        policy = SHIPPED_POLICY
     cfg = runs.load_config(policy)
     if cfg.kind != "generalist":
         raise ValueError(f"--policy {policy}: a {cfg.kind} run, not a generalist")

@@ -7,9 +7,10 @@ from pathlib import Path
 from usvnav.maps.generate import DEFAULT_MAP, NAMED_MAPS, check_scenario, named_map, random_map
 from usvnav.maps.geometry import CollisionRaster, in_box, segment_hits_box
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+from usvnav.maps.harbour import HARBOUR_PRESETS
 from usvnav.maps.io import load_map_file, load_npy, load_png, save_npy, save_png
 
-HARBOUR_NAMES = ("portsmouth", "plymouth")
+HARBOUR_NAMES = tuple(HARBOUR_PRESETS)
 """Shipped georeferenced harbour maps (PNG + sidecar in ``usvnav/maps/presets``; no extra needed to load)."""
 _HARBOUR_CACHE: dict[str, OccupancyGrid] = {}
 

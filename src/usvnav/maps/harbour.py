@@ -226,6 +226,32 @@ HARBOUR_PRESETS: dict[str, HarbourPreset] = {
             goal=(50.35074, -4.14974),
             goal_half_m=200.0,
         ),
+        # Held-out harbours of the generalist (never trained on): bay -> entrance -> harbour, a long estuary, and
+        # a wide haven with inlets.
+        HarbourPreset(
+            "poole",
+            "Poole Bay, the Sandbanks entrance and Poole Harbour with its islands",
+            BBox(50.655, 50.735, -2.06, -1.90),
+            start=(50.66773, -1.92573, 296.0),
+            goal=(50.69520, -2.01244),
+            goal_half_m=230.0,
+        ),
+        HarbourPreset(
+            "falmouth",
+            "Falmouth Bay and the Carrick Roads estuary",
+            BBox(50.120, 50.215, -5.10, -4.97),
+            start=(50.12297, -5.01819, 354.0),
+            goal=(50.19663, -5.03373),
+            goal_half_m=220.0,
+        ),
+        HarbourPreset(
+            "milford-haven",
+            "The approach to Milford Haven and the Haven itself",
+            BBox(51.655, 51.735, -5.20, -4.98),
+            start=(51.63842, -5.15429, 59.0),
+            goal=(51.69513, -5.01382),
+            goal_half_m=310.0,
+        ),
     )
 }
 
