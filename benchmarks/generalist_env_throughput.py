@@ -4,7 +4,7 @@ often: the expensive case).
 
 Usage::
 
-    python benchmarks/generalist_env_throughput.py [--envs 1024] [--maps 64] [--rays 24] [--chart]
+    python benchmarks/generalist_env_throughput.py [--envs 1024] [--maps 64] [--rays 24] [--no-chart] [--no-shield]
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ def main() -> None:
     ap.add_argument("--maps", type=int, default=64)
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--rays", type=int, default=24)
-    ap.add_argument("--chart", action="store_true")
+    ap.add_argument("--chart", action=argparse.BooleanOptionalAction, default=True)
+    ap.add_argument("--shield", action=argparse.BooleanOptionalAction, default=True)
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2, help="numba threads of the ray caster")
@@ -34,7 +35,7 @@ def main() -> None:
     t0 = time.perf_counter()
     maps = [generated_map(seed, size=args.size) for seed in range(args.maps)]
     t1 = time.perf_counter()
-    cfg = GeneralistConfig(n_rays=args.rays, chart=args.chart, goals_per_map=4)
+    cfg = GeneralistConfig(n_rays=args.rays, chart=args.chart, shield=args.shield, goals_per_map=4)
     core = GeneralistCore(maps, args.envs, cfg)
     t2 = time.perf_counter()
     core.reset(seed=0)
@@ -50,6 +51,7 @@ def main() -> None:
     print(
         f"{args.maps} maps of {args.size} px generated in {t1 - t0:.1f} s; atlas + mission pool "
         f"({core.pool.size} goals) in {t2 - t1:.1f} s; N = {args.envs}, {args.rays} rays, chart {args.chart}, "
+        f"shield {args.shield}, "
         f"{args.threads} ray threads"
     )
     per_step = ended / (args.repeats * args.steps)

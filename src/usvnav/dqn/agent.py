@@ -114,6 +114,27 @@ def td_target(
     return y
 
 
+def epsilon_greedy(
+    greedy: NDArray[np.int64],
+    n_actions: int,
+    epsilon: float,
+    rng: np.random.Generator,
+    mask: NDArray[np.bool_] | None = None,
+) -> NDArray[np.int64]:
+    """The greedy actions, each replaced with probability epsilon by a uniform draw among the allowed ones."""
+    actions = greedy
+    explore = rng.random(actions.size) < epsilon
+    n = int(explore.sum())
+    if n:
+        if mask is None:
+            actions[explore] = rng.integers(0, n_actions, n)
+        else:  # uniform over each row's allowed actions
+            scores = rng.random((n, n_actions))
+            scores[~mask[explore]] = -1.0
+            actions[explore] = scores.argmax(axis=1)
+    return actions
+
+
 class DQNAgent:
     """Online/target Q-networks and their RMSProp optimiser, all in flat float32 buffers."""
 
@@ -177,17 +198,7 @@ class DQNAgent:
     ) -> NDArray[np.int64]:
         """Epsilon-greedy, batched: a random action with probability epsilon, else greedy (the paper's
         eq. 21 prints the two cases the other way round); both among the allowed actions ``mask``."""
-        actions = self.greedy(obs, mask)
-        explore = rng.random(actions.size) < epsilon
-        n = int(explore.sum())
-        if n:
-            if mask is None:
-                actions[explore] = rng.integers(0, self.n_actions, n)
-            else:  # uniform over each row's allowed actions
-                scores = rng.random((n, self.n_actions))
-                scores[~mask[explore]] = -1.0
-                actions[explore] = scores.argmax(axis=1)
-        return actions
+        return epsilon_greedy(self.greedy(obs, mask), self.n_actions, epsilon, rng, mask)
 
     # -------------------------------------------------------------- learning
     def update(self, batch: Batch) -> float:

@@ -17,7 +17,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from usvnav.dqn.agent import DQNConfig
+from usvnav.dqn.agent import DQNConfig, epsilon_greedy
 from usvnav.dqn.replay import Batch
 
 F32 = NDArray[np.float32]
@@ -107,17 +107,7 @@ class TorchDQNAgent:
         self, obs: F32, epsilon: float, rng: np.random.Generator, mask: NDArray[np.bool_] | None = None
     ) -> NDArray[np.int64]:
         """Epsilon-greedy, batched (as :meth:`usvnav.dqn.agent.DQNAgent.act`)."""
-        actions = self.greedy(obs, mask)
-        explore = rng.random(actions.size) < epsilon
-        n = int(explore.sum())
-        if n:
-            if mask is None:
-                actions[explore] = rng.integers(0, self.n_actions, n)
-            else:
-                scores = rng.random((n, self.n_actions))
-                scores[~mask[explore]] = -1.0
-                actions[explore] = scores.argmax(axis=1)
-        return actions
+        return epsilon_greedy(self.greedy(obs, mask), self.n_actions, epsilon, rng, mask)
 
     # -------------------------------------------------------------- learning
     def update(self, batch: Batch) -> float:
