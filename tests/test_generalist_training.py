@@ -101,6 +101,8 @@ def test_plan_rl_bad_inputs_are_one_line_and_exit_2(tmp_path):
         (["--policy", str(tmp_path), "--map", "simple", "--start", "250", "250", "0", "--goal", "460", "40"], "land"),
         (["--policy", str(tmp_path), "--map", "simple", "--start", "-5", "460", "0", "--goal", "460", "40"], "off"),
         (["--policy", str(tmp_path), "--map", "simple", "--start", "40", "460", "0"], "both --start"),
+        (["--map", "simple", "--start-geo", "50", "-1", "0", "--goal-geo", "50", "-1"], "no georeference"),
+        (["--map", "plymouth", "--start-geo", "50.36", "-4.19", "0", "--goal-geo", "50.35", "-4.15"], "land"),
     ]
     for extra, expected in cases:
         r = cli("plan", "rl", *extra)
@@ -122,3 +124,25 @@ def test_generalist_settings_are_flags():
     assert "--scenario" not in out
     cfg = resolve_config("generalist")
     assert cfg.dqn.backend == "torch" and replace(cfg, seed=3).kind == "generalist"
+
+
+def test_a_device_that_is_not_there_is_one_line_and_exit_2(tmp_path):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    for device, needle in (("cuda", "no CUDA device"), ("warp-drive", "not a torch device")):
+        r = cli("train", "generalist", "--out", str(tmp_path / device), "--device", device, "--steps", "100")
+        assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr
+        assert not (tmp_path / device).exists()  # nothing written
+
+
+def test_shipped_policy_plans_a_harbour_mission_given_in_lat_lon(tmp_path):
+    out = tmp_path / "p.json"
+    r = cli("plan", "rl", "--map", "plymouth", "--speed", "20", "--start-geo", "50.31802", "-4.14896", "0",
+            "--goal-geo", "50.35074", "-4.14974", "--json", str(out))  # fmt: skip
+    assert r.returncode in (0, 1), r.stderr
+    result = json.loads(out.read_text())
+    lat, lon = result["vessels"][0]["lat_lon"][0]
+    assert (lat, lon) == pytest.approx((50.31802, -4.14896), abs=1e-6)  # the start, back from px to WGS84
+    assert result["metrics"]["geodesic_px"] > 0 and result["vessels"][0]["length_m"] > 0

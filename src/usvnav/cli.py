@@ -155,6 +155,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pn.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), help="goal centre (px)")
     pn.add_argument("--goal-half", type=_positive_float, metavar="PX", help="goal area half-size (default 10)")
+    pn.add_argument(
+        "--start-geo",
+        type=float,
+        nargs=3,
+        metavar=("LAT", "LON", "BEARING_DEG"),
+        help="start on a georeferenced map (WGS84; compass bearing, clockwise from north)",
+    )
+    pn.add_argument("--goal-geo", type=float, nargs=2, metavar=("LAT", "LON"), help="goal on a georeferenced map")
+    pn.add_argument("--goal-half-m", type=_positive_float, metavar="M", help="goal area half-size in metres")
     psrc = pn.add_mutually_exclusive_group()
     psrc.add_argument("--scenario", choices=sorted(SCENARIOS), help="a paper experiment (sets map and speed)")
     psrc.add_argument("--map", help="named map or a .png/.npy file (default: complex)")
@@ -439,6 +448,19 @@ def _mission(args: argparse.Namespace, grid: Any, map_name: str) -> Any:
     from usvnav.maps.generate import check_scenario
     from usvnav.maps.grid import Scenario
 
+    if args.start_geo is not None or args.goal_geo is not None:
+        if args.start_geo is None or args.goal_geo is None:
+            raise CliError("give both --start-geo LAT LON BEARING_DEG and --goal-geo LAT LON")
+        if args.start is not None or args.goal is not None:
+            raise CliError("give the mission in px (--start/--goal) or in lat/lon (--start-geo/--goal-geo), not both")
+        if grid.georef is None or "transform" not in grid.georef:
+            raise CliError(f"map {map_name!r} has no georeference: give --start X Y HEADING_DEG --goal X Y in px")
+        from usvnav.maps.harbour import geo_scenario
+
+        half_m = args.goal_half_m or 10.0 * grid.metres_per_px
+        mission = geo_scenario(grid, tuple(args.start_geo), tuple(args.goal_geo), half_m)
+        check_scenario(grid, mission, margin=2)
+        return mission
     if (args.start is None) != (args.goal is None):
         raise CliError("give both --start X Y HEADING_DEG and --goal X Y, or neither")
     if args.start is None:

@@ -205,3 +205,30 @@ def write_joint_actions_csv(rollout: dict[str, Any], path: str | Path) -> None:
     w.writeheader()
     w.writerows(rows)
     atomic_write_bytes(Path(path), buf.getvalue().encode())
+
+
+def plot_bench(results: dict[str, Any], path: str | Path) -> None:
+    """A bench suite at a glance: per method the share of missions that arrived, collided and timed out, and the
+    distribution of path length over the geodesic of those that arrived."""
+    summary, rows = results["summary"], results["missions"]
+    methods = list(summary)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    bottom = np.zeros(len(methods))
+    for key, colour in (("success", "tab:green"), ("collision", "tab:red"), ("timeout", "tab:grey")):
+        share = np.array([summary[m][key] for m in methods])
+        ax1.bar(methods, share, bottom=bottom, color=colour, label={"success": "arrived"}.get(key, key))
+        bottom += share
+    ax1.set_ylim(0, 1)
+    ax1.set_ylabel("share of missions")
+    ax1.legend(loc="lower right", fontsize=8)
+    ratios = [
+        [r["ratio"] for r in rows if r["method"] == m and r["success"] and np.isfinite(r["ratio"])] for m in methods
+    ]
+    ax2.boxplot([r if r else [np.nan] for r in ratios], showfliers=False)
+    ax2.set_xticks(range(1, len(methods) + 1), methods)
+    ax2.axhline(1.15, color="tab:orange", lw=1, ls="--", label="1.15 x geodesic")
+    ax2.set_ylabel("path length / geodesic (arrived)")
+    ax2.legend(fontsize=8)
+    fig.suptitle(f"usvnav bench {results['suite']} (n = {results['n']}, seed {results['seed']})")
+    fig.tight_layout()
+    _save(fig, path)

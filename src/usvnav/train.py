@@ -75,6 +75,10 @@ def train(
         raise FileExistsError(f"run directory {out} already holds a run (config.json); choose another --out")
     if tensorboard:
         Reporter.check_tensorboard()
+    if cfg.dqn.backend == "torch":  # before the maps and pools are built: a wrong device fails in a moment
+        from usvnav.dqn.torch_agent import check_device
+
+        check_device(cfg.device)
     s = Session(cfg, out, resume)
     state, agent, core, memory = s.state, s.agent, s.core, s.memory
     reporter = Reporter(cfg, out, progress, tensorboard, state, resume)

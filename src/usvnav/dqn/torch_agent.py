@@ -23,6 +23,17 @@ from usvnav.dqn.replay import Batch
 F32 = NDArray[np.float32]
 
 
+def check_device(device: str) -> torch.device:
+    """The torch device named ``device``; ValueError if it is not one or is not on this machine."""
+    try:
+        dev = torch.device(device)
+    except RuntimeError as exc:
+        raise ValueError(f"device {device!r} is not a torch device ({exc})") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {device!r}: no CUDA device is available on this machine; use --device cpu")
+    return dev
+
+
 class QNet(nn.Module):
     """``obs -> Linear -> ReLU -> Linear -> ReLU ->`` Q (or, dueling, ``V + A - mean(A)``)."""
 
@@ -74,7 +85,7 @@ class TorchDQNAgent:
             raise ValueError("the torch learner has no factored head; use the numpy learner (backend 'numpy')")
         self.config = config
         self.obs_dim, self.n_actions = int(obs_dim), int(n_actions)
-        self.device = torch.device(device)
+        self.device = check_device(device)
         gen = torch.Generator().manual_seed(int(rng.integers(0, 2**62)))
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(int(torch.randint(0, 2**62, (1,), generator=gen)))

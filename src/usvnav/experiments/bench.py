@@ -26,6 +26,7 @@ from usvnav.maps import NAMED_MAPS, load_map, named_map
 from usvnav.maps.grid import OccupancyGrid, Scenario
 from usvnav.maps.missions import build_pool
 from usvnav.maps.procedural import generated_map
+from usvnav.plots import plot_bench
 
 SUITES = ("generated", "paper", "harbours")
 BENCH_MAP_SEED = 2_000_000
@@ -79,7 +80,7 @@ def bench(
     extra_maps: list[str] | None = None,
     log: Any = print,
 ) -> dict[str, Any]:
-    """Run a suite and write ``out/results.json`` and ``out/RESULTS.md``; returns the summary."""
+    """Run a suite and write ``out/results.json``, ``out/RESULTS.md`` and ``out/bench.png``; returns the summary."""
     maps = suite_maps(suite, extra_maps)
     per_map = [n // len(maps) + (1 if k < n % len(maps) else 0) for k in range(len(maps))]
     rows: list[dict[str, Any]] = []
@@ -94,10 +95,10 @@ def bench(
             log(f"{suite}: {sm.name} {method}: {count} missions in {time.perf_counter() - t0:.1f} s")
     summary = {m: _summarise([r for r in rows if r["method"] == m]) for m in methods}
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(
-        out / "results.json", {"suite": suite, "n": n, "seed": seed, "summary": summary, "missions": rows}
-    )
+    results = {"suite": suite, "n": n, "seed": seed, "summary": summary, "missions": rows}
+    atomic_write_json(out / "results.json", results)
     (out / "RESULTS.md").write_text(_table(suite, n, seed, summary))
+    plot_bench(results, out / "bench.png")
     return summary
 
 
