@@ -102,7 +102,7 @@ def test_plan_rl_bad_inputs_are_one_line_and_exit_2(tmp_path):
         (["--policy", str(tmp_path), "--map", "simple", "--start", "-5", "460", "0", "--goal", "460", "40"], "off"),
         (["--policy", str(tmp_path), "--map", "simple", "--start", "40", "460", "0"], "both --start"),
         (["--map", "simple", "--start-geo", "50", "-1", "0", "--goal-geo", "50", "-1"], "no georeference"),
-        (["--map", "plymouth", "--start-geo", "50.36", "-4.19", "0", "--goal-geo", "50.35", "-4.15"], "land"),
+        (["--map", "plymouth", "--start-geo", "50.35103", "-4.18529", "0", "--goal-geo", "50.35", "-4.15"], "land"),
     ]
     for extra, expected in cases:
         r = cli("plan", "rl", *extra)

@@ -89,8 +89,55 @@ def _train_parser(t: argparse.ArgumentParser, kind: str) -> None:
     t.set_defaults(setting_dests=add_setting_flags(settings, kind))  # type: ignore[arg-type]
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _plan_parser(sub: Any) -> None:
+    """``usvnav plan rl|fmm|astar|apf``: one mission, by a trained generalist or a classical planner."""
     from usvnav.experiments.scenarios import SCENARIOS
+
+    pn = sub.add_parser(
+        "plan", help="plan one mission: a trained generalist (rl), fast marching or an 8-connected grid path"
+    )
+    pn.add_argument("method", choices=["rl", "fmm", "astar", "apf"])
+    pn.add_argument(
+        "--policy", type=Path, metavar="RUN", help="generalist run directory (rl; default: the shipped one)"
+    )
+    pn.add_argument(
+        "--start", type=float, nargs=3, metavar=("X", "Y", "HEADING_DEG"), help="start (px, deg CCW from +x)"
+    )
+    pn.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), help="goal centre (px)")
+    pn.add_argument("--goal-half", type=_positive_float, metavar="PX", help="goal area half-size (default 10)")
+    pn.add_argument(
+        "--start-geo",
+        type=float,
+        nargs=3,
+        metavar=("LAT", "LON", "BEARING_DEG"),
+        help="start on a georeferenced map (WGS84; compass bearing, clockwise from north)",
+    )
+    pn.add_argument("--goal-geo", type=float, nargs=2, metavar=("LAT", "LON"), help="goal on a georeferenced map")
+    pn.add_argument("--goal-half-m", type=_positive_float, metavar="M", help="goal area half-size in metres")
+    psrc = pn.add_mutually_exclusive_group()
+    psrc.add_argument("--scenario", choices=sorted(SCENARIOS), help="a paper experiment (sets map and speed)")
+    psrc.add_argument("--map", help="named map or a .png/.npy file (default: complex)")
+    pn.add_argument("--speed", type=_positive_float, help="step length for the feasibility count (px)")
+    pn.add_argument("--margin", type=int, default=2, help="inflate land by this many px before planning (default 2)")
+    pn.add_argument("--json", type=Path, help="write the path JSON (the shape of usvnav eval)")
+    pn.add_argument("--plot", type=Path, help="write the path figure")
+
+
+def _bench_parser(sub: Any) -> None:
+    """``usvnav bench SUITE``: a fixed-seed mission suite, every method on the same missions."""
+    bn = sub.add_parser("bench", help="a fixed-seed mission suite on unseen maps, every method on the same missions")
+    bn.add_argument("suite", choices=["generated", "paper", "harbours"])
+    bn.add_argument("--n", type=_positive_int, default=200, help="missions (default 200)")
+    bn.add_argument("--methods", default="rl,fmm,astar,apf", help="comma-separated: rl, fmm, astar, apf (default all)")
+    bn.add_argument(
+        "--policy", type=Path, metavar="RUN", help="generalist run directory (rl; default: the shipped one)"
+    )
+    bn.add_argument("--maps", nargs="*", default=None, help="more harbour maps (names or files) for 'harbours'")
+    bn.add_argument("--seed", type=_seed, default=0, help="seed of the mission set (default 0)")
+    bn.add_argument("--out", type=Path, required=True, help="folder for results.json and RESULTS.md")
+
+
+def build_parser() -> argparse.ArgumentParser:
 
     p = _Parser(prog="usvnav", description="Deep-RL path planning for unmanned surface vehicles.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -143,45 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--waypoints", type=Path, help="ArduPilot / QGroundControl mission (QGC WPL 110)")
     ex.add_argument("--csv", type=Path)
 
-    pn = sub.add_parser(
-        "plan", help="plan one mission: a trained generalist (rl), fast marching or an 8-connected grid path"
-    )
-    pn.add_argument("method", choices=["rl", "fmm", "astar", "apf"])
-    pn.add_argument(
-        "--policy", type=Path, metavar="RUN", help="generalist run directory (rl; default: the shipped one)"
-    )
-    pn.add_argument(
-        "--start", type=float, nargs=3, metavar=("X", "Y", "HEADING_DEG"), help="start (px, deg CCW from +x)"
-    )
-    pn.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), help="goal centre (px)")
-    pn.add_argument("--goal-half", type=_positive_float, metavar="PX", help="goal area half-size (default 10)")
-    pn.add_argument(
-        "--start-geo",
-        type=float,
-        nargs=3,
-        metavar=("LAT", "LON", "BEARING_DEG"),
-        help="start on a georeferenced map (WGS84; compass bearing, clockwise from north)",
-    )
-    pn.add_argument("--goal-geo", type=float, nargs=2, metavar=("LAT", "LON"), help="goal on a georeferenced map")
-    pn.add_argument("--goal-half-m", type=_positive_float, metavar="M", help="goal area half-size in metres")
-    psrc = pn.add_mutually_exclusive_group()
-    psrc.add_argument("--scenario", choices=sorted(SCENARIOS), help="a paper experiment (sets map and speed)")
-    psrc.add_argument("--map", help="named map or a .png/.npy file (default: complex)")
-    pn.add_argument("--speed", type=_positive_float, help="step length for the feasibility count (px)")
-    pn.add_argument("--margin", type=int, default=2, help="inflate land by this many px before planning (default 2)")
-    pn.add_argument("--json", type=Path, help="write the path JSON (the shape of usvnav eval)")
-    pn.add_argument("--plot", type=Path, help="write the path figure")
-
-    bn = sub.add_parser("bench", help="a fixed-seed mission suite on unseen maps, every method on the same missions")
-    bn.add_argument("suite", choices=["generated", "paper", "harbours"])
-    bn.add_argument("--n", type=_positive_int, default=200, help="missions (default 200)")
-    bn.add_argument("--methods", default="rl,fmm,astar,apf", help="comma-separated: rl, fmm, astar, apf (default all)")
-    bn.add_argument(
-        "--policy", type=Path, metavar="RUN", help="generalist run directory (rl; default: the shipped one)"
-    )
-    bn.add_argument("--maps", nargs="*", default=None, help="more harbour maps (names or files) for 'harbours'")
-    bn.add_argument("--seed", type=_seed, default=0, help="seed of the mission set (default 0)")
-    bn.add_argument("--out", type=Path, required=True, help="folder for results.json and RESULTS.md")
+    _plan_parser(sub)
+    _bench_parser(sub)
 
     rp = sub.add_parser("reproduce", help="every paper scenario with the baselines, as DIR/REPORT.md")
     budget = rp.add_mutually_exclusive_group()
