@@ -553,15 +553,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     for name in NAMED_MAPS:
         plot_map(named_map(name), out / f"map-{name}.png")
-    if (SHIPPED_POLICY / POLICY).is_file():
-        print("planning harbour and paper missions with the shipped generalist policy (no training) ...")
-        agent, cfg = _load_policy(None)
-        for name, speed in DEMO_MISSIONS:
-            grid = load_map(name)
-            result = plan_rl_json(agent, cfg, grid, grid.scenario, name, speed)  # type: ignore[arg-type]
-            atomic_write_json(out / f"plan-{name}.json", result, indent=1)
-            plot_trajectories(grid, result, out / f"plan-{name}.png", title=f"{name}: shipped generalist")
-            print(f"  {_describe_plan(result)}")
     run, frun = out / f"fig10d-seed{args.seed}", out / f"fig14a-seed{args.seed}"
     for r in (run, frun):
         if (r / "config.json").exists():
@@ -578,6 +569,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
             ["train", "formation", "--scenario", "fig14a", "--seed", str(args.seed), "--out", str(frun)]
         )
     )
+    if (SHIPPED_POLICY / POLICY).is_file():
+        # After the trainings: the ray caster's and torch's thread pools would slow the numpy learner down.
+        print("planning harbour and paper missions with the shipped generalist policy (no training) ...")
+        agent, cfg = _load_policy(None)
+        for name, speed in DEMO_MISSIONS:
+            grid = load_map(name)
+            result = plan_rl_json(agent, cfg, grid, grid.scenario, name, speed)  # type: ignore[arg-type]
+            atomic_write_json(out / f"plan-{name}.json", result, indent=1)
+            plot_trajectories(grid, result, out / f"plan-{name}.png", title=f"{name}: shipped generalist")
+            print(f"  {_describe_plan(result)}")
     print(
         f"figures: {out}/plan-*.png, {run}/trajectory.png, {run}/training_curve.png, {frun}/trajectory.png, "
         f"{frun}/pair_distances.png, {out}/map-*.png"
