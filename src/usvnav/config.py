@@ -23,7 +23,7 @@ from usvnav.envs.formation import FormationConfig
 from usvnav.envs.single import SingleUSVConfig
 from usvnav.maps import DEFAULT_MAP, OccupancyGrid
 from usvnav.presets import paper_preset_for, preset
-from usvnav.validate import positive_int
+from usvnav.validate import from_mapping, positive_int
 
 CONFIG_FORMAT = "usvnav-config-2"
 """``format`` of ``config.json``; files without one are the flat layout of usvnav 0.1 and are migrated."""
@@ -114,8 +114,6 @@ class TrainConfig:
     @staticmethod
     def from_json(d: Any) -> TrainConfig:
         """Rebuild from ``config.json`` (either layout); unknown keys or bad values raise ValueError naming them."""
-        import dacite
-
         if not isinstance(d, dict):
             raise ValueError(f"config must be a JSON object, got {type(d).__name__}")
         if "format" in d and d["format"] != CONFIG_FORMAT:
@@ -127,19 +125,13 @@ class TrainConfig:
             raise ValueError(f"config.kind must be one of {', '.join(map(repr, ENV_CONFIGS))}, got {kind!r}")
         if not isinstance(d.get("env", {}), dict):
             raise ValueError(f"config.env must be a JSON object, got {type(d['env']).__name__}")
-        config = dacite.Config(strict=True, cast=[tuple], type_hooks={float: _int_to_float})
         try:
             # The kind chose the task config, so ``env`` goes in built (dacite keeps a value of the union's type).
-            env = dacite.from_dict(ENV_CONFIGS[kind], d.pop("env", {}), config=config)
-            return dacite.from_dict(TrainConfig, {**d, "env": env}, config=config)
-        except (dacite.DaciteError, ValueError, TypeError) as exc:
+            env = from_mapping(ENV_CONFIGS[kind], d.pop("env", {}))
+            return from_mapping(TrainConfig, {**d, "env": env})  # type: ignore[no-any-return]
+        except ValueError as exc:
             text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(exc))  # one line, whatever the keys
             raise ValueError(f"config: {text}") from None
-
-
-def _int_to_float(value: Any) -> Any:
-    """JSON writes 30.0 as 30 at times (hand-edited files): take an int where a float is due, nothing else."""
-    return float(value) if isinstance(value, int) and not isinstance(value, bool) else value
 
 
 LEGACY_ENV_KEYS = {

@@ -44,30 +44,6 @@ def rollout_solves(core: BatchedCore, r: Rollout) -> bool:
     return core.solves(r.success, r.path)
 
 
-def greedy_missions(core: BatchedCore, agent: DQNAgent, seed: int = 0) -> dict[str, float]:
-    """Greedy episodes of every env of a core that draws its own missions (no auto-reset), from the missions
-    ``reset(seed)`` draws: the same ones for the same core and seed. Returns the fractions that arrived
-    collision-free and that collided, and the mean episode length."""
-    core.reset(seed=seed)
-    running = np.ones(core.num_envs, bool)
-    success = np.zeros(core.num_envs, bool)
-    collision = np.zeros(core.num_envs, bool)
-    steps = np.zeros(core.num_envs, np.int64)
-    for _ in range(core.config.max_steps):
-        out = core.step(agent.greedy(core.observe(), core.mask if core.shielded else None))
-        success |= running & out.success
-        collision |= running & out.collision
-        steps += running
-        running &= ~(out.terminated | out.truncated)
-        if not running.any():
-            break
-    return {
-        "success_rate": float(success.mean()),
-        "collision_rate": float(collision.mean()),
-        "mean_steps": float(steps.mean()),
-    }
-
-
 class MissionRollouts(NamedTuple):
     """Greedy episodes of every env of a core from its current state."""
 
@@ -104,3 +80,15 @@ def greedy_paths(core: BatchedCore, agent: DQNAgent) -> MissionRollouts:
         if not running.any():
             break
     return MissionRollouts(success, collision, steps, np.array(poses), decide)
+
+
+def greedy_missions(core: BatchedCore, agent: DQNAgent, seed: int = 0) -> dict[str, float]:
+    """:func:`greedy_paths` of a core that draws its own missions, from the ones ``reset(seed)`` draws (the same
+    for the same core and seed): the fractions that arrived collision-free and that collided, the mean length."""
+    core.reset(seed=seed)
+    ro = greedy_paths(core, agent)
+    return {
+        "success_rate": float(ro.success.mean()),
+        "collision_rate": float(ro.collision.mean()),
+        "mean_steps": float(ro.steps.mean()),
+    }

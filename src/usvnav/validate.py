@@ -36,3 +36,21 @@ def positive_int(name: str, value: Any, minimum: int = 1) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         what = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
         raise ValueError(f"{name} must be {what}, got {value!r}")
+
+
+def _int_to_float(value: Any) -> Any:
+    """JSON and keyword arguments give 30 for 30.0 at times: take an int where a float is due, nothing else."""
+    return float(value) if isinstance(value, int) and not isinstance(value, bool) else value
+
+
+def from_mapping(cls: Any, data: Any) -> Any:
+    """A config dataclass from a mapping (nested configs as mappings or as built instances), each value checked
+    against its field's annotation (dacite: lists become tuples, ints floats where floats are due; unknown keys
+    refused); then the dataclass validates itself. Any problem is one ValueError naming it."""
+    import dacite
+
+    config = dacite.Config(strict=True, cast=[tuple], type_hooks={float: _int_to_float})
+    try:
+        return dacite.from_dict(cls, data, config=config)
+    except (dacite.DaciteError, TypeError, AttributeError) as exc:
+        raise ValueError("".join(c if c.isprintable() else repr(c)[1:-1] for c in str(exc))) from None

@@ -3,9 +3,7 @@ native vector envs. The physics lives in the cores; these classes only translate
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import typing
 from pathlib import Path
 from typing import Any, SupportsFloat
 
@@ -20,6 +18,7 @@ from usvnav.envs.core import BatchedCore
 from usvnav.envs.formation import FormationCore
 from usvnav.envs.single import OBS_DIM, SingleUSVCore
 from usvnav.maps import DEFAULT_MAP, OccupancyGrid, Scenario, load_map
+from usvnav.validate import from_mapping
 
 
 def _resolve_map(map: str | Path | OccupancyGrid) -> OccupancyGrid:
@@ -44,38 +43,13 @@ def _scenario(
 def task_config(kind: str, settings: dict[str, Any]) -> Any:
     """The task config of ``kind`` from keyword arguments: its field names (``max_episode_steps`` for
     ``max_steps``, Gymnasium's name), ``rewards`` as a config or a dict of coefficients; numbers and lists are
-    coerced to the fields' types. Unknown keywords are a ValueError naming them."""
+    coerced to the fields' types (:func:`usvnav.validate.from_mapping`, as ``config.json`` is read). Unknown
+    keywords are a ValueError naming them."""
     cls = ENV_CONFIGS[kind]
     settings = dict(settings)
     if "max_episode_steps" in settings:
         settings["max_steps"] = settings.pop("max_episode_steps")
-    hints = typing.get_type_hints(cls)
-    unknown = sorted(set(settings) - set(hints))
-    if unknown:
-        raise ValueError(f"unknown keyword(s) {unknown}; known: {sorted(set(hints) | {'max_episode_steps'})}")
-    for name, value in settings.items():
-        settings[name] = _coerce(hints[name], value, name)
-    return cls(**settings)
-
-
-def _coerce(tp: Any, value: Any, name: str) -> Any:
-    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
-        if isinstance(value, tp):
-            return value
-        if not isinstance(value, dict):
-            raise ValueError(f"{name} must be a {tp.__name__} or a dict, got {type(value).__name__}")
-        known = {f.name for f in dataclasses.fields(tp)}
-        unknown = set(value) - known
-        if unknown:
-            raise ValueError(f"unknown {name} coefficient(s) {sorted(unknown)}; known: {sorted(known)}")
-        return tp(**value)
-    if tp is float and isinstance(value, int | float) and not isinstance(value, bool):
-        return float(value)
-    if typing.get_origin(tp) is tuple and isinstance(value, list | tuple):
-        args = typing.get_args(tp)
-        inner = args[0] if len(args) == 2 and args[1] is Ellipsis else None
-        return tuple(_coerce(inner or args[min(i, len(args) - 1)], v, name) for i, v in enumerate(value))
-    return value
+    return from_mapping(cls, settings)
 
 
 def make_task_core(

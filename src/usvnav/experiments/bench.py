@@ -58,6 +58,13 @@ def suite_maps(suite: str, extra: list[str] | None = None) -> list[SuiteMap]:
 def missions(grid: OccupancyGrid, n: int, seed: int, min_px: float = 60.0, max_px: float = 700.0) -> list[Scenario]:
     """``n`` missions on one map from ``seed``: goals drawn with their fast-marching fields, starts among the
     cells connected to them within ``min_px``..``max_px`` of geodesic, headings within 90 deg of the goal."""
+    return _missions(grid, n, seed, min_px, max_px)[0]
+
+
+def _missions(
+    grid: OccupancyGrid, n: int, seed: int, min_px: float = 60.0, max_px: float = 700.0
+) -> tuple[list[Scenario], list[float]]:
+    """:func:`missions` and the geodesic distance (px) of each start, read from the pool's own fields."""
     rng = np.random.default_rng(seed)
     goals = max(1, math.ceil(n / 5))
     pool = build_pool([grid], goals, rng, GOAL_HALF, min_px, max_px)
@@ -67,7 +74,7 @@ def missions(grid: OccupancyGrid, n: int, seed: int, min_px: float = 60.0, max_p
         gx, gy = pool.goals[e]
         phi = math.atan2(gy - y, gx - x) + rng.uniform(-math.pi / 2, math.pi / 2)
         out.append(Scenario((float(x), float(y), math.remainder(phi, 2 * math.pi)), (float(gx), float(gy)), GOAL_HALF))
-    return out
+    return out, [float(g) for g in pool.geodesic(entry, xy[:, 0], xy[:, 1])]
 
 
 def bench(
@@ -88,10 +95,10 @@ def bench(
     for k, (sm, count) in enumerate(zip(maps, per_map)):
         if count == 0:
             continue
-        mission_set = missions(sm.grid, count, seed * 1000 + k)
+        mission_set, geodesic = _missions(sm.grid, count, seed * 1000 + k)
         for method in methods:
             t0 = time.perf_counter()
-            rows += _run(method, sm, mission_set, agent, cfg)
+            rows += _run(method, sm, mission_set, geodesic, agent, cfg)
             log(f"{suite}: {sm.name} {method}: {count} missions in {time.perf_counter() - t0:.1f} s")
     summary = {m: _summarise([r for r in rows if r["method"] == m]) for m in methods}
     out.mkdir(parents=True, exist_ok=True)
@@ -121,11 +128,11 @@ def _load_policy(policy: Path | None) -> tuple[Any, Any]:
     return runs.load_agent(policy, cfg, cfg.env.obs_dim, GeneralistCore.n_actions), cfg
 
 
-def _run(method: str, sm: SuiteMap, mission_set: list[Scenario], agent: Any, cfg: Any) -> list[dict[str, Any]]:
-    from usvnav.maps.geodesic import geodesic_field
+def _run(
+    method: str, sm: SuiteMap, mission_set: list[Scenario], geodesic: list[float], agent: Any, cfg: Any
+) -> list[dict[str, Any]]:
     from usvnav.metrics import path_metrics
 
-    geodesic = [_geodesic_at(geodesic_field(sm.grid, sc, 2), sc) for sc in mission_set]
     rows = []
     if method == "rl":
         from usvnav.evaluate import plan_missions
@@ -145,11 +152,6 @@ def _run(method: str, sm: SuiteMap, mission_set: list[Scenario], agent: Any, cfg
         m = path_metrics(sm.grid, with_headings(plan.points, sc.start[2])) if plan.success else {}
         rows.append(_row(sm, method, sc, plan.success, plan.collision, m, g, plan.planning_s))
     return rows
-
-
-def _geodesic_at(field: np.ma.MaskedArray, sc: Scenario) -> float:
-    v = field[int(sc.start[1]), int(sc.start[0])]
-    return float("nan") if np.ma.is_masked(v) else float(v)
 
 
 def _row(sm, method, sc, success, collision, m, geodesic, seconds):  # type: ignore[no-untyped-def]
