@@ -1,10 +1,13 @@
 """Throughput of the generalist's environment: vessel-steps/s at N vessels spread over M generated maps, with the
 exact range-sensor fan in every observation and random actions (so episodes end, and restart with new missions,
-often: the expensive case).
+often: the expensive case). ``--actions allowed`` draws them among the actions the shield allows (what a random
+mask-aware policy does: the vessel then lives near land longer, where the shield looks ahead); ``any`` ignores
+the mask (vessels crash within a few steps and restart).
 
 Usage::
 
-    python benchmarks/generalist_env_throughput.py [--envs 1024] [--maps 64] [--rays 24] [--no-chart] [--no-shield]
+    python benchmarks/generalist_env_throughput.py [--envs 1024] [--maps 64] [--rays 24] [--no-chart] [--shield K]
+        [--actions allowed|any]
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--rays", type=int, default=24)
     ap.add_argument("--chart", action=argparse.BooleanOptionalAction, default=True)
-    ap.add_argument("--shield", action=argparse.BooleanOptionalAction, default=True)
+    ap.add_argument("--shield", type=int, default=GeneralistConfig.shield, help="shield lookahead (steps; 0: off)")
+    ap.add_argument("--actions", choices=("allowed", "any"), default="allowed")
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2, help="numba threads of the ray caster")
@@ -39,20 +43,25 @@ def main() -> None:
     core = GeneralistCore(maps, args.envs, cfg)
     t2 = time.perf_counter()
     core.reset(seed=0)
-    actions = np.random.default_rng(0).integers(0, core.n_actions, (args.steps, args.envs))
-    core.step(actions[0])  # compile and warm up
+    rng = np.random.default_rng(0)
+    u = rng.random((args.steps, args.envs, core.n_actions))
+
+    def draw(k: int) -> np.ndarray:  # uniform among the allowed actions (or all): argmax of masked noise
+        return np.argmax(np.where(core.mask, u[k], -1.0) if args.actions == "allowed" else u[k], axis=1)
+
+    core.step(draw(0))  # compile and warm up
     rates, ended = [], 0
     for _ in range(args.repeats):
         t = time.perf_counter()
-        for a in actions:
-            out = core.step(a)
+        for k in range(args.steps):
+            out = core.step(draw(k))
             ended += int((out.terminated | out.truncated).sum())
         rates.append(args.steps * args.envs / (time.perf_counter() - t))
     print(
         f"{args.maps} maps of {args.size} px generated in {t1 - t0:.1f} s; atlas + mission pool "
         f"({core.pool.size} goals) in {t2 - t1:.1f} s; N = {args.envs}, {args.rays} rays, chart {args.chart}, "
         f"shield {args.shield}, "
-        f"{args.threads} ray threads"
+        f"{args.actions} random actions, {args.threads} ray threads"
     )
     per_step = ended / (args.repeats * args.steps)
     print(

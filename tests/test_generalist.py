@@ -10,6 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
+from usvnav.envs.kinematics import advance
+from usvnav.envs.single import SINGLE_ACTIONS_RAD
 from usvnav.maps import named_map
 from usvnav.maps.geometry import CollisionRaster, reachable_mask
 from usvnav.maps.grid import OccupancyGrid
@@ -196,26 +198,86 @@ def test_observation_is_invariant_to_rotating_the_whole_scene():
     np.testing.assert_allclose(a.observe(), b.observe(), atol=1e-5)
 
 
-def test_shield_allows_exactly_the_moves_the_segment_test_clears():
-    core = small_core(n=200)
+def brute_keeps(raster, x, y, phi, v, depth):
+    """(M, 13) brute force over all 13**depth move sequences with the exact segment test: which first turns
+    start ``depth`` clear moves."""
+    turns = np.deg2rad(np.arange(-60, 61, 10.0))
+    if depth == 0:
+        return np.ones((x.size, 13), bool)
+    out = np.zeros((x.size, 13), bool)
+    for k, t in enumerate(turns):
+        h = phi + t
+        x1, y1 = x + v * np.cos(h), y + v * np.sin(h)
+        clear = ~raster.segment_blocked(x, y, x1, y1)
+        out[:, k] = clear
+        if depth > 1 and clear.any():
+            rows = np.flatnonzero(clear)
+            out[rows, k] = brute_keeps(raster, x1[rows], y1[rows], h[rows], v[rows], depth - 1).any(axis=1)
+    return out
+
+
+@pytest.mark.parametrize("depth", [1, 2, 3])
+def test_shield_allows_exactly_the_move_sequences_the_segment_test_clears(depth):
+    core = small_core(n=160, shield=depth)
     core.reset(seed=4)
     rng = np.random.default_rng(2)
-    checked_rows = stuck_rows = 0
-    for _ in range(15):
+    checked = stuck = narrowed = 0
+    for _ in range(12 if depth < 3 else 6):
         mask = core.mask.copy()
         ax, ay = core._atlas_xy(core.x, core.y, core.entry)
-        hit = np.stack(
-            [
-                core.raster.segment_blocked(ax, ay, ax + core.speed * np.cos(phi), ay + core.speed * np.sin(phi))
-                for phi in (core.phi + np.deg2rad(d) for d in range(-60, 61, 10))
-            ],
-            axis=1,
-        )
-        some_clear = (~hit).any(axis=1)
-        np.testing.assert_array_equal(mask[some_clear], ~hit[some_clear])  # exact where a clear move exists
-        assert mask[~some_clear].any(axis=1).all()  # never an empty mask
-        checked_rows += int(some_clear.sum())
-        stuck_rows += int((~some_clear).sum())
+        want = brute_keeps(core.raster, ax, ay, core.phi, core.speed, depth)
+        ok = want.any(axis=1)
+        np.testing.assert_array_equal(mask[ok], want[ok])  # exact wherever some sequence keeps clear
+        assert mask.any(axis=1).all()  # never an empty mask
+        one = brute_keeps(core.raster, ax, ay, core.phi, core.speed, 1)
+        fallback = ~ok & one.any(axis=1)  # no depth-step sequence, some clear move: a shorter lookahead's moves
+        assert (mask[fallback] <= one[fallback]).all() and mask[fallback].any(axis=1).all()
+        checked, stuck = checked + int(ok.sum()), stuck + int((~ok).sum())
+        narrowed += int((one[ok] & ~want[ok]).sum())
         out = core.step(np.array([rng.choice(np.flatnonzero(m)) for m in mask]))
-        assert not out.collision[some_clear].any()  # an allowed move never collides
-    assert checked_rows > 2000
+        assert not out.collision[one.any(axis=1)].any()  # an allowed move never collides where one is clear
+    assert checked > 500
+    if depth > 1:
+        assert narrowed > 0  # the lookahead does forbid clear moves that lead into a pocket
+
+
+def test_sensor_fan_puts_rays_on_the_moves_and_reads_the_shield_off_them():
+    from usvnav.envs.generalist import sensor_bearings
+
+    deg = np.rad2deg(sensor_bearings(24, "actions"))
+    expected = [*range(0, 61, 10), *range(80, 181, 20), *range(-160, -79, 20), *range(-60, 0, 10)]
+    np.testing.assert_allclose(deg, expected, atol=1e-12)  # counter-clockwise from dead ahead
+    assert set(SINGLE_ACTIONS_RAD) <= set(sensor_bearings(24, "actions"))  # bit-equal bearings
+    np.testing.assert_allclose(np.rad2deg(sensor_bearings(8, "uniform")), [0, 45, 90, 135, 180, -135, -90, -45])
+    with pytest.raises(ValueError, match="needs n_rays >= 13"):
+        GeneralistConfig(n_rays=12)
+    core = small_core(n=300)
+    core.reset(seed=1)
+    ax, ay = core._atlas_xy(core.x, core.y, core.entry)
+    r = core.config.sensor_range
+    fused_rays, keep, reach = core.raster.sense(ax, ay, core.phi, core.speed, core._angles, r, SINGLE_ACTIONS_RAD, 2)
+    np.testing.assert_array_equal(fused_rays, core.raster.exact_ray_fans(ax, ay, core.phi, core._angles, r))
+    _, keep_alone, reach_alone = core.raster.sense(ax, ay, core.phi, core.speed, np.empty(0), 0, SINGLE_ACTIONS_RAD, 2)
+    np.testing.assert_array_equal(reach, reach_alone)  # read off the fan = cast on its own, bit for bit
+    np.testing.assert_array_equal(keep, keep_alone)
+
+
+def test_cached_collision_is_the_segment_test():
+    """The step answers collisions from the rays of the last sensing where the pose is unchanged: the same
+    verdicts as the exact segment test, also after the state is changed behind the core's back."""
+    core = small_core(n=256, shield=0)
+    core.reset(seed=3)
+    rng = np.random.default_rng(5)
+    hits = 0
+    for step in range(30):
+        if step % 7 == 3:
+            core.phi = core.phi + 0.3  # stale rows: the segment test answers
+        a = rng.integers(0, 13, core.num_envs)
+        x1, y1, _ = advance(core.x, core.y, core.phi, SINGLE_ACTIONS_RAD[a], core.speed)
+        ax0, ay0 = core._atlas_xy(core.x, core.y, core.entry)
+        ax1, ay1 = core._atlas_xy(x1, y1, core.entry)
+        truth = core.raster.segment_blocked(ax0, ay0, ax1, ay1)
+        out = core.step(a)
+        np.testing.assert_array_equal(out.collision, truth)
+        hits += int(truth.sum())
+    assert hits > 100

@@ -30,7 +30,7 @@ SMALL = {
     "memory": 5_000,
     "batch_size": 32,
     "hidden": (32, 32),
-    "n_rays": 8,
+    "n_rays": 13,
 }
 
 
@@ -78,7 +78,7 @@ def test_train_generalist_then_plan_and_bench_from_the_command_line(tmp_path):
     flags = [f"--{k.replace('_', '-')}" for k in ("train_maps", "eval_maps", "eval_missions", "map_size")]
     argv = ["train", "generalist", "--out", str(run), "--steps", "3000", "--quiet", "--envs", "16"]
     argv += [flags[0], "4", flags[1], "2", flags[2], "16", flags[3], "128", "--hidden", "32", "32"]
-    argv += ["--learning-starts", "200", "--batch-size", "32", "--memory", "5000", "--n-rays", "8"]
+    argv += ["--learning-starts", "200", "--batch-size", "32", "--memory", "5000", "--n-rays", "13"]
     r = cli(*argv)
     assert r.returncode == 0, r.stderr
     ev = json.loads((run / "eval.json").read_text())

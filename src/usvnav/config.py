@@ -127,11 +127,22 @@ class TrainConfig:
             raise ValueError(f"config.env must be a JSON object, got {type(d['env']).__name__}")
         try:
             # The kind chose the task config, so ``env`` goes in built (dacite keeps a value of the union's type).
-            env = from_mapping(ENV_CONFIGS[kind], d.pop("env", {}))
+            raw_env = d.pop("env", {})
+            env = from_mapping(ENV_CONFIGS[kind], _migrate_generalist(raw_env) if kind == "generalist" else raw_env)
             return from_mapping(TrainConfig, {**d, "env": env})  # type: ignore[no-any-return]
         except ValueError as exc:
             text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(exc))  # one line, whatever the keys
             raise ValueError(f"config: {text}") from None
+
+
+def _migrate_generalist(env: dict[str, Any]) -> dict[str, Any]:
+    """A generalist's ``env`` as written before the shield had a lookahead and the sensor fan a layout: ``shield``
+    true / false was the 1-step shield on / off, and the rays were spread evenly."""
+    env = dict(env)
+    if isinstance(env.get("shield"), bool):
+        env["shield"] = int(env["shield"])
+    env.setdefault("sensor_fan", "uniform")
+    return env
 
 
 LEGACY_ENV_KEYS = {

@@ -157,21 +157,32 @@ class BatchedCore:
             raise ValueError(f"actions must be in 0..{self.n_actions - 1}")
         return a
 
+    def _restart(self, idx: NDArray[np.intp]) -> NDArray[np.float32]:
+        """Auto-reset the envs ``idx`` and return their new observations (cores that sense costly do both in one
+        pass)."""
+        self.reset_envs(idx)
+        return self.observe_rows(idx)
+
     def _end_step(
-        self, reward: FloatArray, success: BoolArray, collision: BoolArray, terms: dict[str, FloatArray]
+        self,
+        reward: FloatArray,
+        success: BoolArray,
+        collision: BoolArray,
+        terms: dict[str, FloatArray],
+        final_obs: NDArray[np.float32] | None = None,
     ) -> StepBatch:
-        """Count the step, decide termination and truncation, auto-reset finished episodes."""
+        """Count the step, decide termination and truncation, auto-reset finished episodes (``final_obs``: the
+        observation reached, if the core already has it)."""
         self.steps += 1
         terminated = success | collision
         truncated = (self.steps >= self.config.max_steps) & ~terminated
-        final_obs = self.observe()
+        final_obs = self.observe() if final_obs is None else final_obs
         obs = final_obs
         if self.autoreset:
             done = np.flatnonzero(terminated | truncated)
             if done.size:
-                self.reset_envs(done)
                 obs = final_obs.copy()
-                obs[done] = self.observe_rows(done)
+                obs[done] = self._restart(done)
         return StepBatch(
             obs, final_obs, reward, terminated, truncated, success, collision, terms, self.mask, self.final_mask
         )

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,7 +39,7 @@ from usvnav.maps.geometry import CollisionRaster, segment_hits_box
 from usvnav.maps.grid import OccupancyGrid
 from usvnav.maps.missions import Atlas, MissionPool, build_pool, tile_maps
 from usvnav.maps.procedural import generated_map
-from usvnav.validate import positive_int
+from usvnav.validate import check_literals, positive_int
 
 FloatArray = NDArray[np.float64]
 PROGRESS_CAP = 2.0
@@ -85,16 +85,24 @@ class GeneralistConfig:
     max_steps: int = 200
     """Episode truncation length in steps."""
     n_rays: int = 24
-    """Range readings, evenly spread over 360 deg starting dead ahead."""
+    """Range readings over 360 deg, in bearing order counter-clockwise from dead ahead (see ``sensor_fan``)."""
+    sensor_fan: Literal["actions", "uniform"] = "actions"
+    """Where the rays point: ``actions`` puts 13 of them on the bearings of the 13 heading changes (-60..+60 deg
+    by 10: the water each move sails into, which the shield reads off the same rays) and spreads the other
+    ``n_rays - 13`` evenly over the rear 240 deg (20 deg apart at 24 rays); ``uniform`` spreads all evenly
+    (usvnav 0.1's generalist)."""
     sensor_range: float = 120.0
     """Range (px) of the range sensor."""
     chart: bool = True
     """Also observe the chart: the fast-marching geodesic's descent direction and distance to go (what a vessel
     knows from its chart; off: range sensors and the goal only)."""
-    shield: bool = True
-    """Publish the action mask of the moves that stay clear of land this step (exact: a heading change is allowed
-    iff the range along its new heading exceeds the speed); learners act and bootstrap among those. Where none
-    is clear, the ones reaching farthest are allowed."""
+    shield: int = 2
+    """Safety shield with this many steps of lookahead (0: off): publish the action mask of the heading changes
+    after which some sequence of ``shield - 1`` further moves stays clear of land too (exact: see
+    :func:`shield_moves`); learners act and bootstrap among those. A 1-step shield lets a vessel sail into a
+    pocket from which every move collides; 2 steps see the pocket coming. Where no move keeps clear that long,
+    the shortest lookahead that leaves some is used, and at worst the moves reaching farthest. (Configs written
+    before, with ``shield: true`` / ``false``, read as 1 / 0.)"""
     goal_half: float = 10.0
     """Half-size (px) of the goal areas."""
     mission_px: tuple[float, float] = (40.0, 400.0)
@@ -118,11 +126,16 @@ class GeneralistConfig:
     """Reward coefficients."""
 
     def __post_init__(self) -> None:
+        if isinstance(self.shield, bool) or not isinstance(self.shield, int) or not 0 <= self.shield <= 4:
+            raise ValueError(f"shield must be a lookahead of 0 to 4 steps, got {self.shield!r}")
         lo, hi = self.speed
         if not (0 < lo <= hi <= 200):
             raise ValueError(f"speed must be least <= most px per step in (0, 200], got {self.speed!r}")
         positive_int("max_steps", self.max_steps)
         positive_int("n_rays", self.n_rays)
+        check_literals(self)
+        if self.sensor_fan == "actions" and self.n_rays < SINGLE_ACTIONS_DEG.size:
+            raise ValueError(f"sensor_fan 'actions' needs n_rays >= {SINGLE_ACTIONS_DEG.size}, got {self.n_rays}")
         positive_int("goals_per_map", self.goals_per_map)
         if not (math.isfinite(self.sensor_range) and self.sensor_range > 0):
             raise ValueError(f"sensor_range must be a positive number of px, got {self.sensor_range!r}")
@@ -141,6 +154,43 @@ class GeneralistConfig:
     @property
     def obs_dim(self) -> int:
         return self.n_rays + 5 + (3 if self.chart else 0)
+
+
+def sensor_bearings(n_rays: int, fan: str) -> FloatArray:
+    """The bearings (rad, relative to the heading, in (-pi, pi]) of the range sensor's rays (see ``sensor_fan``)."""
+    if fan == "uniform":
+        return np.asarray(wrap_angle(np.linspace(0.0, 2.0 * math.pi, n_rays, endpoint=False)))
+    rear = n_rays - SINGLE_ACTIONS_DEG.size
+    back = [60.0 + 240.0 * (j + 1) / (rear + 1) for j in range(rear)]
+    deg = [*range(0, 61, 10), *(d if d <= 180.0 else d - 360.0 for d in back), *range(-60, 0, 10)]
+    return np.deg2rad(np.array(deg, np.float64))
+
+
+def shield_moves(
+    raster: CollisionRaster,
+    x: FloatArray,
+    y: FloatArray,
+    phi: FloatArray,
+    speed: FloatArray,
+    depth: int,
+    keep: NDArray[np.bool_],
+    reach: FloatArray,
+) -> NDArray[np.bool_]:
+    """(M, 13) the shield's mask from ``keep`` and ``reach`` of :meth:`CollisionRaster.sense` at ``depth``:
+    the heading changes that start ``depth`` clear moves, at the longest lookahead up to ``depth`` that leaves a
+    vessel some move; where not even one move is clear, the moves reaching farthest."""
+    allowed, reach = keep.copy(), reach.copy()
+    none = np.empty(0)
+    for d in range(depth - 1, 0, -1):
+        stuck = np.flatnonzero(~allowed.any(axis=1))
+        if stuck.size == 0:
+            return allowed
+        _, allowed[stuck], reach[stuck] = raster.sense(
+            x[stuck], y[stuck], phi[stuck], speed[stuck], none, 0.0, SINGLE_ACTIONS_RAD, d
+        )
+    blocked = ~allowed.any(axis=1)
+    allowed[blocked] = reach[blocked] >= reach[blocked].max(axis=1, keepdims=True)
+    return allowed
 
 
 class GeneralistCore(BatchedCore):
@@ -175,7 +225,7 @@ class GeneralistCore(BatchedCore):
         )
         self.raster = CollisionRaster.build(self.atlas.grid, 0)
         self.obs_dim = config.obs_dim
-        self._angles = np.linspace(0.0, 2.0 * math.pi, config.n_rays, endpoint=False)
+        self._angles = sensor_bearings(config.n_rays, config.sensor_fan)
         if config.chart:
             gy, gx = np.gradient(np.where(np.isfinite(self.pool.fields), self.pool.fields, np.nan), axis=(1, 2))
             self._descent = np.nan_to_num(np.arctan2(-gy, -gx)).astype(np.float32)
@@ -185,8 +235,12 @@ class GeneralistCore(BatchedCore):
         self.to_go = np.zeros(num_envs)
         self.speed = np.full(num_envs, config.speed[0])
         """Surge speed (px per step) of each env's episode."""
-        self.shielded = config.shield
+        self.shielded = config.shield > 0
         self.final_mask = self.mask.copy()
+        self._reach = np.zeros((num_envs, self.n_actions))
+        """The range along each move's heading at the last sensed pose (see :meth:`_move_collides`)."""
+        self._sensed = np.full((num_envs, 5), np.nan)
+        """The ``(x, y, phi, speed, entry)`` at which each env was last sensed."""
 
     @classmethod
     def build(
@@ -210,6 +264,18 @@ class GeneralistCore(BatchedCore):
     # ---------------------------------------------------------------- resets
     def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
         """New missions for the envs ``idx`` from the pool (``start`` is not used: missions come with starts)."""
+        self._draw_missions(idx)
+        if self.shielded and idx.size:
+            self.mask[idx] = self.clear_moves(idx)
+
+    def _restart(self, idx: NDArray[np.intp]) -> NDArray[np.float32]:
+        self._draw_missions(idx)
+        obs, mask = self._sense(idx)
+        if mask is not None:
+            self.mask[idx] = mask
+        return obs
+
+    def _draw_missions(self, idx: NDArray[np.intp]) -> None:
         if idx.size == 0:
             return
         entry, xy = self.pool.sample(self.rng, idx.size)
@@ -223,18 +289,13 @@ class GeneralistCore(BatchedCore):
         lo, hi = self.config.speed
         self.speed[idx] = self.rng.uniform(lo, hi, idx.size) if hi > lo else lo
         self.steps[idx] = 0
-        if self.shielded:
-            self.mask[idx] = self.clear_moves(idx)
 
     def clear_moves(self, idx: NDArray[np.intp]) -> NDArray[np.bool_]:
-        """(len(idx), 13) the heading changes whose move stays clear of land (see ``shield``)."""
+        """(len(idx), 13) the heading changes the shield allows (see ``shield``)."""
         ax, ay = self._atlas_xy(self.x[idx], self.y[idx], self.entry[idx])
-        speed = self.speed[idx]
-        reach = self.raster.exact_ray_fans(ax, ay, self.phi[idx], SINGLE_ACTIONS_RAD, float(speed.max()) + 1.0)
-        clear = reach > speed[:, None]
-        stuck = ~clear.any(axis=1)
-        clear[stuck] = reach[stuck] >= reach[stuck].max(axis=1, keepdims=True)
-        return clear
+        phi, speed, depth = self.phi[idx], self.speed[idx], self.config.shield
+        _, keep, reach = self.raster.sense(ax, ay, phi, speed, np.empty(0), 0.0, SINGLE_ACTIONS_RAD, depth)
+        return shield_moves(self.raster, ax, ay, phi, speed, depth, keep, reach)
 
     def _refresh_masks(self) -> None:
         if self.shielded:
@@ -264,25 +325,34 @@ class GeneralistCore(BatchedCore):
         return self.observe_rows(np.arange(self.num_envs))
 
     def observe_rows(self, idx: NDArray[np.intp]) -> NDArray[np.float32]:
+        return self._sense(idx, shield=False)[0]
+
+    def _sense(
+        self, idx: NDArray[np.intp], shield: bool = True
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_] | None]:
+        """The observations of the envs ``idx`` and (shielded) their masks, from one pass of the ray caster."""
         cfg = self.config
         x, y, phi, entry = self.x[idx], self.y[idx], self.phi[idx], self.entry[idx]
         ax, ay = self._atlas_xy(x, y, entry)
-        r = cfg.sensor_range
-        rays = self.raster.exact_ray_fans(ax, ay, phi, self._angles, r)
+        r, speed, depth = cfg.sensor_range, self.speed[idx], cfg.shield if shield and self.shielded else 0
+        rays, keep, reach = self.raster.sense(ax, ay, phi, speed, self._angles, r, SINGLE_ACTIONS_RAD, depth)
+        mask = shield_moves(self.raster, ax, ay, phi, speed, depth, keep, reach) if depth else None
+        self._reach[idx] = reach
+        self._sensed[idx] = np.stack([x, y, phi, speed, entry], axis=1)
         goal = self.pool.goals[entry]
         dx, dy = goal[:, 0] - x, goal[:, 1] - y
         d = np.hypot(dx, dy)
         rel = np.arctan2(dy, dx) - phi
         parts = [rays / r, np.cos(rel)[:, None], np.sin(rel)[:, None], (d / (d + r))[:, None]]
         parts.append((SINGLE_ACTIONS_DEG[self.prev_action[idx]] / 60.0)[:, None])
-        parts.append((self.speed[idx] / r)[:, None])
+        parts.append((speed / r)[:, None])
         if cfg.chart:
             _, h, w = self.pool.fields.shape
             ix, iy = np.clip(np.floor(x).astype(np.int64), 0, w - 1), np.clip(np.floor(y).astype(np.int64), 0, h - 1)
             down = self._descent[entry, iy, ix] - phi
             g = np.minimum(self.to_go[idx], 1e6)
             parts += [np.cos(down)[:, None], np.sin(down)[:, None], (g / (g + r))[:, None]]
-        return np.concatenate(parts, axis=1).astype(np.float32)
+        return np.concatenate(parts, axis=1).astype(np.float32), mask
 
     def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         lo = np.concatenate([np.zeros(self.config.n_rays), [-1.0, -1.0, 0.0, -1.0, 0.0]])
@@ -293,15 +363,27 @@ class GeneralistCore(BatchedCore):
         return lo.astype(np.float32), hi
 
     # ------------------------------------------------------------------ step
+    def _move_collides(self, a: NDArray[np.integer], x1: FloatArray, y1: FloatArray) -> NDArray[np.bool_]:
+        """Whether each env's move (action ``a``, to ``(x1, y1)``) touches land. Where the pose is still the one
+        last sensed, the ray along the move's heading already answered (a move is clear iff the range along it
+        exceeds the step length, the segment test's semantics, tested); elsewhere the exact segment test."""
+        x, y, entry = self.x, self.y, self.entry
+        fresh = (np.stack([x, y, self.phi, self.speed, entry], axis=1) == self._sensed).all(axis=1)
+        collision = self._reach[np.arange(self.num_envs), a] <= self.speed
+        stale = np.flatnonzero(~fresh)
+        if stale.size:
+            ax0, ay0 = self._atlas_xy(x[stale], y[stale], entry[stale])
+            ax1, ay1 = self._atlas_xy(x1[stale], y1[stale], entry[stale])
+            collision[stale] = self.raster.move_checks(ax0, ay0, ax1, ay1)[0]
+        return collision
+
     def step(self, actions: NDArray[np.integer]) -> StepBatch:
         """Advance all N vessels by one heading change each (indices into the 13 actions)."""
         a = self._check_actions(actions)
         rc = self.config.rewards
         x, y, phi, entry = self.x, self.y, self.phi, self.entry
         x1, y1, phi1 = advance(x, y, phi, SINGLE_ACTIONS_RAD[a], self.speed)
-        ax0, ay0 = self._atlas_xy(x, y, entry)
-        ax1, ay1 = self._atlas_xy(x1, y1, entry)
-        collision, _ = self.raster.move_checks(ax0, ay0, ax1, ay1)
+        collision = self._move_collides(a, x1, y1)
         goal = self.pool.goals[entry]
         success = segment_hits_box(x, y, x1, y1, goal[:, 0], goal[:, 1], self.pool.goal_half) & ~collision
         to_go = self.pool.geodesic(entry, x1, y1)
@@ -316,7 +398,8 @@ class GeneralistCore(BatchedCore):
         self.x, self.y, self.phi = x1, y1, phi1
         self.to_go = np.where(np.isfinite(to_go), to_go, self.to_go)
         self.prev_action = a.astype(np.int64)
-        if self.shielded:
-            self.final_mask = self.clear_moves(np.arange(self.num_envs))
-            self.mask = self.final_mask.copy()  # rows of auto-reset envs are replaced in reset_envs
-        return self._end_step(reward, success, collision, terms)
+        final_obs, mask = self._sense(np.arange(self.num_envs))
+        if mask is not None:
+            self.final_mask = mask
+            self.mask = mask.copy()  # rows of auto-reset envs are replaced in _restart
+        return self._end_step(reward, success, collision, terms, final_obs)

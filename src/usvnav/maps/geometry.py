@@ -18,6 +18,7 @@ The safety test counts obstacle cells in a square window with a summed-area tabl
 
 from __future__ import annotations
 
+import functools
 import math
 import weakref
 from dataclasses import dataclass
@@ -38,6 +39,19 @@ _RAY_TABLES: weakref.WeakKeyDictionary[CollisionRaster, NDArray[np.uint8]] = wea
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+
+@functools.lru_cache(maxsize=32)
+def _fan_plan(angles_bytes: bytes, turns_bytes: bytes) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.int64]]:
+    """For :meth:`CollisionRaster.sense`: the sensor ray of each turn's bearing (or -1), the turns straight on
+    first, and the turn of the same heading as turn ``k`` then turn ``m`` (or -1). Cached per fan."""
+    angles, turns = np.frombuffer(angles_bytes), np.frombuffer(turns_bytes)
+    same = np.column_stack([angles[None, :] == turns[:, None], np.ones(turns.size, bool)])
+    ray_of_turn = np.where(same[:, :-1].any(axis=1), same.argmax(axis=1), -1).astype(np.int64)
+    order = turns[np.argsort(np.abs(turns), kind="stable")]
+    twice = np.isclose((turns[:, None] + turns[None, :])[:, :, None], turns[None, None, :], rtol=0, atol=1e-9)
+    same_heading = np.where(twice.any(axis=2), twice.argmax(axis=2), -1).astype(np.int64)
+    return ray_of_turn, order, same_heading
 
 
 @dataclass(frozen=True, eq=False)
@@ -234,6 +248,46 @@ class CollisionRaster:
         out = np.empty((x.size, len(angles)))
         cast_fans(self._ray_table(), _PAD, x, y, phi, np.asarray(angles, np.float64), float(max_range), EPS, out)
         return out
+
+    def sense(
+        self,
+        x: FloatArray,
+        y: FloatArray,
+        phi: FloatArray,
+        speed: FloatArray,
+        angles: FloatArray,
+        sensor_range: float,
+        turns: FloatArray,
+        depth: int,
+    ) -> tuple[FloatArray, BoolArray, FloatArray]:
+        """A range-sensor fan and a safety shield's lookahead for N vessels at ``(x, y)`` heading ``phi``, in one
+        compiled pass: ``(rays, keep, reach)``.
+
+        - ``rays`` (N, J): :meth:`exact_ray_fans` at the bearings ``angles`` (J, rad), capped at ``sensor_range``;
+        - ``keep`` (N, K): for each heading change of ``turns`` (K, rad), whether turning by it and moving
+          ``speed`` px starts a sequence of ``depth`` moves that all stay clear (each a heading change in
+          ``turns``, then straight); all False for ``depth`` 0;
+        - ``reach`` (N, K): the range along each new heading, capped at ``max(depth, 1) * speed + 1``: the move
+          is clear iff it exceeds ``speed``.
+
+        Exact by the ray ranges: a move of length ``v`` is clear iff the range along it exceeds ``v`` (the
+        segment test's semantics); a turn whose range exceeds ``depth * v`` keeps clear by sailing straight on,
+        one whose range lies between ``v`` and ``depth * v`` is settled ``depth - 1`` moves deep from the pose it
+        reaches (depth first, straight on tried first, early exit). A turn of the same bearing as a sensor ray
+        reads its range off the fan."""
+        from usvnav.maps.raycast import sense_fans
+
+        x, y, phi, speed = (np.ascontiguousarray(v, np.float64).ravel() for v in (x, y, phi, speed))
+        angles, turns = np.asarray(angles, np.float64), np.asarray(turns, np.float64)
+        ray_of_turn, order, same_heading = _fan_plan(angles.tobytes(), turns.tobytes())
+        rays = np.empty((x.size, angles.size))
+        keep = np.zeros((x.size, turns.size), np.bool_)
+        reach = np.zeros((x.size, turns.size))
+        sense_fans(
+            self._ray_table(), _PAD, x, y, phi, speed, angles, float(sensor_range), turns, ray_of_turn, order,
+            same_heading, int(depth), EPS, rays, keep, reach,
+        )  # fmt: skip
+        return rays, keep, reach
 
     def _ray_table(self) -> NDArray[np.uint8]:
         """The padded grid for rays in one byte per cell: ``raycast.LAND`` on obstacles, elsewhere the lower bound

@@ -114,3 +114,126 @@ def cast_fans(
         for k in range(angles.size):
             c, s = cp * ca[k] - sp * sa[k], sp * ca[k] + cp * sa[k]
             out[i, k] = _cast(table, pad, x[i], y[i], c, s, max_range, eps)
+
+
+@njit(cache=True, nogil=True)
+def _keeps_clear(
+    table: NDArray[np.uint8],
+    pad: int,
+    x: float,
+    y: float,
+    phi: float,
+    v: float,
+    turns: NDArray[np.float64],
+    depth: int,
+    eps: float,
+) -> bool:
+    """Whether some sequence of ``depth`` moves of length ``v`` (each a heading change in ``turns``, then a
+    straight move) from the pose stays clear. Depth first with early exit; ``turns`` is tried in its order."""
+    for k in range(turns.size):
+        heading = phi + turns[k]
+        c, s = math.cos(heading), math.sin(heading)
+        r = _cast(table, pad, x, y, c, s, depth * v + 1.0, eps)
+        if r > depth * v:  # straight on for the rest stays clear
+            return True
+        if r > v and depth > 1 and _keeps_clear(table, pad, x + v * c, y + v * s, heading, v, turns, depth - 1, eps):
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def _settle(
+    table: NDArray[np.uint8],
+    pad: int,
+    x: float,
+    y: float,
+    heading: float,
+    v: float,
+    turns: NDArray[np.float64],
+    order: NDArray[np.float64],
+    score: NDArray[np.float64],
+    depth: int,
+    eps: float,
+) -> bool:
+    """:func:`_keeps_clear` from the pose a first move reached, with that pose's turns tried best ``score``
+    first (the range the first pose's fan saw along the same heading): usually an early try settles it.
+    ``score`` is used up (tried turns are set to -inf)."""
+    for _ in range(turns.size):
+        k = 0  # the best untried turn (no allocation in the hot loop)
+        for m in range(1, turns.size):
+            if score[m] > score[k]:
+                k = m
+        score[k] = -math.inf
+        h = heading + turns[k]
+        c, s = math.cos(h), math.sin(h)
+        r = _cast(table, pad, x, y, c, s, depth * v + 1.0, eps)
+        if r > depth * v:
+            return True
+        if r > v and depth > 1 and _keeps_clear(table, pad, x + v * c, y + v * s, h, v, order, depth - 1, eps):
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def sense_fans(
+    table: NDArray[np.uint8],
+    pad: int,
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    phi: NDArray[np.float64],
+    speed: NDArray[np.float64],
+    angles: NDArray[np.float64],
+    sensor_range: float,
+    turns: NDArray[np.float64],
+    ray_of_turn: NDArray[np.int64],
+    order: NDArray[np.float64],
+    same_heading: NDArray[np.int64],
+    depth: int,
+    eps: float,
+    rays: NDArray[np.float64],
+    keep: NDArray[np.bool_],
+    reach: NDArray[np.float64],
+) -> None:
+    """A range-sensor fan and a shield's lookahead in one pass per vessel.
+
+    ``rays[i, j]``: the range at bearing ``angles[j]`` relative to heading ``phi[i]``, capped at
+    ``sensor_range``. For each heading change ``turns[k]``: ``reach[i, k]`` the range along the new heading
+    capped at ``max(depth, 1) * speed[i] + 1`` (read off the fan where ``ray_of_turn[k]`` names a ray of the
+    same bearing and the fan reaches that far: the same number), and with ``depth`` > 0 ``keep[i, k]``: whether
+    turning by it and moving ``speed[i]`` starts a sequence of ``depth`` clear moves. From the pose the first
+    move reaches, the turns are tried best first by the range the fan saw along the same heading
+    (``same_heading[k, m]``: the turn of the fan whose heading turn ``k`` then turn ``m`` sail, or -1), deeper
+    in ``order``. Directions by the angle-addition formulas, one cos and sin per vessel."""
+    ca, sa = np.cos(angles), np.sin(angles)
+    ct, st = np.cos(turns), np.sin(turns)
+    score_rows = np.empty((x.size, turns.size))
+    for i in prange(x.size):
+        cp, sp = math.cos(phi[i]), math.sin(phi[i])
+        for j in range(angles.size):
+            c, s = cp * ca[j] - sp * sa[j], sp * ca[j] + cp * sa[j]
+            rays[i, j] = _cast(table, pad, x[i], y[i], c, s, sensor_range, eps)
+        v = speed[i]
+        lookahead = max(depth, 1)
+        cap = lookahead * v + 1.0
+        for k in range(turns.size):
+            c, s = cp * ct[k] - sp * st[k], sp * ct[k] + cp * st[k]
+            j = ray_of_turn[k]
+            r = (
+                min(rays[i, j], cap)
+                if j >= 0 and cap <= sensor_range
+                else _cast(table, pad, x[i], y[i], c, s, cap, eps)
+            )
+            reach[i, k] = r
+            keep[i, k] = depth > 0 and r > depth * v
+        if depth < 2:
+            continue
+        score = score_rows[i]
+        for k in range(turns.size):
+            r = reach[i, k]
+            if keep[i, k] or r <= v:
+                continue
+            for m in range(turns.size):
+                score[m] = reach[i, same_heading[k, m]] if same_heading[k, m] >= 0 else -1.0
+            c, s = cp * ct[k] - sp * st[k], sp * ct[k] + cp * st[k]
+            h = phi[i] + turns[k]
+            keep[i, k] = _settle(table, pad, x[i] + v * c, y[i] + v * s, h, v, turns, order, score, depth - 1, eps)
