@@ -13,8 +13,10 @@ from safetensors.numpy import load_file
 
 from usvnav.config import resolve_config
 from usvnav.dqn import Batch, DQNConfig, make_agent
-from usvnav.experiments.bench import missions
+from usvnav.envs.generalist import sailable
+from usvnav.experiments.bench import START_LOOKAHEAD, missions
 from usvnav.maps import named_map
+from usvnav.maps.geometry import CollisionRaster
 from usvnav.train import train
 
 SMALL = {
@@ -101,6 +103,7 @@ def test_plan_rl_bad_inputs_are_one_line_and_exit_2(tmp_path):
         (["--policy", str(tmp_path), "--map", "simple", "--start", "250", "250", "0", "--goal", "460", "40"], "land"),
         (["--policy", str(tmp_path), "--map", "simple", "--start", "-5", "460", "0", "--goal", "460", "40"], "off"),
         (["--policy", str(tmp_path), "--map", "simple", "--start", "40", "460", "0"], "both --start"),
+        (["--map", "simple", "--start", "4", "460", "180", "--goal", "460", "40"], "faces land"),
         (["--map", "simple", "--start-geo", "50", "-1", "0", "--goal-geo", "50", "-1"], "no georeference"),
         (["--map", "plymouth", "--start-geo", "50.35103", "-4.18529", "0", "--goal-geo", "50.35", "-4.15"], "land"),
     ]
@@ -110,11 +113,26 @@ def test_plan_rl_bad_inputs_are_one_line_and_exit_2(tmp_path):
         assert len(r.stderr.strip().splitlines()) == 1
 
 
+def test_a_generalist_keeps_its_final_network_not_the_last_that_passed(tmp_path):
+    """Every evaluation passes (solve rate 0) but the run never stops early: the policy written is the final
+    network (a mission set's success rates differ by noise), while the checkpoint still holds the last passing."""
+    cfg = resolve_config("generalist", None, {**SMALL, "solve_rate": 0.0, "solved_evals": 0})
+    train(cfg, tmp_path, progress=False, max_env_steps=2_000)
+    ckpt = load_file(str(tmp_path / "checkpoint.safetensors"))
+    policy = load_file(str(tmp_path / "policy.safetensors"))
+    assert any(not np.array_equal(ckpt[f"best.{k}"], v) for k, v in policy.items())  # trained on after it
+    for k, v in policy.items():
+        np.testing.assert_array_equal(v, ckpt[f"online.{k}"], err_msg=k)
+
+
 def test_bench_mission_sets_are_reproducible_from_their_seed():
     grid = named_map("complex")
-    a, b, c = missions(grid, 12, seed=3), missions(grid, 12, seed=3), missions(grid, 12, seed=4)
+    a, b, c = (missions(grid, 12, seed=s, speed=20.0) for s in (3, 3, 4))
     assert a == b and a != c
     assert all(not grid.occ[int(s.start[1]), int(s.start[0])] for s in a)
+    raster = CollisionRaster.build(grid, 0)
+    x, y, phi = np.array([s.start for s in a]).T
+    assert sailable(raster, x, y, phi, np.full(12, 20.0), START_LOOKAHEAD).all()  # every start can sail off
 
 
 def test_generalist_settings_are_flags():

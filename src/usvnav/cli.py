@@ -492,6 +492,7 @@ def _plan_rl(args: argparse.Namespace, grid: Any, mission: Any, map_name: str, s
     from usvnav.plots import plot_trajectories
 
     agent, cfg = _load_policy(args.policy)
+    _check_sailable(grid, mission, float(speed or 25.0))
     result = plan_rl_json(agent, cfg, grid, mission, map_name, float(speed or 25.0))
     if args.json:
         atomic_write_json(args.json, result, indent=1)
@@ -499,6 +500,23 @@ def _plan_rl(args: argparse.Namespace, grid: Any, mission: Any, map_name: str, s
         plot_trajectories(grid, result, args.plot, title=f"{map_name}: generalist")
     print(_describe_plan(result))
     return 0 if result["success"] else 1
+
+
+def _check_sailable(grid: Any, mission: Any, speed: float) -> None:
+    """A start heading from which every few moves at ``speed`` hit land is bad input (the vessel turns at most
+    60 deg a step), not a planning failure."""
+    import numpy as np
+
+    from usvnav.envs.generalist import sailable
+    from usvnav.experiments.bench import START_LOOKAHEAD
+    from usvnav.maps.geometry import CollisionRaster
+
+    x, y, phi = (np.array([v], np.float64) for v in mission.start)
+    if not sailable(CollisionRaster.build(grid, 0), x, y, phi, np.array([speed]), START_LOOKAHEAD)[0]:
+        raise CliError(
+            f"start heading {math.degrees(mission.start[2]):.0f} deg faces land: no {START_LOOKAHEAD} moves of "
+            f"{speed:g} px (turns of at most 60 deg) stay clear; give another heading or a lower --speed"
+        )
 
 
 def _describe_plan(result: dict[str, Any]) -> str:

@@ -189,7 +189,7 @@ class Session:
             self.out, self.state, self.agent, self.memory, self.core, self._rngs(), obs,
             self.log.ep_return, self.log.ep_len, best,
         )  # fmt: skip
-        policy = self.agent.online.state_dict() if self.state.solved or best is None else best
+        policy = self.evaluator.kept_policy(self.agent, self.state)
         runs.save_policy(self.out, policy, self.cfg, self.agent, self.state.env_steps, self.state.episodes)
 
 
@@ -247,7 +247,18 @@ class GreedyEvaluator:
         self.core = core
         self.solved_evals = solved_evals
         self.best_policy: dict[str, NDArray[np.float32]] | None = None
-        """The online network of the last evaluation that solved the task."""
+        """The online network of the last evaluation that solved the task (see :meth:`kept_policy`)."""
+
+    def kept_policy(self, agent: DQNAgent, state: LoopState) -> dict[str, NDArray[np.float32]]:
+        """The network a run writes as its policy: the final one of a solved run; of an unsolved run, for the
+        tasks of one mission (one greedy rollout passes or fails), the last that passed. A task evaluated on a
+        mission set (the generalist) keeps its final network: its evaluations' success rates differ by noise
+        (256 missions: about +-1.1 points), and keeping the last one above the bar would select that noise over
+        more training (the first generalist trained this way kept a network 5 M steps older with 2.4% longer
+        paths)."""
+        if state.solved or self.best_policy is None or not self.core.needs_scenario:
+            return agent.online.state_dict()
+        return self.best_policy
 
     def evaluate(self, agent: DQNAgent, state: LoopState, wall_s: float) -> dict[str, Any]:
         """One greedy rollout; updates the loop state (streak, solved, first solve), appends its entry to

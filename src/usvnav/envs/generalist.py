@@ -166,6 +166,15 @@ def sensor_bearings(n_rays: int, fan: str) -> FloatArray:
     return np.deg2rad(np.array(deg, np.float64))
 
 
+def sailable(
+    raster: CollisionRaster, x: FloatArray, y: FloatArray, phi: FloatArray, speed: FloatArray, depth: int
+) -> NDArray[np.bool_]:
+    """(M,) whether some sequence of ``depth`` moves (the 13 heading changes, ``speed`` px each) from each pose
+    stays clear of land (exact; see :meth:`CollisionRaster.sense`)."""
+    _, keep, _ = raster.sense(x, y, phi, speed, np.empty(0), 0.0, SINGLE_ACTIONS_RAD, depth)
+    return np.asarray(keep.any(axis=1), np.bool_)
+
+
 def shield_moves(
     raster: CollisionRaster,
     x: FloatArray,

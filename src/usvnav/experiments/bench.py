@@ -23,6 +23,7 @@ import numpy as np
 from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
 from usvnav.io import atomic_write_json
 from usvnav.maps import NAMED_MAPS, load_map, named_map
+from usvnav.maps.geometry import CollisionRaster
 from usvnav.maps.grid import OccupancyGrid, Scenario
 from usvnav.maps.missions import build_pool
 from usvnav.maps.procedural import generated_map
@@ -55,25 +56,48 @@ def suite_maps(suite: str, extra: list[str] | None = None) -> list[SuiteMap]:
     raise ValueError(f"unknown bench suite {suite!r}; known: {', '.join(SUITES)}")
 
 
-def missions(grid: OccupancyGrid, n: int, seed: int, min_px: float = 60.0, max_px: float = 700.0) -> list[Scenario]:
+def missions(
+    grid: OccupancyGrid, n: int, seed: int, speed: float, min_px: float = 60.0, max_px: float = 700.0
+) -> list[Scenario]:
     """``n`` missions on one map from ``seed``: goals drawn with their fast-marching fields, starts among the
-    cells connected to them within ``min_px``..``max_px`` of geodesic, headings within 90 deg of the goal."""
-    return _missions(grid, n, seed, min_px, max_px)[0]
+    cells connected to them within ``min_px``..``max_px`` of geodesic, headings within 90 deg of the goal and
+    sailable at ``speed`` (see :func:`_missions`)."""
+    return _missions(grid, n, seed, speed, min_px, max_px)[0]
+
+
+START_LOOKAHEAD = 3
+"""A start heading is redrawn while no sequence of this many moves from it stays clear of land."""
+HEADING_DRAWS = 16
 
 
 def _missions(
-    grid: OccupancyGrid, n: int, seed: int, min_px: float = 60.0, max_px: float = 700.0
+    grid: OccupancyGrid, n: int, seed: int, speed: float, min_px: float = 60.0, max_px: float = 700.0
 ) -> tuple[list[Scenario], list[float]]:
-    """:func:`missions` and the geodesic distance (px) of each start, read from the pool's own fields."""
+    """:func:`missions` and the geodesic distance (px) of each start, read from the pool's own fields.
+
+    A start pose facing land so closely that every sequence of :data:`START_LOOKAHEAD` moves (13 heading
+    changes of at most 60 deg, ``speed`` px each) collides is no mission for a vessel that turns like the paper's:
+    its heading is redrawn (up to :data:`HEADING_DRAWS` times; 1.5% of first draws on the harbours at 20 px, 0.9%
+    on the generated maps at 25 px, 0.2% on the paper's maps at 30 px)."""
+    from usvnav.envs.generalist import sailable
+
     rng = np.random.default_rng(seed)
     goals = max(1, math.ceil(n / 5))
     pool = build_pool([grid], goals, rng, GOAL_HALF, min_px, max_px)
     entry, xy = pool.sample(rng, n)
-    out = []
-    for e, (x, y) in zip(entry, xy):
-        gx, gy = pool.goals[e]
-        phi = math.atan2(gy - y, gx - x) + rng.uniform(-math.pi / 2, math.pi / 2)
-        out.append(Scenario((float(x), float(y), math.remainder(phi, 2 * math.pi)), (float(gx), float(gy)), GOAL_HALF))
+    bearing = np.arctan2(pool.goals[entry, 1] - xy[:, 1], pool.goals[entry, 0] - xy[:, 0])
+    phi = bearing + rng.uniform(-math.pi / 2, math.pi / 2, n)
+    raster = CollisionRaster.build(grid, 0)
+    v = np.full(n, float(speed))
+    for _ in range(HEADING_DRAWS):
+        bad = np.flatnonzero(~sailable(raster, xy[:, 0], xy[:, 1], phi, v, START_LOOKAHEAD))
+        if bad.size == 0:
+            break
+        phi[bad] = bearing[bad] + rng.uniform(-math.pi / 2, math.pi / 2, bad.size)
+    out = [
+        Scenario((float(x), float(y), math.remainder(p, 2 * math.pi)), (float(gx), float(gy)), GOAL_HALF)
+        for (x, y), p, (gx, gy) in zip(xy, phi, pool.goals[entry])
+    ]
     return out, [float(g) for g in pool.geodesic(entry, xy[:, 0], xy[:, 1])]
 
 
@@ -95,7 +119,7 @@ def bench(
     for k, (sm, count) in enumerate(zip(maps, per_map)):
         if count == 0:
             continue
-        mission_set, geodesic = _missions(sm.grid, count, seed * 1000 + k)
+        mission_set, geodesic = _missions(sm.grid, count, seed * 1000 + k, sm.speed)
         for method in methods:
             t0 = time.perf_counter()
             rows += _run(method, sm, mission_set, geodesic, agent, cfg)
