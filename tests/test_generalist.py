@@ -241,6 +241,51 @@ def test_shield_allows_exactly_the_move_sequences_the_segment_test_clears(depth)
         assert narrowed > 0  # the lookahead does forbid clear moves that lead into a pocket
 
 
+def test_shield_keeps_its_clearance_where_it_can():
+    """With ``clearance=2`` the allowed moves are those that keep 2 px from land (exact, against land grown by
+    2 cells: brute force), wherever a vessel has one; elsewhere the plain shield's."""
+    from scipy import ndimage
+
+    core = small_core(n=200, clearance=2)
+    core.reset(seed=6)
+    grown = ndimage.binary_dilation(core.atlas.grid.occ, structure=np.ones((5, 5), bool), border_value=1)
+    grown_raster = CollisionRaster.build(OccupancyGrid(grown, "grown"), 0)
+    rng = np.random.default_rng(3)
+    kept = fell_back = 0
+    for _ in range(10):
+        mask = core.mask.copy()
+        ax, ay = core._atlas_xy(core.x, core.y, core.entry)
+        margin = brute_keeps(grown_raster, ax, ay, core.phi, core.speed, 2)
+        plain = brute_keeps(core.raster, ax, ay, core.phi, core.speed, 2)
+        has = margin.any(axis=1)
+        np.testing.assert_array_equal(mask[has], margin[has])
+        fallback = ~has & plain.any(axis=1)
+        np.testing.assert_array_equal(mask[fallback], plain[fallback])
+        for i in np.flatnonzero(has):  # every allowed move stays >= 2 px from land (sampled every 0.1 px)
+            for k in np.flatnonzero(mask[i]):
+                h = core.phi[i] + SINGLE_ACTIONS_RAD[k]
+                t = np.linspace(0, core.speed[i], 200)
+                d = core.raster.clearance(ax[i] + t * np.cos(h), ay[i] + t * np.sin(h))
+                assert d.min() >= 2.0 - 1e-9
+        kept, fell_back = kept + int(has.sum()), fell_back + int(fallback.sum())
+        core.step(np.array([rng.choice(np.flatnonzero(m)) for m in mask]))
+    assert kept > 1000 and fell_back > 0
+
+
+def test_configs_written_before_the_lookahead_read_as_they_were_trained():
+    from usvnav.config import TrainConfig, resolve_config
+
+    d = resolve_config("generalist").to_json()
+    d["env"]["shield"] = True
+    del d["env"]["sensor_fan"], d["env"]["clearance"]
+    env = TrainConfig.from_json(d).env
+    assert (env.shield, env.sensor_fan, env.clearance) == (1, "uniform", 0)
+    with pytest.raises(ValueError, match="shield must be a lookahead"):
+        GeneralistConfig(shield=True)
+    with pytest.raises(ValueError, match="clearance is kept by the shield"):
+        GeneralistConfig(shield=0, clearance=2)
+
+
 def test_sensor_fan_puts_rays_on_the_moves_and_reads_the_shield_off_them():
     from usvnav.envs.generalist import sensor_bearings
 

@@ -125,6 +125,27 @@ def test_a_generalist_keeps_its_final_network_not_the_last_that_passed(tmp_path)
         np.testing.assert_array_equal(v, ckpt[f"online.{k}"], err_msg=k)
 
 
+def test_plan_rl_reports_the_clearance_on_the_map_itself():
+    """The clearance of a planned path is measured on the map (the core's own raster is an atlas with a margin
+    of land around the map, offset from it): brute force over the land squares along the path."""
+    from usvnav.evaluate import plan_rl_json
+    from usvnav.experiments.bench import _load_policy
+
+    grid = named_map("complex")
+    agent, cfg = _load_policy(None)
+    mission = missions(grid, 1, seed=2, speed=30.0)[0]
+    result = plan_rl_json(agent, cfg, grid, mission, "complex", 30.0)
+    path = np.array(result["vessels"][0]["path"])[:, :2]
+    t = np.linspace(0, 1, 41)[:-1, None]
+    pts = np.concatenate([a + (b - a) * t for a, b in zip(path[:-1], path[1:])] + [path[-1:]])
+    land = np.argwhere(grid.occ)  # (iy, ix) of the closed unit squares
+    dx = np.maximum(np.maximum(land[None, :, 1] - pts[:, :1], pts[:, :1] - land[None, :, 1] - 1), 0)
+    dy = np.maximum(np.maximum(land[None, :, 0] - pts[:, 1:], pts[:, 1:] - land[None, :, 0] - 1), 0)
+    brute = float(np.hypot(dx, dy).min())
+    assert result["success"] and brute > 0.5
+    assert abs(result["metrics"]["min_clearance_px"] - brute) < 1.0  # the metric's documented precision
+
+
 def test_bench_mission_sets_are_reproducible_from_their_seed():
     grid = named_map("complex")
     a, b, c = (missions(grid, 12, seed=s, speed=20.0) for s in (3, 3, 4))

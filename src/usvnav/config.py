@@ -136,12 +136,14 @@ class TrainConfig:
 
 
 def _migrate_generalist(env: dict[str, Any]) -> dict[str, Any]:
-    """A generalist's ``env`` as written before the shield had a lookahead and the sensor fan a layout: ``shield``
-    true / false was the 1-step shield on / off, and the rays were spread evenly."""
+    """A generalist's ``env`` as written before the shield had a lookahead, a clearance and the sensor fan a
+    layout: ``shield`` true / false was the 1-step shield on / off, the rays were spread evenly, and the shield
+    kept no margin from land."""
     env = dict(env)
     if isinstance(env.get("shield"), bool):
         env["shield"] = int(env["shield"])
-    env.setdefault("sensor_fan", "uniform")
+        env.setdefault("sensor_fan", "uniform")
+    env.setdefault("clearance", 0)
     return env
 
 

@@ -82,7 +82,7 @@ def plan_rl_json(
     path = ro.paths[: n + 1, 0]
     geo = geodesic_field(grid, mission, 2)[int(mission.start[1]), int(mission.start[0])]
     geodesic = float("nan") if np.ma.is_masked(geo) else float(geo)
-    metrics = path_metrics(grid, path, core.raster)
+    metrics = path_metrics(grid, path)  # the map's raster: the core's is the atlas's, offset
     metrics.update(
         geodesic_px=geodesic,
         ratio_to_geodesic=metrics["path_length_px"] / geodesic if geodesic > 0 else float("nan"),

@@ -103,6 +103,11 @@ class GeneralistConfig:
     pocket from which every move collides; 2 steps see the pocket coming. Where no move keeps clear that long,
     the shortest lookahead that leaves some is used, and at worst the moves reaching farthest. (Configs written
     before, with ``shield: true`` / ``false``, read as 1 / 0.)"""
+    clearance: int = 2
+    """Clearance (px) the shield keeps from land where it can: it judges moves against land grown by this many
+    px (whole cells, a square around each land cell, so any point outside is at least that far from land), and
+    where no move keeps the margin (inside it already, or a channel narrower than twice it) the plain shield
+    decides. 0: moves may pass land at any distance above the collision test's."""
     goal_half: float = 10.0
     """Half-size (px) of the goal areas."""
     mission_px: tuple[float, float] = (40.0, 400.0)
@@ -137,6 +142,9 @@ class GeneralistConfig:
         if self.sensor_fan == "actions" and self.n_rays < SINGLE_ACTIONS_DEG.size:
             raise ValueError(f"sensor_fan 'actions' needs n_rays >= {SINGLE_ACTIONS_DEG.size}, got {self.n_rays}")
         positive_int("goals_per_map", self.goals_per_map)
+        positive_int("clearance", self.clearance, minimum=0)
+        if self.clearance and not self.shield:
+            raise ValueError("clearance is kept by the shield: set shield >= 1 too")
         if not (math.isfinite(self.sensor_range) and self.sensor_range > 0):
             raise ValueError(f"sensor_range must be a positive number of px, got {self.sensor_range!r}")
         lo, hi = self.mission_px
@@ -166,6 +174,16 @@ def sensor_bearings(n_rays: int, fan: str) -> FloatArray:
     return np.deg2rad(np.array(deg, np.float64))
 
 
+def _grown(grid: OccupancyGrid, px: int) -> CollisionRaster:
+    """The collision raster of ``grid`` with every land cell grown by ``px`` cells each way (off the map is
+    land): a point clear of it is at least ``px`` from the original land."""
+    from scipy import ndimage
+
+    size = 2 * px + 1
+    occ = ndimage.binary_dilation(grid.occ, structure=np.ones((size, size), bool), border_value=1)
+    return CollisionRaster.build(OccupancyGrid(occ, f"{grid.name}-grown-{px}"), 0)
+
+
 def sailable(
     raster: CollisionRaster, x: FloatArray, y: FloatArray, phi: FloatArray, speed: FloatArray, depth: int
 ) -> NDArray[np.bool_]:
@@ -184,11 +202,16 @@ def shield_moves(
     depth: int,
     keep: NDArray[np.bool_],
     reach: FloatArray,
+    margin_keep: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.bool_]:
     """(M, 13) the shield's mask from ``keep`` and ``reach`` of :meth:`CollisionRaster.sense` at ``depth``:
-    the heading changes that start ``depth`` clear moves, at the longest lookahead up to ``depth`` that leaves a
-    vessel some move; where not even one move is clear, the moves reaching farthest."""
+    the heading changes that start ``depth`` clear moves (``margin_keep``: those that do against grown land,
+    where a vessel has any), at the longest lookahead up to ``depth`` that leaves a vessel some move; where not
+    even one move is clear, the moves reaching farthest."""
     allowed, reach = keep.copy(), reach.copy()
+    if margin_keep is not None:
+        kept = margin_keep.any(axis=1)
+        allowed[kept] = margin_keep[kept]
     none = np.empty(0)
     for d in range(depth - 1, 0, -1):
         stuck = np.flatnonzero(~allowed.any(axis=1))
@@ -233,6 +256,8 @@ class GeneralistCore(BatchedCore):
             maps, config.goals_per_map, np.random.default_rng(pool_seed), config.goal_half, lo, hi
         )
         self.raster = CollisionRaster.build(self.atlas.grid, 0)
+        self.margin_raster = _grown(self.atlas.grid, config.clearance) if config.clearance else None
+        """Land grown by ``clearance`` px, for the shield's margin (None without one)."""
         self.obs_dim = config.obs_dim
         self._angles = sensor_bearings(config.n_rays, config.sensor_fan)
         if config.chart:
@@ -304,7 +329,15 @@ class GeneralistCore(BatchedCore):
         ax, ay = self._atlas_xy(self.x[idx], self.y[idx], self.entry[idx])
         phi, speed, depth = self.phi[idx], self.speed[idx], self.config.shield
         _, keep, reach = self.raster.sense(ax, ay, phi, speed, np.empty(0), 0.0, SINGLE_ACTIONS_RAD, depth)
-        return shield_moves(self.raster, ax, ay, phi, speed, depth, keep, reach)
+        return shield_moves(self.raster, ax, ay, phi, speed, depth, keep, reach, self._margin_keep(ax, ay, phi, speed))
+
+    def _margin_keep(
+        self, ax: FloatArray, ay: FloatArray, phi: FloatArray, speed: FloatArray
+    ) -> NDArray[np.bool_] | None:
+        if self.margin_raster is None:
+            return None
+        none, depth = np.empty(0), self.config.shield
+        return self.margin_raster.sense(ax, ay, phi, speed, none, 0.0, SINGLE_ACTIONS_RAD, depth)[1]
 
     def _refresh_masks(self) -> None:
         if self.shielded:
@@ -345,7 +378,10 @@ class GeneralistCore(BatchedCore):
         ax, ay = self._atlas_xy(x, y, entry)
         r, speed, depth = cfg.sensor_range, self.speed[idx], cfg.shield if shield and self.shielded else 0
         rays, keep, reach = self.raster.sense(ax, ay, phi, speed, self._angles, r, SINGLE_ACTIONS_RAD, depth)
-        mask = shield_moves(self.raster, ax, ay, phi, speed, depth, keep, reach) if depth else None
+        mask = None
+        if depth:
+            margin = self._margin_keep(ax, ay, phi, speed)
+            mask = shield_moves(self.raster, ax, ay, phi, speed, depth, keep, reach, margin)
         self._reach[idx] = reach
         self._sensed[idx] = np.stack([x, y, phi, speed, entry], axis=1)
         goal = self.pool.goals[entry]

@@ -165,7 +165,7 @@ def _run(
         per_step = ro.decision_s / max(int(ro.steps.max()), 1) / len(mission_set)
         for i, sc in enumerate(mission_set):
             path = ro.paths[: ro.steps[i] + 1, i]
-            m = path_metrics(sm.grid, path, core.raster) if not ro.collision[i] else {}
+            m = path_metrics(sm.grid, path) if not ro.collision[i] else {}  # map frame, not the atlas's
             rows.append(_row(sm, method, sc, bool(ro.success[i]), bool(ro.collision[i]), m, geodesic[i], per_step))
         return rows
     from usvnav.planners import apf_plan, fmm_plan, grid_plan, with_headings
