@@ -218,7 +218,7 @@ def brute_keeps(raster, x, y, phi, v, depth):
 
 @pytest.mark.parametrize("depth", [1, 2, 3])
 def test_shield_allows_exactly_the_move_sequences_the_segment_test_clears(depth):
-    core = small_core(n=160, shield=depth)
+    core = small_core(n=160, shield=depth, clearance=0)
     core.reset(seed=4)
     rng = np.random.default_rng(2)
     checked = stuck = narrowed = 0
@@ -310,7 +310,7 @@ def test_sensor_fan_puts_rays_on_the_moves_and_reads_the_shield_off_them():
 def test_cached_collision_is_the_segment_test():
     """The step answers collisions from the rays of the last sensing where the pose is unchanged: the same
     verdicts as the exact segment test, also after the state is changed behind the core's back."""
-    core = small_core(n=256, shield=0)
+    core = small_core(n=256, shield=0, clearance=0)
     core.reset(seed=3)
     rng = np.random.default_rng(5)
     hits = 0

@@ -103,7 +103,7 @@ class GeneralistConfig:
     pocket from which every move collides; 2 steps see the pocket coming. Where no move keeps clear that long,
     the shortest lookahead that leaves some is used, and at worst the moves reaching farthest. (Configs written
     before, with ``shield: true`` / ``false``, read as 1 / 0.)"""
-    clearance: int = 2
+    clearance: int = 0
     """Clearance (px) the shield keeps from land where it can: it judges moves against land grown by this many
     px (whole cells, a square around each land cell, so any point outside is at least that far from land), and
     where no move keeps the margin (inside it already, or a channel narrower than twice it) the plain shield
@@ -200,23 +200,28 @@ def shield_moves(
     phi: FloatArray,
     speed: FloatArray,
     depth: int,
-    keep: NDArray[np.bool_],
     reach: FloatArray,
+    keep: NDArray[np.bool_] | None,
     margin_keep: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.bool_]:
-    """(M, 13) the shield's mask from ``keep`` and ``reach`` of :meth:`CollisionRaster.sense` at ``depth``:
-    the heading changes that start ``depth`` clear moves (``margin_keep``: those that do against grown land,
-    where a vessel has any), at the longest lookahead up to ``depth`` that leaves a vessel some move; where not
-    even one move is clear, the moves reaching farthest."""
-    allowed, reach = keep.copy(), reach.copy()
-    if margin_keep is not None:
-        kept = margin_keep.any(axis=1)
-        allowed[kept] = margin_keep[kept]
+    """(M, 13) the shield's mask: the heading changes that start ``depth`` clear moves against grown land
+    (``margin_keep``, where a vessel has any), else against the land itself (``keep``, both from
+    :meth:`CollisionRaster.sense` at ``depth``; None: computed here for the vessels that need it), at the
+    longest lookahead up to ``depth`` that leaves a vessel some move; where not even one move is clear, the
+    moves reaching farthest (``reach``)."""
+    first = margin_keep if margin_keep is not None else keep
+    assert first is not None
+    allowed, reach = first.copy(), reach.copy()
     none = np.empty(0)
-    for d in range(depth - 1, 0, -1):
+    for d in range(depth, 0, -1):
+        if d == depth and first is keep:
+            continue
         stuck = np.flatnonzero(~allowed.any(axis=1))
         if stuck.size == 0:
             return allowed
+        if d == depth and keep is not None:
+            allowed[stuck] = keep[stuck]
+            continue
         _, allowed[stuck], reach[stuck] = raster.sense(
             x[stuck], y[stuck], phi[stuck], speed[stuck], none, 0.0, SINGLE_ACTIONS_RAD, d
         )
@@ -326,10 +331,9 @@ class GeneralistCore(BatchedCore):
 
     def clear_moves(self, idx: NDArray[np.intp]) -> NDArray[np.bool_]:
         """(len(idx), 13) the heading changes the shield allows (see ``shield``)."""
-        ax, ay = self._atlas_xy(self.x[idx], self.y[idx], self.entry[idx])
-        phi, speed, depth = self.phi[idx], self.speed[idx], self.config.shield
-        _, keep, reach = self.raster.sense(ax, ay, phi, speed, np.empty(0), 0.0, SINGLE_ACTIONS_RAD, depth)
-        return shield_moves(self.raster, ax, ay, phi, speed, depth, keep, reach, self._margin_keep(ax, ay, phi, speed))
+        mask = self._sense(idx)[1]
+        assert mask is not None
+        return mask
 
     def _margin_keep(
         self, ax: FloatArray, ay: FloatArray, phi: FloatArray, speed: FloatArray
@@ -377,11 +381,15 @@ class GeneralistCore(BatchedCore):
         x, y, phi, entry = self.x[idx], self.y[idx], self.phi[idx], self.entry[idx]
         ax, ay = self._atlas_xy(x, y, entry)
         r, speed, depth = cfg.sensor_range, self.speed[idx], cfg.shield if shield and self.shielded else 0
-        rays, keep, reach = self.raster.sense(ax, ay, phi, speed, self._angles, r, SINGLE_ACTIONS_RAD, depth)
+        # With a clearance the plain shield is the fallback of the few vessels without a margin move: its
+        # lookahead is left to shield_moves, for those only.
+        margin = self._margin_keep(ax, ay, phi, speed) if depth else None
+        fused = 1 if margin is not None else depth
+        rays, keep, reach = self.raster.sense(ax, ay, phi, speed, self._angles, r, SINGLE_ACTIONS_RAD, fused)
         mask = None
         if depth:
-            margin = self._margin_keep(ax, ay, phi, speed)
-            mask = shield_moves(self.raster, ax, ay, phi, speed, depth, keep, reach, margin)
+            plain = None if margin is not None else keep
+            mask = shield_moves(self.raster, ax, ay, phi, speed, depth, reach, plain, margin)
         self._reach[idx] = reach
         self._sensed[idx] = np.stack([x, y, phi, speed, entry], axis=1)
         goal = self.pool.goals[entry]
