@@ -50,7 +50,8 @@ def _fan_plan(angles_bytes: bytes, turns_bytes: bytes) -> tuple[NDArray[np.int64
     ray_of_turn = np.where(same[:, :-1].any(axis=1), same.argmax(axis=1), -1).astype(np.int64)
     order = turns[np.argsort(np.abs(turns), kind="stable")]
     twice = np.isclose((turns[:, None] + turns[None, :])[:, :, None], turns[None, None, :], rtol=0, atol=1e-9)
-    same_heading = np.where(twice.any(axis=2), twice.argmax(axis=2), -1).astype(np.int64)
+    twice = np.concatenate([twice, np.ones((turns.size, turns.size, 1), bool)], axis=2)  # argmax of no turns: -1
+    same_heading = np.where(twice[:, :, :-1].any(axis=2), twice.argmax(axis=2), -1).astype(np.int64)
     return ray_of_turn, order, same_heading
 
 
@@ -241,13 +242,10 @@ class CollisionRaster:
         self, x: FloatArray, y: FloatArray, phi: FloatArray, angles: FloatArray, max_range: float
     ) -> FloatArray:
         """(N, K) :meth:`exact_ray_ranges` of N vessels at ``(x, y)`` heading ``phi``, one ray at each bearing
-        ``angles`` (K, rad) relative to the heading: the range-sensor fan of every vessel in one call."""
-        from usvnav.maps.raycast import cast_fans
-
-        x, y, phi = (np.ascontiguousarray(v, np.float64).ravel() for v in (x, y, phi))
-        out = np.empty((x.size, len(angles)))
-        cast_fans(self._ray_table(), _PAD, x, y, phi, np.asarray(angles, np.float64), float(max_range), EPS, out)
-        return out
+        ``angles`` (K, rad) relative to the heading: the range-sensor fan of every vessel in one call (the fan of
+        :meth:`sense`, without a shield)."""
+        x = np.ascontiguousarray(x, np.float64).ravel()
+        return self.sense(x, y, phi, np.zeros(x.size), angles, max_range, np.empty(0), 0)[0]
 
     def sense(
         self,

@@ -94,28 +94,6 @@ def cast_rays(
         out[k] = _cast(table, pad, x[k], y[k], math.cos(phi[k]), math.sin(phi[k]), max_range, eps)
 
 
-@njit(cache=True, nogil=True, parallel=True)
-def cast_fans(
-    table: NDArray[np.uint8],
-    pad: int,
-    x: NDArray[np.float64],
-    y: NDArray[np.float64],
-    phi: NDArray[np.float64],
-    angles: NDArray[np.float64],
-    max_range: float,
-    eps: float,
-    out: NDArray[np.float64],
-) -> None:
-    """``out[i, k]`` = the range of ray ``k`` of vessel ``i``, at bearing ``angles[k]`` relative to its heading
-    ``phi[i]`` (the directions by the angle-addition formulas: one cos and sin per vessel, not per ray)."""
-    ca, sa = np.cos(angles), np.sin(angles)
-    for i in prange(x.size):
-        cp, sp = math.cos(phi[i]), math.sin(phi[i])
-        for k in range(angles.size):
-            c, s = cp * ca[k] - sp * sa[k], sp * ca[k] + cp * sa[k]
-            out[i, k] = _cast(table, pad, x[i], y[i], c, s, max_range, eps)
-
-
 @njit(cache=True, nogil=True)
 def _keeps_clear(
     table: NDArray[np.uint8],
