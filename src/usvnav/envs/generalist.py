@@ -209,22 +209,25 @@ def shield_moves(
     :meth:`CollisionRaster.sense` at ``depth``; None: computed here for the vessels that need it), at the
     longest lookahead up to ``depth`` that leaves a vessel some move; where not even one move is clear, the
     moves reaching farthest (``reach``)."""
-    first = margin_keep if margin_keep is not None else keep
-    assert first is not None
-    allowed, reach = first.copy(), reach.copy()
     none = np.empty(0)
-    for d in range(depth, 0, -1):
-        if d == depth and first is keep:
-            continue
+
+    def plain(rows: NDArray[np.intp], d: int) -> tuple[NDArray[np.bool_], FloatArray]:
+        return raster.sense(x[rows], y[rows], phi[rows], speed[rows], none, 0.0, SINGLE_ACTIONS_RAD, d)[1:]
+
+    reach = reach.copy()
+    if margin_keep is None:
+        assert keep is not None
+        allowed = keep.copy()
+    else:
+        allowed = margin_keep.copy()
+        stuck = np.flatnonzero(~allowed.any(axis=1))
+        if stuck.size:
+            allowed[stuck], reach[stuck] = (keep[stuck], reach[stuck]) if keep is not None else plain(stuck, depth)
+    for d in range(depth - 1, 0, -1):  # shorter lookaheads for the vessels still without a move
         stuck = np.flatnonzero(~allowed.any(axis=1))
         if stuck.size == 0:
             return allowed
-        if d == depth and keep is not None:
-            allowed[stuck] = keep[stuck]
-            continue
-        _, allowed[stuck], reach[stuck] = raster.sense(
-            x[stuck], y[stuck], phi[stuck], speed[stuck], none, 0.0, SINGLE_ACTIONS_RAD, d
-        )
+        allowed[stuck], reach[stuck] = plain(stuck, d)
     blocked = ~allowed.any(axis=1)
     allowed[blocked] = reach[blocked] >= reach[blocked].max(axis=1, keepdims=True)
     return allowed
