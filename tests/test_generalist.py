@@ -76,18 +76,25 @@ def test_axis_aligned_and_diagonal_rays_by_hand():
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.integers(0, 10_000), st.floats(10.0, 300.0))
-def test_ray_fans_are_the_rays(seed, max_range):
+@given(st.integers(0, 10_000), st.floats(10.0, 300.0), st.integers(1, 13))
+def test_ray_fans_are_the_rays(seed, max_range, n_angles):
+    """Fans of any size (rays are marched four at a time, so also the groups of one to three) read the ranges of
+    the single rays; from land or off the map every ray reads 0."""
     grid = generated_map(seed, size=128)
     raster = CollisionRaster.build(grid, 0)
     rng = np.random.default_rng(seed)
     x, y = water_points(grid, 40, rng)
     phi = rng.uniform(-math.pi, math.pi, 40)
-    angles = np.linspace(0, 2 * math.pi, 12, endpoint=False)
+    angles = np.linspace(0, 2 * math.pi, n_angles, endpoint=False)
     fan = raster.exact_ray_fans(x, y, phi, angles, max_range)
-    assert fan.shape == (40, 12) and np.all((fan >= 0) & (fan <= max_range))
-    ref = bisected_ranges(raster, np.repeat(x, 12), np.repeat(y, 12), (phi[:, None] + angles).ravel(), max_range)
+    assert fan.shape == (40, n_angles) and np.all((fan >= 0) & (fan <= max_range))
+    ref = bisected_ranges(
+        raster, np.repeat(x, n_angles), np.repeat(y, n_angles), (phi[:, None] + angles).ravel(), max_range
+    )
     np.testing.assert_allclose(fan.ravel(), ref, atol=1e-6)
+    land = np.argwhere(grid.occ)[0]
+    off = np.array([[land[1] + 0.5, land[0] + 0.5], [-5.0, 3.0], [3.0, grid.height + 9.0], [np.nan, 1.0]])
+    assert not raster.exact_ray_fans(off[:, 0], off[:, 1], np.zeros(4), angles, max_range).any()
 
 
 @pytest.mark.parametrize("family", FAMILIES)

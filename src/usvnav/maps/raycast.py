@@ -7,6 +7,10 @@ from land the ray jumps by the raster's per-cell lower bound on the obstacle dis
 grid line to grid line and tests the (at most four) squares whose closure holds each crossing point, so no
 corner or edge contact is missed. The readings are exact, not sampled: ``tests/test_generalist.py`` checks them
 against a bisection on the exact segment test.
+
+Each step of a ray depends on the one before (where it is decides how far it jumps), so one ray at a time
+leaves the processor waiting on every lookup; the fans and the shield march :data:`LANES` rays in lockstep
+(:func:`_cast_group`), whose steps overlap: the same numbers, 1.5-1.8 x faster.
 """
 
 from __future__ import annotations
@@ -19,25 +23,22 @@ from numpy.typing import NDArray
 
 LAND = 255
 """The value of an obstacle cell in the ray table (water cells hold their jump, 0..254 px)."""
+LANES = 4
+"""Rays marched in lockstep by :func:`_cast_group`."""
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _touches(table: NDArray[np.uint8], pad: int, px: float, py: float, eps: float) -> bool:
-    """Whether the point lies in the closure of an obstacle square of the padded grid (indices clipped into the
-    obstacle padding, so off the map is land)."""
-    h, w = table.shape
-    x_lo = min(max(int(math.floor(px - eps)) + pad, 0), w - 1)
-    x_hi = min(max(int(math.floor(px + eps)) + pad, 0), w - 1)
-    y_lo = min(max(int(math.floor(py - eps)) + pad, 0), h - 1)
-    y_hi = min(max(int(math.floor(py + eps)) + pad, 0), h - 1)
-    for iy in range(y_lo, y_hi + 1):
-        for ix in range(x_lo, x_hi + 1):
-            if table[iy, ix] == LAND:
-                return True
-    return False
+    """Whether the point lies in the closure of an obstacle square of the padded grid: the (at most four) squares
+    within ``eps`` of it. The point must lie inside the padding's outer ring (see :func:`_enters`)."""
+    x_lo, x_hi = int(math.floor(px - eps)) + pad, int(math.floor(px + eps)) + pad
+    y_lo, y_hi = int(math.floor(py - eps)) + pad, int(math.floor(py + eps)) + pad
+    return (
+        table[y_lo, x_lo] == LAND or table[y_lo, x_hi] == LAND or table[y_hi, x_lo] == LAND or table[y_hi, x_hi] == LAND
+    )
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _next_crossing(p: float, d: float, eps: float) -> float:
     """Parameter (distance along a unit direction component ``d``) to the next integer grid line ahead of ``p``."""
     if d > 1e-12:
@@ -53,27 +54,90 @@ def _next_crossing(p: float, d: float, eps: float) -> float:
     return math.inf
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _enters(table: NDArray[np.uint8], pad: int, x0: float, y0: float) -> bool:
+    """Whether a ray from ``(x0, y0)`` has any range: the point is finite and its cell a water cell of the padded
+    grid (a point off the grid lies in its obstacle padding, one on land touches it: range 0). From a water
+    cell a ray never leaves the padding's first ring (jumps stay clear of obstacles, walks stop on touching
+    one), so the march needs no clipping."""
+    if not (math.isfinite(x0) and math.isfinite(y0)):
+        return False
+    h, w = table.shape
+    ix, iy = int(math.floor(x0)) + pad, int(math.floor(y0)) + pad
+    return 0 <= ix < w and 0 <= iy < h and table[iy, ix] != LAND
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _march(
+    table: NDArray[np.uint8], pad: int, x0: float, y0: float, c: float, s: float, t: float, max_range: float, eps: float
+) -> tuple[float, bool]:
+    """One step of a ray at range ``t``: ``(t, done)``. Far from land it jumps by the cell's lower bound on the
+    obstacle distance; near land it tests the squares at the point, then goes on to the next grid line."""
+    px, py = x0 + t * c, y0 + t * s
+    jump = float(table[int(math.floor(py)) + pad, int(math.floor(px)) + pad])
+    if jump < 1.0 or jump == LAND:
+        if _touches(table, pad, px, py, eps):
+            return t, True
+        jump = min(_next_crossing(px, c, eps), _next_crossing(py, s, eps))
+    t += jump
+    if t >= max_range:
+        return max_range, True
+    return t, False
+
+
 @njit(cache=True, nogil=True)
 def _cast(
     table: NDArray[np.uint8], pad: int, x0: float, y0: float, c: float, s: float, max_range: float, eps: float
 ) -> float:
     """The range of one ray from ``(x0, y0)`` along the unit direction ``(c, s)``."""
-    if not (math.isfinite(x0) and math.isfinite(y0)):
+    if not _enters(table, pad, x0, y0):
         return 0.0
-    h, w = table.shape
-    t = 0.0
-    while True:
-        px, py = x0 + t * c, y0 + t * s
-        ix = min(max(int(math.floor(px)) + pad, 0), w - 1)
-        iy = min(max(int(math.floor(py)) + pad, 0), h - 1)
-        jump = float(table[iy, ix])
-        if jump < 1.0 or jump == LAND:  # near land: test the squares here, then on to the next grid line
-            if _touches(table, pad, px, py, eps):
-                return t
-            jump = min(_next_crossing(px, c, eps), _next_crossing(py, s, eps))
-        t += jump
-        if t >= max_range:
-            return max_range
+    t, done = 0.0, False
+    while not done:
+        t, done = _march(table, pad, x0, y0, c, s, t, max_range, eps)
+    return t
+
+
+@njit(cache=True, nogil=True)
+def _cast_group(
+    table: NDArray[np.uint8],
+    pad: int,
+    x0: float,
+    y0: float,
+    c: NDArray[np.float64],
+    s: NDArray[np.float64],
+    j0: int,
+    max_range: float,
+    eps: float,
+    out: NDArray[np.float64],
+) -> None:
+    """``out[j]`` = the range of the ray along ``(c[j], s[j])`` from ``(x0, y0)`` for ``j`` in ``j0 .. j0 + 3``
+    (those below ``c.size``): four rays marched in lockstep, whose independent steps the processor overlaps
+    (each ray's own steps depend one on the next); the same numbers as four :func:`_cast`."""
+    n = min(c.size - j0, LANES)
+    if not _enters(table, pad, x0, y0):
+        out[j0 : j0 + n] = 0.0
+        return
+    c0, s0, c1, s1 = c[j0], s[j0], c[min(j0 + 1, c.size - 1)], s[min(j0 + 1, c.size - 1)]
+    c2, s2, c3, s3 = c[min(j0 + 2, c.size - 1)], s[min(j0 + 2, c.size - 1)], c[j0 + n - 1], s[j0 + n - 1]
+    t0 = t1 = t2 = t3 = 0.0
+    d0, d1, d2, d3 = False, n < 2, n < 3, n < 4
+    while not (d0 and d1 and d2 and d3):
+        if not d0:
+            t0, d0 = _march(table, pad, x0, y0, c0, s0, t0, max_range, eps)
+        if not d1:
+            t1, d1 = _march(table, pad, x0, y0, c1, s1, t1, max_range, eps)
+        if not d2:
+            t2, d2 = _march(table, pad, x0, y0, c2, s2, t2, max_range, eps)
+        if not d3:
+            t3, d3 = _march(table, pad, x0, y0, c3, s3, t3, max_range, eps)
+    out[j0] = t0
+    if n > 1:
+        out[j0 + 1] = t1
+    if n > 2:
+        out[j0 + 2] = t2
+    if n > 3:
+        out[j0 + 3] = t3
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -100,56 +164,53 @@ def _keeps_clear(
     pad: int,
     x: float,
     y: float,
-    phi: float,
+    heading: float,
     v: float,
     turns: NDArray[np.float64],
+    rank: NDArray[np.int64],
+    straight_first: NDArray[np.int64],
     depth: int,
     eps: float,
+    c: NDArray[np.float64],
+    s: NDArray[np.float64],
+    r: NDArray[np.float64],
 ) -> bool:
     """Whether some sequence of ``depth`` moves of length ``v`` (each a heading change in ``turns``, then a
-    straight move) from the pose stays clear. Depth first with early exit; ``turns`` is tried in its order."""
-    for k in range(turns.size):
-        heading = phi + turns[k]
-        c, s = math.cos(heading), math.sin(heading)
-        r = _cast(table, pad, x, y, c, s, depth * v + 1.0, eps)
-        if r > depth * v:  # straight on for the rest stays clear
-            return True
-        if r > v and depth > 1 and _keeps_clear(table, pad, x + v * c, y + v * s, heading, v, turns, depth - 1, eps):
-            return True
+    straight move) from the pose stays clear: the first move's turns tried in the order ``rank`` (indices into
+    ``turns``), :data:`LANES` at a time, deeper moves' straight on first (``straight_first``); early exit.
+    ``c``, ``s``, ``r`` are scratch of ``LANES`` floats."""
+    for g in range(0, rank.size, LANES):
+        n = min(LANES, rank.size - g)
+        for q in range(n):
+            h = heading + turns[rank[g + q]]
+            c[q], s[q] = math.cos(h), math.sin(h)
+        _cast_group(table, pad, x, y, c[:n], s[:n], 0, depth * v + 1.0, eps, r)
+        for q in range(n):
+            if r[q] > depth * v:  # straight on for the rest stays clear
+                return True
+        if depth < 2:
+            continue
+        c2, s2, r2 = np.empty(LANES), np.empty(LANES), np.empty(LANES)
+        for q in range(n):
+            h = heading + turns[rank[g + q]]
+            if r[q] > v and _keeps_clear(
+                table, pad, x + v * c[q], y + v * s[q], h, v, turns, straight_first, straight_first, depth - 1, eps,
+                c2, s2, r2,
+            ):  # fmt: skip
+                return True
     return False
 
 
 @njit(cache=True, nogil=True)
-def _settle(
-    table: NDArray[np.uint8],
-    pad: int,
-    x: float,
-    y: float,
-    heading: float,
-    v: float,
-    turns: NDArray[np.float64],
-    order: NDArray[np.float64],
-    score: NDArray[np.float64],
-    depth: int,
-    eps: float,
-) -> bool:
-    """:func:`_keeps_clear` from the pose a first move reached, with that pose's turns tried best ``score``
-    first (the range the first pose's fan saw along the same heading): usually an early try settles it.
-    ``score`` is used up (tried turns are set to -inf)."""
-    for _ in range(turns.size):
-        k = 0  # the best untried turn (no allocation in the hot loop)
-        for m in range(1, turns.size):
-            if score[m] > score[k]:
-                k = m
-        score[k] = -math.inf
-        h = heading + turns[k]
-        c, s = math.cos(h), math.sin(h)
-        r = _cast(table, pad, x, y, c, s, depth * v + 1.0, eps)
-        if r > depth * v:
-            return True
-        if r > v and depth > 1 and _keeps_clear(table, pad, x + v * c, y + v * s, h, v, order, depth - 1, eps):
-            return True
-    return False
+def _rank_by(score: NDArray[np.float64], rank: NDArray[np.int64]) -> None:
+    """``rank`` = the indices of ``score`` from highest to lowest (ties: lower index first; insertion sort of a
+    dozen numbers, no allocation)."""
+    for k in range(score.size):
+        m = k
+        while m > 0 and score[rank[m - 1]] < score[k]:
+            rank[m] = rank[m - 1]
+            m -= 1
+        rank[m] = k
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -164,7 +225,7 @@ def sense_fans(
     sensor_range: float,
     turns: NDArray[np.float64],
     ray_of_turn: NDArray[np.int64],
-    order: NDArray[np.float64],
+    straight_first: NDArray[np.int64],
     same_heading: NDArray[np.int64],
     depth: int,
     eps: float,
@@ -181,37 +242,51 @@ def sense_fans(
     turning by it and moving ``speed[i]`` starts a sequence of ``depth`` clear moves. From the pose the first
     move reaches, the turns are tried best first by the range the fan saw along the same heading
     (``same_heading[k, m]``: the turn of the fan whose heading turn ``k`` then turn ``m`` sail, or -1), deeper
-    in ``order``. Directions by the angle-addition formulas, one cos and sin per vessel."""
+    straight on first (``straight_first``: turn indices). Directions by the angle-addition formulas, one cos and
+    sin per vessel; rays marched :data:`LANES` at a time (:func:`_cast_group`)."""
     ca, sa = np.cos(angles), np.sin(angles)
     ct, st = np.cos(turns), np.sin(turns)
-    score_rows = np.empty((x.size, turns.size))
+    n_turns, width = turns.size, max(angles.size, turns.size)
+    dirs = np.empty((x.size, 2, width))
+    work = np.empty((x.size, 4, max(n_turns, LANES)))
+    ranks = np.empty((x.size, n_turns), np.int64)
     for i in prange(x.size):
         cp, sp = math.cos(phi[i]), math.sin(phi[i])
+        c, s = dirs[i, 0], dirs[i, 1]
         for j in range(angles.size):
-            c, s = cp * ca[j] - sp * sa[j], sp * ca[j] + cp * sa[j]
-            rays[i, j] = _cast(table, pad, x[i], y[i], c, s, sensor_range, eps)
+            c[j], s[j] = cp * ca[j] - sp * sa[j], sp * ca[j] + cp * sa[j]
+        for j in range(0, angles.size, LANES):
+            _cast_group(table, pad, x[i], y[i], c[: angles.size], s[: angles.size], j, sensor_range, eps, rays[i])
         v = speed[i]
         lookahead = max(depth, 1)
         cap = lookahead * v + 1.0
-        for k in range(turns.size):
-            c, s = cp * ct[k] - sp * st[k], sp * ct[k] + cp * st[k]
+        n = 0  # the turns without a ray of the fan that reaches far enough: cast here, LANES at a time
+        for k in range(n_turns):
             j = ray_of_turn[k]
-            r = (
-                min(rays[i, j], cap)
-                if j >= 0 and cap <= sensor_range
-                else _cast(table, pad, x[i], y[i], c, s, cap, eps)
-            )
-            reach[i, k] = r
-            keep[i, k] = depth > 0 and r > depth * v
+            if j >= 0 and cap <= sensor_range:
+                reach[i, k] = min(rays[i, j], cap)
+            else:
+                ranks[i, n] = k
+                c[n], s[n] = cp * ct[k] - sp * st[k], sp * ct[k] + cp * st[k]
+                n += 1
+        for g in range(0, n, LANES):
+            _cast_group(table, pad, x[i], y[i], c[:n], s[:n], g, cap, eps, work[i, 0])
+        for q in range(n):
+            reach[i, ranks[i, q]] = work[i, 0, q]
+        for k in range(n_turns):
+            keep[i, k] = depth > 0 and reach[i, k] > depth * v
         if depth < 2:
             continue
-        score = score_rows[i]
-        for k in range(turns.size):
+        score, rank = work[i, 0, :n_turns], ranks[i]
+        for k in range(n_turns):
             r = reach[i, k]
             if keep[i, k] or r <= v:
                 continue
-            for m in range(turns.size):
+            for m in range(n_turns):
                 score[m] = reach[i, same_heading[k, m]] if same_heading[k, m] >= 0 else -1.0
-            c, s = cp * ct[k] - sp * st[k], sp * ct[k] + cp * st[k]
-            h = phi[i] + turns[k]
-            keep[i, k] = _settle(table, pad, x[i] + v * c, y[i] + v * s, h, v, turns, order, score, depth - 1, eps)
+            _rank_by(score, rank)
+            c0, s0 = cp * ct[k] - sp * st[k], sp * ct[k] + cp * st[k]
+            keep[i, k] = _keeps_clear(
+                table, pad, x[i] + v * c0, y[i] + v * s0, phi[i] + turns[k], v, turns, rank, straight_first,
+                depth - 1, eps, work[i, 1], work[i, 2], work[i, 3],
+            )  # fmt: skip
