@@ -92,9 +92,9 @@ def test_ray_fans_are_the_rays(seed, max_range, n_angles):
         raster, np.repeat(x, n_angles), np.repeat(y, n_angles), (phi[:, None] + angles).ravel(), max_range
     )
     np.testing.assert_allclose(fan.ravel(), ref, atol=1e-6)
-    land = np.argwhere(grid.occ)[0]
-    off = np.array([[land[1] + 0.5, land[0] + 0.5], [-5.0, 3.0], [3.0, grid.height + 9.0], [np.nan, 1.0]])
-    assert not raster.exact_ray_fans(off[:, 0], off[:, 1], np.zeros(4), angles, max_range).any()
+    land = [[ix + 0.5, iy + 0.5] for iy, ix in np.argwhere(grid.occ)[:1]]  # open-water maps have none
+    off = np.array([*land, [-5.0, 3.0], [3.0, grid.height + 9.0], [np.nan, 1.0]])
+    assert not raster.exact_ray_fans(off[:, 0], off[:, 1], np.zeros(len(off)), angles, max_range).any()
 
 
 @pytest.mark.parametrize("family", FAMILIES)

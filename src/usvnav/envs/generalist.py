@@ -227,7 +227,10 @@ def shield_moves(
         stuck = np.flatnonzero(~allowed.any(axis=1))
         if stuck.size == 0:
             return allowed
-        allowed[stuck], reach[stuck] = plain(stuck, d)
+        if d == 1:  # one move: clear iff its range exceeds the step (reach is capped above it)
+            allowed[stuck] = reach[stuck] > speed[stuck, None]
+        else:
+            allowed[stuck], reach[stuck] = plain(stuck, d)
     blocked = ~allowed.any(axis=1)
     allowed[blocked] = reach[blocked] >= reach[blocked].max(axis=1, keepdims=True)
     return allowed
@@ -281,8 +284,8 @@ class GeneralistCore(BatchedCore):
         self.final_mask = self.mask.copy()
         self._reach = np.zeros((num_envs, self.n_actions))
         """The range along each move's heading at the last sensed pose (see :meth:`_move_collides`)."""
-        self._sensed = np.full((num_envs, 5), np.nan)
-        """The ``(x, y, phi, speed, entry)`` at which each env was last sensed."""
+        self._sensed = np.full((5, num_envs), np.nan)
+        """The ``x, y, phi, speed, entry`` at which each env was last sensed."""
 
     @classmethod
     def build(
@@ -394,21 +397,24 @@ class GeneralistCore(BatchedCore):
             plain = None if margin is not None else keep
             mask = shield_moves(self.raster, ax, ay, phi, speed, depth, reach, plain, margin)
         self._reach[idx] = reach
-        self._sensed[idx] = np.stack([x, y, phi, speed, entry], axis=1)
+        for k, value in enumerate((x, y, phi, speed, entry)):
+            self._sensed[k, idx] = value
+        obs = np.empty((idx.size, self.obs_dim), np.float32)
+        n = cfg.n_rays
+        np.divide(rays, r, out=obs[:, :n], casting="same_kind")
         goal = self.pool.goals[entry]
         dx, dy = goal[:, 0] - x, goal[:, 1] - y
         d = np.hypot(dx, dy)
         rel = np.arctan2(dy, dx) - phi
-        parts = [rays / r, np.cos(rel)[:, None], np.sin(rel)[:, None], (d / (d + r))[:, None]]
-        parts.append((SINGLE_ACTIONS_DEG[self.prev_action[idx]] / 60.0)[:, None])
-        parts.append((speed / r)[:, None])
+        obs[:, n], obs[:, n + 1], obs[:, n + 2] = np.cos(rel), np.sin(rel), d / (d + r)
+        obs[:, n + 3], obs[:, n + 4] = SINGLE_ACTIONS_DEG[self.prev_action[idx]] / 60.0, speed / r
         if cfg.chart:
             _, h, w = self.pool.fields.shape
             ix, iy = np.clip(np.floor(x).astype(np.int64), 0, w - 1), np.clip(np.floor(y).astype(np.int64), 0, h - 1)
             down = self._descent[entry, iy, ix] - phi
             g = np.minimum(self.to_go[idx], 1e6)
-            parts += [np.cos(down)[:, None], np.sin(down)[:, None], (g / (g + r))[:, None]]
-        return np.concatenate(parts, axis=1).astype(np.float32), mask
+            obs[:, n + 5], obs[:, n + 6], obs[:, n + 7] = np.cos(down), np.sin(down), g / (g + r)
+        return obs, mask
 
     def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         lo = np.concatenate([np.zeros(self.config.n_rays), [-1.0, -1.0, 0.0, -1.0, 0.0]])
@@ -424,7 +430,9 @@ class GeneralistCore(BatchedCore):
         last sensed, the ray along the move's heading already answered (a move is clear iff the range along it
         exceeds the step length, the segment test's semantics, tested); elsewhere the exact segment test."""
         x, y, entry = self.x, self.y, self.entry
-        fresh = (np.stack([x, y, self.phi, self.speed, entry], axis=1) == self._sensed).all(axis=1)
+        sensed = self._sensed
+        fresh = (x == sensed[0]) & (y == sensed[1]) & (self.phi == sensed[2]) & (self.speed == sensed[3])
+        fresh &= entry == sensed[4]
         collision = self._reach[np.arange(self.num_envs), a] <= self.speed
         stale = np.flatnonzero(~fresh)
         if stale.size:

@@ -46,15 +46,16 @@ def _fan_plan(
     angles_bytes: bytes, turns_bytes: bytes
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
     """For :meth:`CollisionRaster.sense`: the sensor ray of each turn's bearing (or -1), the turns' indices
-    straight on first, and the turn of the same heading as turn ``k`` then turn ``m`` (or -1). Cached per fan."""
+    straight on first, and for turn ``k`` then turn ``m`` the ray of the fan nearest in bearing to the heading
+    they sail (without a fan: the turn nearest in bearing). Cached per fan."""
     angles, turns = np.frombuffer(angles_bytes), np.frombuffer(turns_bytes)
     same = np.column_stack([angles[None, :] == turns[:, None], np.ones(turns.size, bool)])
     ray_of_turn = np.where(same[:, :-1].any(axis=1), same.argmax(axis=1), -1).astype(np.int64)
     straight_first = np.argsort(np.abs(turns), kind="stable").astype(np.int64)
-    twice = np.isclose((turns[:, None] + turns[None, :])[:, :, None], turns[None, None, :], rtol=0, atol=1e-9)
-    twice = np.concatenate([twice, np.ones((turns.size, turns.size, 1), bool)], axis=2)  # argmax of no turns: -1
-    same_heading = np.where(twice[:, :, :-1].any(axis=2), twice.argmax(axis=2), -1).astype(np.int64)
-    return ray_of_turn, straight_first, same_heading
+    sensed = angles if angles.size else turns
+    off = (turns[:, None, None] + turns[None, :, None]) - sensed[None, None, :]
+    nearest = np.abs((off + np.pi) % (2 * np.pi) - np.pi).argmin(axis=2).astype(np.int64)
+    return ray_of_turn, straight_first, nearest
 
 
 @dataclass(frozen=True, eq=False)
@@ -279,13 +280,13 @@ class CollisionRaster:
 
         x, y, phi, speed = (np.ascontiguousarray(v, np.float64).ravel() for v in (x, y, phi, speed))
         angles, turns = np.asarray(angles, np.float64), np.asarray(turns, np.float64)
-        ray_of_turn, straight_first, same_heading = _fan_plan(angles.tobytes(), turns.tobytes())
+        ray_of_turn, straight_first, nearest = _fan_plan(angles.tobytes(), turns.tobytes())
         rays = np.empty((x.size, angles.size))
         keep = np.zeros((x.size, turns.size), np.bool_)
         reach = np.zeros((x.size, turns.size))
         sense_fans(
             self._ray_table(), _PAD, x, y, phi, speed, angles, float(sensor_range), turns, ray_of_turn, straight_first,
-            same_heading, int(depth), EPS, rays, keep, reach,
+            nearest, int(depth), EPS, rays, keep, reach,
         )  # fmt: skip
         return rays, keep, reach
 

@@ -164,9 +164,11 @@ def _keeps_clear(
     pad: int,
     x: float,
     y: float,
-    heading: float,
+    ch: float,
+    sh: float,
     v: float,
-    turns: NDArray[np.float64],
+    ct: NDArray[np.float64],
+    st: NDArray[np.float64],
     rank: NDArray[np.int64],
     straight_first: NDArray[np.int64],
     depth: int,
@@ -175,15 +177,25 @@ def _keeps_clear(
     s: NDArray[np.float64],
     r: NDArray[np.float64],
 ) -> bool:
-    """Whether some sequence of ``depth`` moves of length ``v`` (each a heading change in ``turns``, then a
-    straight move) from the pose stays clear: the first move's turns tried in the order ``rank`` (indices into
-    ``turns``), :data:`LANES` at a time, deeper moves' straight on first (``straight_first``); early exit.
-    ``c``, ``s``, ``r`` are scratch of ``LANES`` floats."""
-    for g in range(0, rank.size, LANES):
-        n = min(LANES, rank.size - g)
-        for q in range(n):
-            h = heading + turns[rank[g + q]]
-            c[q], s[q] = math.cos(h), math.sin(h)
+    """Whether some sequence of ``depth`` moves of length ``v`` (each a heading change of cosine and sine
+    ``ct``, ``st``, then a straight move) from the point ``(x, y)`` heading ``(ch, sh)`` stays clear: the first
+    move's turns tried in the order ``rank`` (turn indices), :data:`LANES` at a time, deeper moves' straight on
+    first (``straight_first``); early exit. A move whose end lies on land is blocked without casting. ``c``,
+    ``s``, ``r`` are scratch of ``LANES`` floats."""
+    h_max, w_max = table.shape
+    nxt = 0
+    while nxt < rank.size:
+        n = 0  # the next LANES turns whose move does not end on land
+        while n < LANES and nxt < rank.size:
+            m = rank[nxt]
+            cq, sq = ch * ct[m] - sh * st[m], sh * ct[m] + ch * st[m]
+            ix, iy = int(math.floor(x + v * cq)) + pad, int(math.floor(y + v * sq)) + pad
+            if 0 <= ix < w_max and 0 <= iy < h_max and table[iy, ix] != LAND:
+                c[n], s[n] = cq, sq
+                n += 1
+            nxt += 1
+        if n == 0:
+            return False
         _cast_group(table, pad, x, y, c[:n], s[:n], 0, depth * v + 1.0, eps, r)
         for q in range(n):
             if r[q] > depth * v:  # straight on for the rest stays clear
@@ -192,10 +204,9 @@ def _keeps_clear(
             continue
         c2, s2, r2 = np.empty(LANES), np.empty(LANES), np.empty(LANES)
         for q in range(n):
-            h = heading + turns[rank[g + q]]
             if r[q] > v and _keeps_clear(
-                table, pad, x + v * c[q], y + v * s[q], h, v, turns, straight_first, straight_first, depth - 1, eps,
-                c2, s2, r2,
+                table, pad, x + v * c[q], y + v * s[q], c[q], s[q], v, ct, st, straight_first, straight_first,
+                depth - 1, eps, c2, s2, r2,
             ):  # fmt: skip
                 return True
     return False
@@ -226,7 +237,7 @@ def sense_fans(
     turns: NDArray[np.float64],
     ray_of_turn: NDArray[np.int64],
     straight_first: NDArray[np.int64],
-    same_heading: NDArray[np.int64],
+    nearest: NDArray[np.int64],
     depth: int,
     eps: float,
     rays: NDArray[np.float64],
@@ -240,10 +251,10 @@ def sense_fans(
     capped at ``max(depth, 1) * speed[i] + 1`` (read off the fan where ``ray_of_turn[k]`` names a ray of the
     same bearing and the fan reaches that far: the same number), and with ``depth`` > 0 ``keep[i, k]``: whether
     turning by it and moving ``speed[i]`` starts a sequence of ``depth`` clear moves. From the pose the first
-    move reaches, the turns are tried best first by the range the fan saw along the same heading
-    (``same_heading[k, m]``: the turn of the fan whose heading turn ``k`` then turn ``m`` sail, or -1), deeper
+    move reaches, the turns are tried best first by the range the vessel sensed nearest to the heading they sail
+    (``nearest[k, m]``: the ray of the fan, without one the turn, for turn ``k`` then turn ``m``), deeper
     straight on first (``straight_first``: turn indices). Directions by the angle-addition formulas, one cos and
-    sin per vessel; rays marched :data:`LANES` at a time (:func:`_cast_group`)."""
+    sin per vessel (the shield's deeper moves too); rays marched :data:`LANES` at a time (:func:`_cast_group`)."""
     ca, sa = np.cos(angles), np.sin(angles)
     ct, st = np.cos(turns), np.sin(turns)
     n_turns, width = turns.size, max(angles.size, turns.size)
@@ -278,15 +289,16 @@ def sense_fans(
         if depth < 2:
             continue
         score, rank = work[i, 0, :n_turns], ranks[i]
+        sensed = rays[i] if angles.size else reach[i]
         for k in range(n_turns):
             r = reach[i, k]
             if keep[i, k] or r <= v:
                 continue
             for m in range(n_turns):
-                score[m] = reach[i, same_heading[k, m]] if same_heading[k, m] >= 0 else -1.0
+                score[m] = sensed[nearest[k, m]]
             _rank_by(score, rank)
             c0, s0 = cp * ct[k] - sp * st[k], sp * ct[k] + cp * st[k]
             keep[i, k] = _keeps_clear(
-                table, pad, x[i] + v * c0, y[i] + v * s0, phi[i] + turns[k], v, turns, rank, straight_first,
-                depth - 1, eps, work[i, 1], work[i, 2], work[i, 3],
+                table, pad, x[i] + v * c0, y[i] + v * s0, c0, s0, v, ct, st, rank, straight_first, depth - 1, eps,
+                work[i, 1], work[i, 2], work[i, 3],
             )  # fmt: skip
