@@ -410,8 +410,9 @@ class GeneralistCore(BatchedCore):
         obs[:, n + 3], obs[:, n + 4] = SINGLE_ACTIONS_DEG[self.prev_action[idx]] / 60.0, speed / r
         if cfg.chart:
             _, h, w = self.pool.fields.shape
-            ix, iy = np.clip(np.floor(x).astype(np.int64), 0, w - 1), np.clip(np.floor(y).astype(np.int64), 0, h - 1)
-            down = self._descent[entry, iy, ix] - phi
+            ix, iy = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+            cell = (entry * h + np.clip(iy, 0, h - 1, out=iy)) * w + np.clip(ix, 0, w - 1, out=ix)
+            down = self._descent.reshape(-1).take(cell) - phi
             g = np.minimum(self.to_go[idx], 1e6)
             obs[:, n + 5], obs[:, n + 6], obs[:, n + 7] = np.cos(down), np.sin(down), g / (g + r)
         return obs, mask

@@ -57,8 +57,8 @@ class MissionPool:
         _, h, w = self.fields.shape
         ix, iy = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
         inside = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
-        out = np.full(np.shape(x), np.inf)
-        out[inside] = self.fields[entry[inside], iy[inside], ix[inside]]
+        cell = (np.asarray(entry, np.int64) * h + iy) * w + ix  # one flat gather (three index arrays cost more)
+        out: NDArray[np.float64] = np.where(inside, self.fields.reshape(-1).take(np.where(inside, cell, 0)), np.inf)
         return out
 
 
