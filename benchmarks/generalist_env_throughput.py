@@ -4,10 +4,14 @@ often: the expensive case). ``--actions allowed`` draws them among the actions t
 mask-aware policy does: the vessel then lives near land longer, where the shield looks ahead); ``any`` ignores
 the mask (vessels crash within a few steps and restart).
 
+Several shield lookaheads (``--shield 2,0``: the default 2-step shield, and no shield as the baseline) are stepped
+in the same process, their repeats interleaved, so the machine's drift (this VM's speed varies by about 25% over
+an hour) falls on all of them alike; each is reported with its ratio to the last one.
+
 Usage::
 
-    python benchmarks/generalist_env_throughput.py [--envs 1024] [--maps 64] [--rays 24] [--no-chart] [--shield K]
-        [--actions allowed|any]
+    python benchmarks/generalist_env_throughput.py [--envs 1024] [--maps 64] [--rays 24] [--no-chart]
+        [--shield 2,0] [--actions allowed|any]
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--rays", type=int, default=24)
     ap.add_argument("--chart", action=argparse.BooleanOptionalAction, default=True)
-    ap.add_argument("--shield", type=int, default=GeneralistConfig.shield, help="shield lookahead (steps; 0: off)")
+    ap.add_argument("--shield", default=f"{GeneralistConfig.shield},0", help="shield lookaheads to compare (0: off)")
     ap.add_argument("--actions", choices=("allowed", "any"), default="allowed")
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--repeats", type=int, default=5)
@@ -39,35 +43,42 @@ def main() -> None:
     t0 = time.perf_counter()
     maps = [generated_map(seed, size=args.size) for seed in range(args.maps)]
     t1 = time.perf_counter()
-    cfg = GeneralistConfig(n_rays=args.rays, chart=args.chart, shield=args.shield, goals_per_map=4)
-    core = GeneralistCore(maps, args.envs, cfg)
+    shields = [int(k) for k in args.shield.split(",")]
+    cores = {}
+    for k in shields:
+        cfg = GeneralistConfig(n_rays=args.rays, chart=args.chart, shield=k, goals_per_map=4)
+        cores[k] = GeneralistCore(maps, args.envs, cfg)
+        cores[k].reset(seed=0)
     t2 = time.perf_counter()
-    core.reset(seed=0)
-    rng = np.random.default_rng(0)
-    u = rng.random((args.steps, args.envs, core.n_actions))
+    u = np.random.default_rng(0).random((args.steps, args.envs, cores[shields[0]].n_actions))
 
-    def draw(k: int) -> np.ndarray:  # uniform among the allowed actions (or all): argmax of masked noise
+    def draw(core: GeneralistCore, k: int) -> np.ndarray:  # uniform among the allowed actions (or all)
         return np.argmax(np.where(core.mask, u[k], -1.0) if args.actions == "allowed" else u[k], axis=1)
 
-    core.step(draw(0))  # compile and warm up
-    rates, ended = [], 0
+    rates: dict[int, list[float]] = {k: [] for k in shields}
+    ended = dict.fromkeys(shields, 0)
+    for core in cores.values():
+        core.step(draw(core, 0))  # compile and warm up
     for _ in range(args.repeats):
-        t = time.perf_counter()
-        for k in range(args.steps):
-            out = core.step(draw(k))
-            ended += int((out.terminated | out.truncated).sum())
-        rates.append(args.steps * args.envs / (time.perf_counter() - t))
+        for k, core in cores.items():
+            t = time.perf_counter()
+            for step in range(args.steps):
+                out = core.step(draw(core, step))
+                ended[k] += int((out.terminated | out.truncated).sum())
+            rates[k].append(args.steps * args.envs / (time.perf_counter() - t))
     print(
-        f"{args.maps} maps of {args.size} px generated in {t1 - t0:.1f} s; atlas + mission pool "
-        f"({core.pool.size} goals) in {t2 - t1:.1f} s; N = {args.envs}, {args.rays} rays, chart {args.chart}, "
-        f"shield {args.shield}, "
+        f"{args.maps} maps of {args.size} px generated in {t1 - t0:.1f} s; atlas + mission pool in "
+        f"{(t2 - t1) / len(shields):.1f} s per core; N = {args.envs}, {args.rays} rays, chart {args.chart}, "
         f"{args.actions} random actions, {args.threads} ray threads"
     )
-    per_step = ended / (args.repeats * args.steps)
-    print(
-        f"vessel-steps/s over {args.repeats} x {args.steps} steps: best {max(rates):,.0f}, median "
-        f"{float(np.median(rates)):,.0f}, worst {min(rates):,.0f}; episodes ended per step {per_step:.0f}"
-    )
+    base = np.array(rates[shields[-1]])
+    for k in shields:
+        r = np.array(rates[k])
+        print(
+            f"shield {k}: vessel-steps/s over {args.repeats} x {args.steps} steps: best {r.max():,.0f}, median "
+            f"{float(np.median(r)):,.0f}, worst {r.min():,.0f}; {float(np.median(r / base)):.2f} x shield "
+            f"{shields[-1]}; episodes ended per step {ended[k] / (args.repeats * args.steps):.0f}"
+        )
 
 
 if __name__ == "__main__":
