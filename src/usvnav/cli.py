@@ -329,10 +329,22 @@ def _resume_config(args: argparse.Namespace) -> Any:
     return cfg
 
 
+def _check_mission(cfg: Any) -> None:
+    """The run's map loads and has a mission that can be sailed (start in open water, goal reachable)."""
+    from usvnav.maps import check_scenario
+
+    grid = cfg.load_grid()
+    if grid.scenario is None:
+        raise CliError(
+            f"map {grid.name!r} has no mission: give --start X Y HEADING_DEG and --goal X Y [--goal-half PX] "
+            f"(px; or a sidecar {grid.name}.json with a 'scenario' beside the map file)"
+        )
+    check_scenario(grid, grid.scenario)
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from usvnav import runs
     from usvnav.evaluate import finish_run
-    from usvnav.maps import load_map
     from usvnav.train import TrainingInterrupted, train
 
     if args.resume is not None:
@@ -342,7 +354,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise CliError("--out RUN_DIR is required (or --resume RUN to continue a run)")
         cfg, run = _train_config(args), args.out
         if cfg.env.uses_map:
-            load_map(cfg.map)  # fail before creating anything
+            _check_mission(cfg)  # fail before creating anything
         if (run / runs.CONFIG).exists():
             raise CliError(f"run directory {run} already holds a run; choose another --out or use --resume")
     try:

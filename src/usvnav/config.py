@@ -11,6 +11,7 @@ as ``env.rewards.progress`` are accepted too). The ``usvnav train`` flags are th
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, fields, replace
@@ -21,7 +22,7 @@ from usvnav.envs import ENV_CONFIGS, EnvConfig, make_core
 from usvnav.envs.core import BatchedCore
 from usvnav.envs.formation import FormationConfig
 from usvnav.envs.single import SingleUSVConfig
-from usvnav.maps import DEFAULT_MAP, OccupancyGrid
+from usvnav.maps import DEFAULT_MAP, MapError, OccupancyGrid, load_map
 from usvnav.presets import paper_preset_for, preset
 from usvnav.validate import from_mapping, positive_int
 
@@ -39,6 +40,17 @@ class TrainConfig:
     """Learner hyperparameters."""
     map: str = DEFAULT_MAP
     """Named map or path to a .png/.npy map."""
+    start: tuple[float, float, float] | None = field(
+        default=None, metadata={"metavar": ("X", "Y", "HEADING_DEG"), "map_task": True}
+    )
+    """The mission's start on the map: x, y (px) and heading (deg, counter-clockwise from east). None: the map's
+    own (a named map's, or the ``scenario`` of the map file's sidecar ``NAME.json``)."""
+    goal: tuple[float, float] | None = field(default=None, metadata={"metavar": ("X", "Y"), "map_task": True})
+    """Centre (px) of the mission's goal area. None: the map's own."""
+    goal_area_half: float | None = field(
+        default=None, metadata={"flag": "goal-half", "metavar": "PX", "map_task": True}
+    )
+    """Half-size (px) of the mission's goal area. None: the map's own (20 without one)."""
     preset: str = "usvnav"
     """The preset the values came from ("usvnav" = the defaults here)."""
     episodes: int = 40_000
@@ -84,6 +96,18 @@ class TrainConfig:
             raise ValueError(f"epsilon must be a number in [0, 1], got {eps!r}")
         if not isinstance(self.env, tuple(ENV_CONFIGS.values())):
             raise ValueError(f"env must be one of {', '.join(c.__name__ for c in ENV_CONFIGS.values())}")
+        for name, size in (("start", 3), ("goal", 2), ("goal_area_half", 0)):
+            value = getattr(self, name)
+            numbers = value if size else (value,)
+            if value is not None and not (
+                (not size or (isinstance(value, tuple) and len(value) == size))
+                and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in numbers)
+                and (size or value > 0)
+            ):
+                what = f"{size} finite numbers" if size else "a positive number of px"
+                raise ValueError(f"{name} must be {what}, got {value!r}")
+        if not self.env.uses_map and (self.start, self.goal, self.goal_area_half) != (None, None, None):
+            raise ValueError(f"start, goal and goal_area_half are a map's mission; the {self.kind} draws its own")
 
     @property
     def kind(self) -> str:
@@ -99,6 +123,18 @@ class TrainConfig:
     def eval_envs(self) -> int:
         """Episodes of one greedy evaluation: the scenario start for a map's task, many missions otherwise."""
         return int(getattr(self.env, "eval_missions", 1))
+
+    def load_grid(self) -> OccupancyGrid:
+        """The run's map with its mission: the map's own, changed where ``start``, ``goal`` or
+        ``goal_area_half`` say (MapError, naming the flags, when the map has none and they do not give one)."""
+        grid = load_map(self.map)
+        if (self.start, self.goal, self.goal_area_half) == (None, None, None):
+            return grid
+        start = None if self.start is None else (self.start[0], self.start[1], math.radians(self.start[2]))
+        with_mission = grid.with_mission(start, self.goal, self.goal_area_half)
+        if with_mission is None:
+            raise MapError(f"map {grid.name!r} has no mission of its own: give both --start and --goal")
+        return with_mission
 
     def make_core(self, grid: OccupancyGrid | None, num_envs: int, evaluation: bool = False) -> BatchedCore:
         """The batched core of this run (``evaluation``: scenario start or held-out missions, no auto-reset)."""

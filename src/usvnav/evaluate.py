@@ -13,7 +13,6 @@ from usvnav.config import TrainConfig
 from usvnav.envs.core import BatchedCore
 from usvnav.export import add_lat_lon
 from usvnav.io import atomic_write_json
-from usvnav.maps import load_map
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
 from usvnav.metrics import rollout_metrics
 from usvnav.plots import plot_pair_distances, plot_training_curve, plot_trajectories, write_joint_actions_csv
@@ -109,7 +108,7 @@ def evaluate_run(run_dir: str | Path) -> tuple[dict[str, Any], OccupancyGrid]:
     """Greedy rollout from the scenario start of a trained run. Returns the eval JSON dict and the map."""
     cfg = runs.load_config(run_dir)
     try:
-        grid = load_map(cfg.map)
+        grid = cfg.load_grid()
     except MapError as exc:
         raise runs.RunError(f"{Path(run_dir) / runs.CONFIG}: map {cfg.map!r}: {exc}") from None
     core = cfg.make_core(grid, 1, evaluation=True)

@@ -66,10 +66,12 @@ def _short_help(doc: str) -> str:
 
 def add_setting_flags(parser: argparse.ArgumentParser, kind: str) -> dict[str, str]:
     """Add one flag per setting of a task's :class:`TrainConfig`; returns ``{argparse dest: setting name}``."""
+    from usvnav.envs import ENV_CONFIGS
+
     defaults = resolve_config(kind)
     dests: dict[str, str] = {}
     for path, f, owner in train_leaves(kind):
-        if f.name in NOT_FLAGS:
+        if f.name in NOT_FLAGS or (f.metadata.get("map_task") and not ENV_CONFIGS[kind].uses_map):
             continue
         tp = typing.get_type_hints(owner)[f.name]
         kwargs = _argparse_kwargs(tp, f)
@@ -78,7 +80,9 @@ def add_setting_flags(parser: argparse.ArgumentParser, kind: str) -> dict[str, s
         default = _value_at(defaults, path)
         doc = _short_help(field_docs(owner).get(f.name, ""))
         shown = default if "const" not in f.metadata else bool(default)
-        kwargs["help"] = f"{doc} (default: {_show(shown)})"
+        kwargs["help"] = (
+            f"{doc} (default: {'the map' + chr(39) + 's own' if f.metadata.get('map_task') else _show(shown)})"
+        )
         flag = "--" + f.metadata.get("flag", f.name).replace("_", "-")
         action = parser.add_argument(flag, dest=f.name, default=None, **kwargs)
         dests[action.dest] = f.name
@@ -97,12 +101,14 @@ def _argparse_kwargs(tp: Any, f: dataclasses.Field[Any]) -> dict[str, Any] | Non
     if base is bool:
         return {"action": argparse.BooleanOptionalAction}
     if base in (int, float):
-        return {"type": _number(base), "metavar": f.name.upper() if base is int else "X"}
+        return {"type": _number(base), "metavar": f.metadata.get("metavar", f.name.upper() if base is int else "X")}
     if base is str:
         return {"type": str}
-    if typing.get_origin(base) is tuple and typing.get_args(base) in ((int, int), (float, float)):
-        kind = typing.get_args(base)[0]
-        return {"type": _number(kind), "nargs": 2, "metavar": ("H1", "H2") if kind is int else ("LO", "HI")}
+    args = typing.get_args(base)
+    if typing.get_origin(base) is tuple and len(set(args)) == 1 and args[0] in (int, float) and len(args) in (2, 3):
+        kind = args[0]
+        metavar = f.metadata.get("metavar", ("H1", "H2") if kind is int else ("LO", "HI"))
+        return {"type": _number(kind), "nargs": len(args), "metavar": metavar}
     return None
 
 

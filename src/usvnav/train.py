@@ -30,7 +30,6 @@ from usvnav.config import TrainConfig
 from usvnav.dqn import DQNAgent, ReplayMemory, make_agent
 from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.io import atomic_write_json
-from usvnav.maps import load_map
 from usvnav.rollout import greedy_missions, greedy_rollout
 
 
@@ -136,7 +135,7 @@ class Session:
 
     def __init__(self, cfg: TrainConfig, out: Path, resume: bool) -> None:
         self.cfg, self.out = cfg, out
-        grid = load_map(cfg.map) if cfg.env.uses_map else None
+        grid = cfg.load_grid() if cfg.env.uses_map else None
         self.core: BatchedCore = cfg.make_core(grid, cfg.num_envs)
         self.evaluator = GreedyEvaluator(cfg.make_core(grid, cfg.eval_envs, evaluation=True), cfg.solved_evals)
         rng_agent, self.rng_act, self.rng_replay = (

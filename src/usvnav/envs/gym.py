@@ -18,11 +18,16 @@ from usvnav.envs.core import BatchedCore
 from usvnav.envs.formation import FormationCore
 from usvnav.envs.single import OBS_DIM, SingleUSVCore
 from usvnav.maps import DEFAULT_MAP, OccupancyGrid, Scenario, load_map
+from usvnav.maps.io import grid_from_array
 from usvnav.validate import from_mapping
 
 
-def _resolve_map(map: str | Path | OccupancyGrid) -> OccupancyGrid:
-    return map if isinstance(map, OccupancyGrid) else load_map(map)
+def _resolve_map(map: str | Path | OccupancyGrid | NDArray[Any]) -> OccupancyGrid:
+    if isinstance(map, OccupancyGrid):
+        return map
+    if isinstance(map, np.ndarray):
+        return grid_from_array(map)
+    return load_map(map)
 
 
 def _scenario(
@@ -31,13 +36,10 @@ def _scenario(
     goal: tuple[float, float] | None,
     goal_half: float | None,
 ) -> Scenario:
-    base = grid.scenario
-    if base is None and (start is None or goal is None):
+    with_mission = grid.with_mission(start, goal, goal_half)
+    if with_mission is None:
         raise ValueError(f"map {grid.name!r} has no default scenario: give start=(x, y, phi) and goal=(x, y)")
-    s = start if start is not None else base.start  # type: ignore[union-attr]
-    g = goal if goal is not None else base.goal  # type: ignore[union-attr]
-    h = goal_half if goal_half is not None else (base.goal_half if base is not None else 20.0)
-    return Scenario((float(s[0]), float(s[1]), float(s[2])), (float(g[0]), float(g[1])), float(h))
+    return with_mission.scenario  # type: ignore[return-value]
 
 
 def task_config(kind: str, settings: dict[str, Any]) -> Any:
@@ -56,7 +58,7 @@ def make_task_core(
     kind: str,
     num_envs: int,
     autoreset: bool = True,
-    map: str | Path | OccupancyGrid = DEFAULT_MAP,
+    map: str | Path | OccupancyGrid | NDArray[Any] = DEFAULT_MAP,
     start: tuple[float, float, float] | None = None,
     goal: tuple[float, float] | None = None,
     goal_half: float | None = None,
@@ -199,10 +201,11 @@ class SingleUSVEnv(_CoreEnv):
     the same interface as the shielded formation, for mask-aware learners.
 
     ## Arguments
-    ``map`` (name, ``.png``/``.npy`` path or :class:`OccupancyGrid`, default ``"complex"``), ``start``, ``goal``,
-    ``goal_half`` (default: the map's mission), ``render_mode`` (``"rgb_array"``), and any field of
-    :class:`usvnav.envs.SingleUSVConfig` by name: ``speed`` (px/step, default 50), ``max_episode_steps`` (or
-    ``max_steps``), ``rewards`` (config or dict of coefficients), ``safety_half``, ``random_start``.
+    ``map`` (name, ``.png``/``.npy`` path, :class:`OccupancyGrid` or a bool array ``occ[iy, ix]`` with row 0
+    south; default ``"complex"``), ``start``, ``goal``, ``goal_half`` (default: the map's mission),
+    ``render_mode`` (``"rgb_array"``), and any field of :class:`usvnav.envs.SingleUSVConfig` by name:
+    ``speed`` (px/step, default 50), ``max_episode_steps`` (or ``max_steps``), ``rewards`` (config or dict of
+    coefficients), ``safety_half``, ``random_start``.
 
     ## Version History
     * v0: initial version. The default ``speed`` is 50 px/step (Fig. 10(d)), as for ``usvnav train single``;

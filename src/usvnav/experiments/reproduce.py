@@ -119,7 +119,7 @@ def baseline(map_name: str, speed: float, max_turn: float, root: Path) -> dict[s
 def decision_latency_s(run: Path) -> float:
     """Seconds per greedy decision of a trained policy (one observation, one forward pass)."""
     cfg = runs.load_config(run)
-    core = cfg.make_core(load_map(cfg.map), 1, evaluation=True)
+    core = cfg.make_core(cfg.load_grid(), 1, evaluation=True)
     agent = runs.load_agent(run, cfg, core.obs_dim, core.n_actions)
     obs = core.observe()
     for _ in range(50):

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from usvnav.maps.geometry import reachable_mask
+from usvnav.maps.geometry import EPS, reachable_mask
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
 
 SAFETY_MARGIN_PX = 10
@@ -156,6 +156,12 @@ def random_map(
     return grid
 
 
+def _touches_land(grid: OccupancyGrid, x: float, y: float) -> bool:
+    """Whether the point lies in a closed obstacle square or on the map's edge (the collision test's semantics:
+    squares grown by ``EPS``), so a vessel there collides on any move."""
+    return any(grid.is_obstacle(px, py) for px in (x - EPS, x + EPS) for py in (y - EPS, y + EPS))
+
+
 def check_scenario(grid: OccupancyGrid, scenario: Scenario, margin: int = 0) -> None:
     """Raise :class:`MapError` unless start and goal are on water and the goal area is reachable from the start.
 
@@ -176,8 +182,11 @@ def check_scenario(grid: OccupancyGrid, scenario: Scenario, margin: int = 0) -> 
         raise MapError(f"start ({x:g}, {y:g}) is off the {grid.width} x {grid.height} px map")
     if not (0 <= gx < grid.width and 0 <= gy < grid.height):
         raise MapError(f"goal ({gx:g}, {gy:g}) is off the {grid.width} x {grid.height} px map")
-    if grid.is_obstacle(x, y):
-        raise MapError(f"start ({x:g}, {y:g}) is on land/obstacle in map {grid.name!r}")
+    if _touches_land(grid, x, y):
+        raise MapError(
+            f"start ({x:g}, {y:g}) is on land or touches land or the map edge in map {grid.name!r} (every move "
+            "from it collides); start in open water"
+        )
     if grid.is_obstacle(gx, gy):
         raise MapError(f"goal ({gx:g}, {gy:g}) is on land/obstacle in map {grid.name!r}")
     labels, navigable = reachable_mask(grid.occ, margin)

@@ -89,3 +89,21 @@ class OccupancyGrid:
     def with_scenario(self, scenario: Scenario) -> OccupancyGrid:
         """A copy of this grid with another default scenario."""
         return OccupancyGrid(self.occ, self.name, scenario, self.metres_per_px, self.georef)
+
+    def with_mission(
+        self,
+        start: tuple[float, float, float] | None,
+        goal: tuple[float, float] | None,
+        goal_half: float | None = None,
+    ) -> OccupancyGrid | None:
+        """This grid with its mission changed where given (``start`` x, y, phi in px and rad; ``goal`` x, y;
+        ``goal_half`` px), the rest kept from its own scenario; None when it has none and start or goal is
+        missing."""
+        base = self.scenario
+        if base is None and (start is None or goal is None):
+            return None
+        s = start if start is not None else base.start  # type: ignore[union-attr]
+        g = goal if goal is not None else base.goal  # type: ignore[union-attr]
+        h = goal_half if goal_half is not None else (base.goal_half if base is not None else 20.0)
+        mission = Scenario((float(s[0]), float(s[1]), float(s[2])), (float(g[0]), float(g[1])), float(h))
+        return self.with_scenario(mission)

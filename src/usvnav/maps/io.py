@@ -1,8 +1,8 @@
 """Reading and writing maps: PNG (black = obstacle, row 0 = north) and ``.npy`` (``occ[iy, ix]``, row 0 = south).
 
-The north-up / south-up flip happens here and nowhere else (README, "Frames and maps"). A georeferenced PNG
-``NAME.png`` may carry a sidecar ``NAME.json`` (``crs``, ``transform``, ``metres_per_px``, ``bbox``, ``source``,
-optional ``scenario``).
+The north-up / south-up flip happens here and nowhere else (README, "Frames and maps"). A map file ``NAME.png``
+or ``NAME.npy`` may carry a sidecar ``NAME.json``: the georeference (``crs``, ``transform``, ``metres_per_px``,
+``bbox``, ``source``) and/or the mission (``scenario``: ``start`` x, y, heading in rad; ``goal``; ``goal_half``).
 Every problem a user's file can have raises :class:`MapError` with one line naming the file and the problem.
 """
 
@@ -40,6 +40,11 @@ def _check_grid_array(arr: NDArray[Any], where: str) -> NDArray[np.bool_]:
     return np.ascontiguousarray(out)
 
 
+def grid_from_array(arr: Any, name: str = "array") -> OccupancyGrid:
+    """A map from an array ``occ[iy, ix]`` (row 0 = south; True/1 = obstacle), checked as a map file is."""
+    return OccupancyGrid(_check_grid_array(np.asarray(arr), f"map {name!r}"), name)
+
+
 def load_npy(path: str | Path, name: str | None = None) -> OccupancyGrid:
     """Load ``occ[iy, ix]`` (row 0 = south, True/1 = obstacle) from a ``.npy`` file. Pickles are refused."""
     path = Path(path)
@@ -51,16 +56,43 @@ def load_npy(path: str | Path, name: str | None = None) -> OccupancyGrid:
         raise MapError(f"{path}: not a readable .npy grid ({exc})") from None
     if not isinstance(arr, np.ndarray):
         raise MapError(f"{path}: not a single .npy array")
-    return OccupancyGrid(_check_grid_array(arr, str(path)), name or path.stem)
+    return _with_sidecar(_check_grid_array(arr, str(path)), path, name)
 
 
-def save_npy(grid: OccupancyGrid, path: str | Path) -> None:
-    """Write ``occ[iy, ix]`` (row 0 = south) as a bool ``.npy``, atomically."""
+def _with_sidecar(occ: NDArray[np.bool_], path: Path, name: str | None) -> OccupancyGrid:
+    """The grid of a map file with what its sidecar ``NAME.json`` (if one lies beside it) adds: the mission
+    (``scenario``), the scale and the georeference."""
+    sidecar = path.with_suffix(".json")
+    meta = read_sidecar(sidecar) if sidecar.is_file() else {}
+    scenario = meta.pop("scenario", None)
+    mpp = float(meta.get("metres_per_px", 1.0))
+    georef = meta if {"crs", "transform"} & meta.keys() else None
+    return OccupancyGrid(occ, name or path.stem, scenario, mpp, georef)
+
+
+def save_npy(grid: OccupancyGrid, path: str | Path, sidecar: bool = True) -> None:
+    """Write ``occ[iy, ix]`` (row 0 = south) as a bool ``.npy``, atomically, plus its sidecar (see
+    :func:`write_sidecar`)."""
     import io
 
     buf = io.BytesIO()
     np.save(buf, grid.occ, allow_pickle=False)
     atomic_write_bytes(Path(path), buf.getvalue())
+    if sidecar:
+        write_sidecar(grid, Path(path))
+
+
+def write_sidecar(grid: OccupancyGrid, path: Path) -> None:
+    """``NAME.json`` beside the map file ``path`` when the grid has a georeference or a mission, so the file loads
+    back as the same map with the same mission (nothing is written for a bare grid)."""
+    if grid.georef is None and grid.scenario is None:
+        return
+    meta = dict(grid.georef or {})
+    if grid.georef is None and grid.metres_per_px != 1.0:
+        meta["metres_per_px"] = grid.metres_per_px
+    if grid.scenario is not None:
+        meta["scenario"] = scenario_to_json(grid.scenario)
+    atomic_write_bytes(path.with_suffix(".json"), (json.dumps(meta, indent=2) + "\n").encode())
 
 
 def _image_to_occ(img: Any, where: str) -> NDArray[np.bool_]:
@@ -103,16 +135,11 @@ def load_png(path: str | Path, name: str | None = None) -> OccupancyGrid:
         raise MapError(f"{path}: not a readable image ({exc})") from None
     except Image.DecompressionBombError as exc:  # pragma: no cover - depends on PIL limits
         raise MapError(f"{path}: image too large ({exc})") from None
-    occ = _check_grid_array(occ, str(path))
-    sidecar = path.with_suffix(".json")
-    meta = read_sidecar(sidecar) if sidecar.is_file() else None
-    scenario = meta.pop("scenario", None) if meta else None
-    mpp = float(meta.get("metres_per_px", 1.0)) if meta else 1.0
-    return OccupancyGrid(occ, name or path.stem, scenario, mpp, meta)
+    return _with_sidecar(_check_grid_array(occ, str(path)), path, name)
 
 
 def save_png(grid: OccupancyGrid, path: str | Path, sidecar: bool = True) -> None:
-    """Write the grid as a north-up black/white PNG (atomically), plus its sidecar JSON when georeferenced."""
+    """Write the grid as a north-up black/white PNG (atomically), plus its sidecar (see :func:`write_sidecar`)."""
     import io
 
     from PIL import Image
@@ -122,11 +149,8 @@ def save_png(grid: OccupancyGrid, path: str | Path, sidecar: bool = True) -> Non
     img.save(buf, format="PNG", optimize=True)
     path = Path(path)
     atomic_write_bytes(path, buf.getvalue())
-    if sidecar and grid.georef is not None:
-        meta = dict(grid.georef)
-        if grid.scenario is not None:
-            meta["scenario"] = scenario_to_json(grid.scenario)
-        atomic_write_bytes(path.with_suffix(".json"), (json.dumps(meta, indent=2) + "\n").encode())
+    if sidecar:
+        write_sidecar(grid, path)
 
 
 def scenario_to_json(s: Scenario) -> dict[str, Any]:
