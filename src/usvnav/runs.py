@@ -8,7 +8,9 @@ figures. Nothing is pickled; every write is atomic.
 
 from __future__ import annotations
 
+import contextlib
 import json
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +33,44 @@ POLICY_FORMAT = "usvnav-policy-1"
 
 class RunError(ValueError):
     """A run directory that cannot be used (missing or malformed files); one line naming the problem."""
+
+
+LOCK = ".lock"
+"""The advisory lock a writing process holds on its run directory (released by the OS when it exits)."""
+
+
+@contextlib.contextmanager
+def writer_lock(run: Path, new: bool) -> Iterator[None]:
+    """Hold the run directory ``run`` for writing: a second writer, on the same run or a new one in the same
+    folder, gets a :class:`RunError` instead of interleaving its files with ours. The lock is ``fcntl``-style
+    (filelock): a process killed with the lock held leaves nothing that blocks ``--resume``. ``new``: the folder
+    is created, and one that exists holding files but no run is refused (nothing of the user's is written into)."""
+    from filelock import FileLock, Timeout
+
+    if new and run.is_dir() and not (run / CONFIG).exists() and any(p.name != LOCK for p in run.iterdir()):
+        raise RunError(f"{run} exists and holds files but no run; choose an empty or new --out")
+    created = new and not run.exists()
+    if new:
+        run.mkdir(parents=True, exist_ok=True)
+    elif not run.is_dir():
+        raise RunError(f"run directory {run} not found")
+    lock = FileLock(run / LOCK)
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        raise RunError(
+            f"run directory {run} is being written by another usvnav process; wait for it or choose another --out"
+        ) from None
+    try:
+        yield
+    except BaseException:
+        if created and all(p.name == LOCK for p in run.iterdir()):  # failed before writing: leave no trace
+            lock.release()
+            (run / LOCK).unlink(missing_ok=True)
+            run.rmdir()
+        raise
+    finally:
+        lock.release()
 
 
 def write_config(run: Path, cfg: TrainConfig) -> None:

@@ -70,6 +70,19 @@ def train(
     the progress scalars to ``RUN/tensorboard`` (needs the ``tensorboard`` extra).
     """
     out = Path(out_dir)
+    with runs.writer_lock(out, new=not resume):
+        return _train_locked(cfg, out, progress, max_env_steps, resume, checkpoint_every_s, tensorboard)
+
+
+def _train_locked(
+    cfg: TrainConfig,
+    out: Path,
+    progress: bool,
+    max_env_steps: int | None,
+    resume: bool,
+    checkpoint_every_s: float,
+    tensorboard: bool,
+) -> TrainSummary:
     if not resume and (out / runs.CONFIG).exists():
         raise FileExistsError(f"run directory {out} already holds a run (config.json); choose another --out")
     if tensorboard:
