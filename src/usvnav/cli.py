@@ -16,6 +16,8 @@ from typing import Any, NoReturn
 from usvnav.maps.grid import MapError
 
 EXIT_USAGE = 2
+EXIT_DIVERGED = 3
+"""`usvnav train` stopped because the loss or the weights became non-finite (the last checkpoint is intact)."""
 
 
 class CliError(Exception):
@@ -345,7 +347,7 @@ def _check_mission(cfg: Any) -> None:
 def cmd_train(args: argparse.Namespace) -> int:
     from usvnav import runs
     from usvnav.evaluate import finish_run
-    from usvnav.train import TrainingInterrupted, train
+    from usvnav.train import TrainingDiverged, TrainingInterrupted, train
 
     if args.resume is not None:
         cfg, run = _resume_config(args), args.resume
@@ -369,6 +371,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     except TrainingInterrupted as exc:
         print(f"usvnav: {exc}; continue with: usvnav train {cfg.kind} --resume {run}", file=sys.stderr)
         return 130
+    except TrainingDiverged as exc:
+        print(f"usvnav: error: {exc}", file=sys.stderr)
+        return EXIT_DIVERGED
     result = finish_run(run)
     verdict = "solved" if summary.solved else "not solved within the budget"
     print(

@@ -52,6 +52,15 @@ class TrainingInterrupted(KeyboardInterrupt):
     """Ctrl-C / SIGTERM during training: a checkpoint was written and the run can be resumed."""
 
 
+class TrainingDiverged(RuntimeError):
+    """The loss or the network's weights became non-finite: training stopped, and nothing was written after the
+    last checkpoint (which holds finite weights)."""
+
+
+def _finite(agent: DQNAgent) -> bool:
+    return all(np.isfinite(t).all() for t in agent.tensors().values() if np.issubdtype(t.dtype, np.floating))
+
+
 def train(
     cfg: TrainConfig,
     out_dir: str | Path,
@@ -111,7 +120,10 @@ def _train_locked(
                 # ---- learn
                 if state.env_steps >= cfg.learning_starts:
                     for _ in range(cfg.updates_per_step):
-                        agent.update(memory.sample(cfg.dqn.batch_size, s.rng_replay))
+                        with np.errstate(all="ignore"):  # a diverging loss is reported below, not as warnings
+                            loss = agent.update(memory.sample(cfg.dqn.batch_size, s.rng_replay))
+                        if not math.isfinite(loss):
+                            raise s.diverged(f"the loss became {loss}")
                 # ---- evaluate greedily from the scenario start
                 if state.env_steps >= state.next_eval:
                     state.next_eval += cfg.eval_every
@@ -177,6 +189,8 @@ class Session:
             self.obs = self.core.reset(seed=cfg.seed)
             self.state = LoopState(next_eval=cfg.eval_every)
             self.log = EpisodeLog(out / runs.METRICS, cfg.num_envs, None)
+        self.saved_at: int | None = self.state.episodes if resume else None
+        """The episode count of the last checkpoint this run wrote (None: none yet)."""
         self._t_start = time.perf_counter()
         self._wall_offset = self.state.wall_before_s
         self._steps_at_start = self.state.env_steps
@@ -192,8 +206,18 @@ class Session:
         """Env steps per second of this process."""
         return (self.state.env_steps - self._steps_at_start) / max(time.perf_counter() - self._t_start, 1e-9)
 
+    def diverged(self, what: str) -> TrainingDiverged:
+        last = f"episode {self.saved_at}" if self.saved_at is not None else "none written yet"
+        return TrainingDiverged(
+            f"training diverged at episode {self.state.episodes} ({what}); nothing written after the last "
+            f"checkpoint ({last}); try a lower --lr or a --max-grad-norm"
+        )
+
     def save(self, obs: NDArray[np.float32]) -> None:
-        """Checkpoint and policy files; the checkpoint never counts ``metrics.csv`` rows that are not on disk."""
+        """Checkpoint and policy files; the checkpoint never counts ``metrics.csv`` rows that are not on disk.
+        Weights that are no longer finite are never written (:class:`TrainingDiverged`)."""
+        if not _finite(self.agent):
+            raise self.diverged("the network's weights are no longer finite")
         self.log.sync()
         self.state.wall_before_s = self.wall_now()
         best = self.evaluator.best_policy
@@ -203,6 +227,7 @@ class Session:
         )  # fmt: skip
         policy = self.evaluator.kept_policy(self.agent, self.state)
         runs.save_policy(self.out, policy, self.cfg, self.agent, self.state.env_steps, self.state.episodes)
+        self.saved_at = self.state.episodes
 
 
 class EpisodeLog:

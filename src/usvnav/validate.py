@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from typing import Any, Literal
 
@@ -29,6 +30,21 @@ def check_literals(obj: Any) -> None:
             and not (value is None and None in typing.get_args(hints[f.name]))
         ):
             raise ValueError(f"{f.name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
+
+
+REWARD_LIMIT = 1e6
+"""Largest magnitude of a reward coefficient: returns stay far inside float32 (replay and networks), so a reward
+never overflows to inf."""
+
+
+def check_rewards(obj: Any, what: str) -> None:
+    """Every field of a reward config is a finite number of magnitude at most :data:`REWARD_LIMIT`."""
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if v is None:
+            continue
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and abs(v) <= REWARD_LIMIT):
+            raise ValueError(f"{what} {f.name} must be a finite number within +-{REWARD_LIMIT:g}, got {v!r}")
 
 
 def positive_int(name: str, value: Any, minimum: int = 1) -> None:

@@ -62,8 +62,8 @@ class DQNConfig:
     def __post_init__(self) -> None:
         if len(self.hidden) != 2 or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
             raise ValueError(f"hidden must be two positive integers, got {self.hidden}")
-        if not _number(self.lr) or not (math.isfinite(self.lr) and self.lr > 0):
-            raise ValueError(f"lr must be a positive number, got {self.lr}")
+        if not _number(self.lr) or not (math.isfinite(self.lr) and 0 < self.lr <= 1):
+            raise ValueError(f"lr must be a step size in (0, 1], got {self.lr}")
         for name in ("gamma", "rms_alpha"):
             v = getattr(self, name)
             if not _number(v) or not 0.0 <= v <= 1.0:

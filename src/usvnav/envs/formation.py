@@ -13,7 +13,7 @@ straight on.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import ClassVar, Literal
 
 import numpy as np
@@ -26,7 +26,7 @@ from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
 from usvnav.maps.geodesic import geodesic_lookup
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box, start_pool
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
-from usvnav.validate import check_literals, positive_int
+from usvnav.validate import check_literals, check_rewards, positive_int
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -89,9 +89,7 @@ class FormationRewardConfig:
     terms still dominate (0.005 per px = 0.15 per 30 px step)."""
 
     def __post_init__(self) -> None:
-        for name in (f.name for f in fields(self)):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"formation reward {name} must be finite")
+        check_rewards(self, "formation reward")
         if self.terminal <= 0 or self.obstacle >= 0:
             raise ValueError("formation rewards need terminal > 0 and obstacle < 0")
         if min(-self.formation_distance, -self.formation_position, -self.action, self.l_dist, self.progress) < 0:

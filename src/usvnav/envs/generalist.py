@@ -26,7 +26,7 @@ capped at +-2 step lengths), and ``step_cost`` every step.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import ClassVar, Literal
 
 import numpy as np
@@ -39,7 +39,7 @@ from usvnav.maps.geometry import CollisionRaster, segment_hits_box
 from usvnav.maps.grid import OccupancyGrid
 from usvnav.maps.missions import Atlas, MissionPool, build_pool, tile_maps
 from usvnav.maps.procedural import generated_map
-from usvnav.validate import check_literals, positive_int
+from usvnav.validate import check_literals, check_rewards, positive_int
 
 FloatArray = NDArray[np.float64]
 PROGRESS_CAP = 2.0
@@ -63,9 +63,7 @@ class GeneralistRewardConfig:
     """Reward of every step (a time cost)."""
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            if not math.isfinite(getattr(self, f.name)):
-                raise ValueError(f"generalist reward {f.name} must be finite")
+        check_rewards(self, "generalist reward")
         if self.terminal <= 0 or self.collision >= 0 or self.progress < 0 or self.step_cost > 0:
             raise ValueError("generalist rewards need terminal > 0, collision < 0, progress >= 0, step_cost <= 0")
 

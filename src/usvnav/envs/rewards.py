@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.envs.kinematics import wrap_angle
+from usvnav.validate import check_rewards
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -39,10 +40,7 @@ class SingleRewardConfig:
     """Fixed reference heading phi0 (rad). None: the bearing from the vessel's current position to the goal."""
 
     def __post_init__(self) -> None:
-        for name in ("terminal", "obstacle", "l_dphi", "l_phi0", "l_dist", "safety"):
-            v = getattr(self, name)
-            if not np.isfinite(v):
-                raise ValueError(f"reward coefficient {name} must be finite, got {v}")
+        check_rewards(self, "reward coefficient")
         if self.terminal <= 0:
             raise ValueError(f"reward coefficient terminal must be > 0, got {self.terminal}")
         if self.obstacle >= 0 or self.safety > 0:
