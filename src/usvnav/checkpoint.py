@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from usvnav.dqn import DQNAgent, ReplayMemory
 from usvnav.envs.core import BatchedCore
 from usvnav.io import atomic_write_bytes
+from usvnav.runs import RunError, metrics_lines
 
 FORMAT = "usvnav-checkpoint-1"
 FILENAME = "checkpoint.safetensors"
@@ -134,8 +135,8 @@ def truncate_metrics(path: Path, episodes: int) -> None:
     """Keep the header and the first ``episodes`` rows of ``metrics.csv`` (rows past the checkpoint are redone)."""
     if not path.is_file():
         raise CheckpointError(f"{path} not found: cannot resume a run without its metrics")
-    lines = path.read_bytes().split(b"\n")
-    complete = lines[:-1]  # the piece after the last newline is empty or a row cut short by a kill
-    if len(complete) < episodes + 1:
-        raise CheckpointError(f"{path} has {len(complete) - 1} episode rows, the checkpoint expects {episodes}")
-    atomic_write_bytes(path, b"\n".join(complete[: episodes + 1]) + b"\n")
+    try:
+        kept = metrics_lines(path, episodes)  # before anything trains: a bad row is named now, not at the end
+    except RunError as exc:
+        raise CheckpointError(str(exc)) from None
+    atomic_write_bytes(path, b"\n".join(kept) + b"\n")

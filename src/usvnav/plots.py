@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
+from usvnav import runs  # noqa: E402
 from usvnav.io import atomic_write_bytes  # noqa: E402
 from usvnav.maps.grid import OccupancyGrid  # noqa: E402
 
@@ -131,12 +132,10 @@ def plot_trajectory_grid(
 
 
 def read_metrics(path: str | Path) -> dict[str, np.ndarray]:
-    """Columns of a ``metrics.csv`` as float arrays."""
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        return {}
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    """Columns of a ``metrics.csv`` as float arrays (none for a run with no finished episode yet); a malformed
+    file is a :class:`usvnav.runs.RunError` naming the line."""
+    m = runs.read_metrics(Path(path))
+    return m if m["episode"].size else {}
 
 
 def moving_average(x: np.ndarray, window: int) -> np.ndarray:

@@ -73,6 +73,50 @@ def writer_lock(run: Path, new: bool) -> Iterator[None]:
         lock.release()
 
 
+def metrics_lines(path: Path, rows: int | None = None) -> list[bytes]:
+    """The header and the first ``rows`` episode rows (None: all) of a run's ``metrics.csv``, checked line by line
+    (the columns, episode numbers 1, 2, ..., whole step counts, finite returns and times, 0/1 outcomes):
+    :class:`RunError` naming the file and line of the first problem. A last line cut short by a kill (no newline)
+    is not a row."""
+    if not path.is_file():
+        raise RunError(f"{path} not found")
+    lines = path.read_bytes().split(b"\n")[:-1]
+    if not lines:
+        raise RunError(f"{path} is empty: it has no header ({','.join(METRICS_COLUMNS)})")
+    if lines[0].decode(errors="replace").strip() != ",".join(METRICS_COLUMNS):
+        raise RunError(f"{path}:1: the header must be {','.join(METRICS_COLUMNS)}")
+    body = lines[1:] if rows is None else lines[1 : rows + 1]
+    if rows is not None and len(body) < rows:
+        raise RunError(f"{path} has {len(body)} episode rows, the run's checkpoint expects {rows}")
+    for k, line in enumerate(body, start=1):
+        problem = _metrics_row_problem(line, k)
+        if problem:
+            raise RunError(f"{path}:{k + 1}: {problem}")
+    return [lines[0], *body]
+
+
+def _metrics_row_problem(line: bytes, episode: int) -> str | None:
+    fields = line.decode(errors="replace").strip().split(",")
+    if len(fields) != len(METRICS_COLUMNS):
+        return f"expected {len(METRICS_COLUMNS)} comma-separated values, got {len(fields)}"
+    try:
+        ep, steps, ret, succ, coll, wall = int(fields[0]), int(fields[1]), *(float(v) for v in fields[2:])
+    except ValueError:
+        return f"not a number in {line.decode(errors='replace').strip()!r}"
+    if ep != episode:
+        return f"episode {ep} where {episode} was expected"
+    if steps < 1 or not (np.isfinite(ret) and np.isfinite(wall) and wall >= 0) or {succ, coll} - {0.0, 1.0}:
+        return f"values out of range in {line.decode(errors='replace').strip()!r}"
+    return None
+
+
+def read_metrics(path: Path) -> dict[str, NDArray[np.float64]]:
+    """The columns of a run's ``metrics.csv`` as float arrays (checked: :func:`metrics_lines`)."""
+    lines = metrics_lines(path)
+    table = np.array([ln.split(b",") for ln in lines[1:]], dtype=np.float64).reshape(-1, len(METRICS_COLUMNS))
+    return {name: table[:, k] for k, name in enumerate(METRICS_COLUMNS)}
+
+
 def write_config(run: Path, cfg: TrainConfig) -> None:
     atomic_write_json(run / CONFIG, cfg.to_json())
 
