@@ -103,3 +103,37 @@ def test_a_new_run_that_fails_before_writing_leaves_no_folder(tmp_path):
     with pytest.raises(ValueError, match="boom"), writer_lock(run, new=True):
         raise ValueError("boom")
     assert not run.exists()
+
+
+def test_a_full_disk_during_a_checkpoint_is_one_line_and_keeps_the_last_one(tmp_path, capsys, monkeypatch):
+    """ENOSPC on the second checkpoint: one line, exit 2; the first checkpoint and the metrics rows before it
+    stay as written, and the run resumes from there."""
+    import errno
+
+    from usvnav import checkpoint
+    from usvnav.checkpoint import read_checkpoint
+    from usvnav.cli import main
+
+    run = tmp_path / "run"
+    real, calls = checkpoint.atomic_write_bytes, {"n": 0}
+
+    def write(path, data):
+        if path.name == "checkpoint.safetensors":
+            calls["n"] += 1
+            if calls["n"] == 2:
+                raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        real(path, data)
+
+    monkeypatch.setattr(checkpoint, "atomic_write_bytes", write)
+    argv = ["train", "single", "--scenario", "fig10d", "--seed", "3", "--quiet", "--solved-evals", "0"]
+    assert main([*argv, "--checkpoint-every", "0.3", "--episodes", "100000", "--out", str(run)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "No space left on device" in err[0] and "--resume" in err[0], err
+    _, meta = read_checkpoint(run)
+    rows = (run / "metrics.csv").read_text().splitlines()
+    assert len(rows) - 1 >= meta["state"]["episodes"] > 0
+    monkeypatch.setattr(checkpoint, "atomic_write_bytes", real)
+    assert (
+        main(["train", "single", "--resume", str(run), "--quiet", "--episodes", str(meta["state"]["episodes"] + 50)])
+        == 0
+    )

@@ -9,11 +9,13 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
 from usvnav.maps.grid import MapError
+from usvnav.validate import MAX_STEP_PX as MAX_SIDE
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
@@ -49,6 +51,19 @@ def _positive_float(text: str) -> float:
 def _positive_int(text: str) -> int:
     result: int = _number(text, int, lambda v: v >= 1, "a positive integer")
     return result
+
+
+def _finite(text: str) -> float:
+    result: float = _number(text, float, lambda v: True, "a finite number")
+    return result
+
+
+def _bounded_int(lo: int, hi: int, what: str) -> Any:
+    def parse(text: str) -> int:
+        result: int = _number(text, int, lambda v: lo <= v <= hi, f"{what} from {lo} to {hi}")
+        return result
+
+    return parse
 
 
 def _seed(text: str) -> int:
@@ -98,29 +113,40 @@ def _plan_parser(sub: Any) -> None:
     pn = sub.add_parser(
         "plan", help="plan one mission: a trained generalist (rl), fast marching or an 8-connected grid path"
     )
-    pn.add_argument("method", choices=["rl", "fmm", "astar", "apf"])
+    pn.add_argument(
+        "method", choices=["rl", "fmm", "astar", "apf"], help="rl (the shipped generalist), fmm, astar or apf"
+    )
     pn.add_argument(
         "--policy", type=Path, metavar="RUN", help="generalist run directory (rl; default: the shipped one)"
     )
     pn.add_argument(
-        "--start", type=float, nargs=3, metavar=("X", "Y", "HEADING_DEG"), help="start (px, deg CCW from +x)"
+        "--start", type=_finite, nargs=3, metavar=("X", "Y", "HEADING_DEG"), help="start (px, deg CCW from +x)"
     )
-    pn.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), help="goal centre (px)")
+    pn.add_argument("--goal", type=_finite, nargs=2, metavar=("X", "Y"), help="goal centre (px)")
     pn.add_argument("--goal-half", type=_positive_float, metavar="PX", help="goal area half-size (default 10)")
     pn.add_argument(
         "--start-geo",
-        type=float,
+        type=_finite,
         nargs=3,
         metavar=("LAT", "LON", "BEARING_DEG"),
         help="start on a georeferenced map (WGS84; compass bearing, clockwise from north)",
     )
-    pn.add_argument("--goal-geo", type=float, nargs=2, metavar=("LAT", "LON"), help="goal on a georeferenced map")
+    pn.add_argument("--goal-geo", type=_finite, nargs=2, metavar=("LAT", "LON"), help="goal on a georeferenced map")
     pn.add_argument("--goal-half-m", type=_positive_float, metavar="M", help="goal area half-size in metres")
     psrc = pn.add_mutually_exclusive_group()
     psrc.add_argument("--scenario", choices=sorted(SCENARIOS), help="a paper experiment (sets map and speed)")
     psrc.add_argument("--map", help="named map or a .png/.npy file (default: complex)")
-    pn.add_argument("--speed", type=_positive_float, help="step length for the feasibility count (px)")
-    pn.add_argument("--margin", type=int, default=2, help="inflate land by this many px before planning (default 2)")
+    pn.add_argument(
+        "--speed",
+        type=lambda t: _number(t, float, lambda v: 0.1 <= v <= MAX_SIDE, f"a step length of 0.1 to {MAX_SIDE} px"),
+        help="step length (px): the policy's speed for rl, the feasibility count's for the planners",
+    )
+    pn.add_argument(
+        "--margin",
+        type=_bounded_int(0, 1000, "a whole number of px"),
+        default=2,
+        help="inflate land by this many px before planning (default 2)",
+    )
     pn.add_argument("--json", type=Path, help="write the path JSON (the shape of usvnav eval)")
     pn.add_argument("--plot", type=Path, help="write the path figure")
 
@@ -128,8 +154,12 @@ def _plan_parser(sub: Any) -> None:
 def _bench_parser(sub: Any) -> None:
     """``usvnav bench SUITE``: a fixed-seed mission suite, every method on the same missions."""
     bn = sub.add_parser("bench", help="a fixed-seed mission suite on unseen maps, every method on the same missions")
-    bn.add_argument("suite", choices=["generated", "paper", "harbours"])
-    bn.add_argument("--n", type=_positive_int, default=200, help="missions (default 200)")
+    bn.add_argument(
+        "suite", choices=["generated", "paper", "harbours"], help="mission set: generated maps, the paper's, harbours"
+    )
+    bn.add_argument(
+        "--n", type=_bounded_int(1, 100_000, "a number of missions"), default=200, help="missions (default 200)"
+    )
     bn.add_argument("--methods", default="rl,fmm,astar,apf", help="comma-separated: rl, fmm, astar, apf (default all)")
     bn.add_argument(
         "--policy", type=Path, metavar="RUN", help="generalist run directory (rl; default: the shipped one)"
@@ -154,12 +184,12 @@ def build_parser() -> argparse.ArgumentParser:
         _train_parser(kinds.add_parser(kind, help=f"train {what}"), kind)
 
     e = sub.add_parser("eval", help="greedy rollout of a trained run from its scenario start")
-    e.add_argument("run", type=Path)
+    e.add_argument("run", type=Path, help="run directory (from usvnav train)")
     e.add_argument("--json", type=Path, help="write the rollout JSON here (default RUN/eval.json)")
     e.add_argument("--plot", type=Path, help="write the trajectory figure here (default RUN/trajectory.png)")
 
     pl = sub.add_parser("plot", help="training curve and trajectory figures of a run")
-    pl.add_argument("run", type=Path)
+    pl.add_argument("run", type=Path, help="run directory (from usvnav train)")
     pl.add_argument("--window", type=_positive_int, default=1000, help="moving-average window (episodes)")
 
     m = sub.add_parser("maps", help="list, show and export maps")
@@ -172,25 +202,33 @@ def build_parser() -> argparse.ArgumentParser:
     ms.add_argument("--figure", type=Path, help="write a figure with the start and the goal area")
     mb = msub.add_parser("build", help="rasterise a real coastline (needs: pip install 'usvnav[harbour]')")
     mb.add_argument("name", help="map name; a shipped preset (portsmouth, plymouth) is rebuilt from its own bbox")
-    mb.add_argument("--bbox", type=float, nargs=4, metavar=("LAT_MIN", "LAT_MAX", "LON_MIN", "LON_MAX"))
-    mb.add_argument("--size", type=int, default=None, help="pixels per side (default 500)")
+    mb.add_argument(
+        "--bbox",
+        type=_finite,
+        nargs=4,
+        metavar=("LAT_MIN", "LAT_MAX", "LON_MIN", "LON_MAX"),
+        help="the map's extent in degrees (WGS84); required for a new map",
+    )
+    mb.add_argument(
+        "--size", type=_bounded_int(16, MAX_SIDE, "pixels per side"), default=None, help="pixels per side (default 500)"
+    )
     mb.add_argument("--source", choices=["gshhg", "osm"], default=None, help="coastline data (default gshhg)")
     mb.add_argument(
         "--start",
-        type=float,
+        type=_finite,
         nargs=3,
         metavar=("LAT", "LON", "BEARING"),
         help="mission start (compass bearing in degrees)",
     )
-    mb.add_argument("--goal", type=float, nargs=2, metavar=("LAT", "LON"), help="mission goal")
+    mb.add_argument("--goal", type=_finite, nargs=2, metavar=("LAT", "LON"), help="mission goal")
     mb.add_argument("--goal-half-m", type=_positive_float, default=200.0, help="goal area half-size (m)")
     mb.add_argument("--out", type=Path, default=Path("."), help="folder for NAME.png and NAME.json")
 
     ex = sub.add_parser("export", help="georeferenced paths of a run: GeoJSON, QGC WPL 110 mission, CSV")
-    ex.add_argument("run", type=Path)
-    ex.add_argument("--geojson", type=Path)
+    ex.add_argument("run", type=Path, help="run directory (from usvnav train)")
+    ex.add_argument("--geojson", type=Path, help="write the route as GeoJSON (lon/lat; georeferenced maps)")
     ex.add_argument("--waypoints", type=Path, help="ArduPilot / QGroundControl mission (QGC WPL 110)")
-    ex.add_argument("--csv", type=Path)
+    ex.add_argument("--csv", type=Path, help="write the route as CSV (px, and lat/lon and metres where georeferenced)")
 
     _plan_parser(sub)
     _bench_parser(sub)
@@ -200,11 +238,13 @@ def build_parser() -> argparse.ArgumentParser:
     budget.add_argument("--quick", action="store_true", help="capped budgets, about 15 minutes on 2 cores (default)")
     budget.add_argument("--full", action="store_true", help="the paper's episode budgets")
     rp.add_argument("--out", type=Path, required=True, help="report folder (an interrupted report resumes)")
-    rp.add_argument("--seed", type=_seed, default=0)
+    rp.add_argument("--seed", type=_seed, default=0, help="training seed of every scenario (default 0)")
 
     d = sub.add_parser("demo", help="train the default scenario (Fig. 10d) from scratch and write its figures")
-    d.add_argument("--out", type=Path, default=Path("demo-out"))
-    d.add_argument("--seed", type=_seed, default=0)
+    d.add_argument(
+        "--out", type=Path, default=Path("demo-out"), help="folder for the demo's figures (default demo-out)"
+    )
+    d.add_argument("--seed", type=_seed, default=0, help="seed (default 0)")
     return p
 
 
@@ -246,12 +286,17 @@ def _maps_build(args: argparse.Namespace) -> int:
     from usvnav.maps.harbour import HARBOUR_PRESETS, BBox, build_harbour, with_geo_scenario
     from usvnav.maps.io import save_png
 
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", args.name) or ".." in args.name:
+        raise CliError(f"map name {args.name!r} must be a plain file name (letters, digits, '-', '_', '.')")
     preset = HARBOUR_PRESETS.get(args.name)
     if args.bbox is None and preset is None:
         raise CliError(f"--bbox LAT_MIN LAT_MAX LON_MIN LON_MAX is required for a new map {args.name!r}")
     bbox = BBox(*args.bbox) if args.bbox is not None else preset.bbox  # type: ignore[union-attr]
     size = args.size or (preset.size if preset else 500)
     source = args.source or (preset.source if preset else "gshhg")
+    for lat in (bbox.lat_min, bbox.lat_max, *(v[0] for v in (args.start, args.goal) if v)):
+        if not -90 <= lat <= 90:
+            raise CliError(f"latitude {lat:g} is outside -90..90")
     grid = build_harbour(args.name, bbox, size, source)
     start = tuple(args.start) if args.start else (preset.start if preset and args.bbox is None else None)
     goal = tuple(args.goal) if args.goal else (preset.goal if preset and args.bbox is None else None)
@@ -374,6 +419,14 @@ def cmd_train(args: argparse.Namespace) -> int:
     except TrainingDiverged as exc:
         print(f"usvnav: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED
+    except OSError as exc:  # a full disk, a vanished folder: every file is written atomically, the old ones stand
+        if isinstance(exc, FileExistsError | FileNotFoundError | PermissionError) or os.environ.get("USVNAV_DEBUG"):
+            raise
+        where = f" ({exc.filename})" if exc.filename else ""
+        raise CliError(
+            f"cannot write the run{where}: {exc.strerror or exc}; its last checkpoint and the metrics rows before it "
+            f"are intact (continue with: usvnav train {cfg.kind} --resume {run})"
+        ) from None
     result = finish_run(run)
     verdict = "solved" if summary.solved else "not solved within the budget"
     print(

@@ -21,10 +21,17 @@ from usvnav.dqn import DQNConfig
 from usvnav.envs import ENV_CONFIGS, EnvConfig, make_core
 from usvnav.envs.core import BatchedCore
 from usvnav.envs.formation import FormationConfig
+from usvnav.envs.generalist import GeneralistConfig
 from usvnav.envs.single import SingleUSVConfig
 from usvnav.maps import DEFAULT_MAP, MapError, OccupancyGrid, load_map
 from usvnav.presets import paper_preset_for, preset
 from usvnav.validate import from_mapping, positive_int
+
+MAX_ACTIONS = 27
+"""Most actions of any task (the formation's joint action)."""
+RASTER_BYTES_PER_CELL = 48
+"""Bytes per map cell of the collision raster's tables (padded occupancy and its transpose, summed-area table,
+lower bound, nearest-obstacle index, safety flags, ray table)."""
 
 CONFIG_FORMAT = "usvnav-config-2"
 """``format`` of ``config.json``; files without one are the flat layout of usvnav 0.1 and are migrated."""
@@ -82,13 +89,19 @@ class TrainConfig:
     """Torch device of the torch learner ("cpu", "cuda", "cuda:1", ...; the numpy learner runs on the CPU)."""
     torch_threads: int = 2
     """Threads of torch's CPU kernels (torch learner only; the machine's cores, not more)."""
+    memory_budget_gb: float = field(default=16.0, metadata={"flag": "memory-budget", "metavar": "GB"})
+    """Memory (GB) the run may plan to use: the replay memory, the networks, the envs and the maps' tables are
+    estimated before anything is allocated, and a run over the budget is refused with the estimate."""
 
     def __post_init__(self) -> None:
         for name in ("episodes", "num_envs", "updates_per_step", "memory", "eval_every", "n_step"):
             positive_int(name, getattr(self, name))
         for name in ("learning_starts", "solved_evals", "seed"):
             positive_int(name, getattr(self, name), minimum=0)
-        positive_int("torch_threads", self.torch_threads)
+        positive_int("torch_threads", self.torch_threads, maximum=1024)
+        gb = self.memory_budget_gb
+        if isinstance(gb, bool) or not isinstance(gb, int | float) or not (math.isfinite(gb) and gb > 0):
+            raise ValueError(f"memory_budget_gb must be a positive number of GB, got {gb!r}")
         if self.max_env_steps is not None:
             positive_int("max_env_steps", self.max_env_steps)
         eps = self.epsilon
@@ -135,6 +148,37 @@ class TrainConfig:
         if with_mission is None:
             raise MapError(f"map {grid.name!r} has no mission of its own: give both --start and --goal")
         return with_mission
+
+    def memory_estimate(self, map_cells: int) -> dict[str, float]:
+        """Bytes the run will allocate, by part (upper bounds of the big arrays): the replay memory, the networks
+        (online, target, gradients, optimiser state, a batch's activations), the envs, and the maps' tables
+        (``map_cells``: the run's map; the generalist counts its own generated maps and mission pools)."""
+        env, obs_dim, n_actions = self.env, self.env.obs_dim, MAX_ACTIONS
+        sizes = [obs_dim, *self.dqn.hidden, n_actions]
+        params = sum((a + 1) * b for a, b in zip(sizes, sizes[1:]))
+        if isinstance(env, GeneralistConfig):
+            maps = env.train_maps + env.eval_maps
+            map_cells = maps * env.map_size**2
+            pools = maps * env.goals_per_map * env.map_size**2 * 8.0  # geodesic field and descent, float32
+        else:
+            pools = map_cells * 8.0  # geodesic fields of the progress term
+        return {
+            "replay": (self.memory + self.num_envs * self.n_step) * (2.0 * obs_dim * 4 + 32 + 2 * n_actions),
+            "networks": params * 4.0 * 5 + self.dqn.batch_size * 4.0 * sum(sizes) * 6,
+            "envs": (self.num_envs + self.eval_envs) * (obs_dim * 4.0 * 8 + n_actions * 16 + 256),
+            "maps": map_cells * RASTER_BYTES_PER_CELL + pools,
+        }
+
+    def check_memory(self, map_cells: int) -> None:
+        """ValueError with the estimate when :meth:`memory_estimate` exceeds ``memory_budget_gb``."""
+        parts = self.memory_estimate(map_cells)
+        total = sum(parts.values())
+        if total > self.memory_budget_gb * 1e9:
+            detail = ", ".join(f"{k} {v / 1e9:.3g}" for k, v in parts.items())
+            raise ValueError(
+                f"memory_budget_gb: the run would need about {total / 1e9:.3g} GB ({detail}), over its budget of "
+                f"{self.memory_budget_gb:g} GB; shrink it or raise --memory-budget"
+            )
 
     def make_core(self, grid: OccupancyGrid | None, num_envs: int, evaluation: bool = False) -> BatchedCore:
         """The batched core of this run (``evaluation``: scenario start or held-out missions, no auto-reset)."""

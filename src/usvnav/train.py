@@ -161,6 +161,7 @@ class Session:
     def __init__(self, cfg: TrainConfig, out: Path, resume: bool) -> None:
         self.cfg, self.out = cfg, out
         grid = cfg.load_grid() if cfg.env.uses_map else None
+        cfg.check_memory(grid.occ.size if grid is not None else 0)  # before the big arrays are allocated
         self.core: BatchedCore = cfg.make_core(grid, cfg.num_envs)
         self.evaluator = GreedyEvaluator(cfg.make_core(grid, cfg.eval_envs, evaluation=True), cfg.solved_evals)
         rng_agent, self.rng_act, self.rng_replay = (

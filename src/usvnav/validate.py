@@ -47,11 +47,27 @@ def check_rewards(obj: Any, what: str) -> None:
             raise ValueError(f"{what} {f.name} must be a finite number within +-{REWARD_LIMIT:g}, got {v!r}")
 
 
-def positive_int(name: str, value: Any, minimum: int = 1) -> None:
-    """ValueError unless ``value`` is an int (not a bool) of at least ``minimum``."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+def positive_int(name: str, value: Any, minimum: int = 1, maximum: int | None = None) -> None:
+    """ValueError unless ``value`` is an int (not a bool) of at least ``minimum`` (and at most ``maximum``)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum or (maximum and value > maximum):
         what = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
+        what += f" and <= {maximum}" if maximum else ""
         raise ValueError(f"{name} must be {what}, got {value!r}")
+
+
+MAX_STEP_PX = 20_000
+"""The largest map side (``usvnav.maps.io.MAX_SIDE``), and so the longest step and the largest window (px) a
+config accepts: anything longer is a typo, and would overflow the arithmetic of positions."""
+
+
+MAX_EPISODE_STEPS = 100_000
+"""Longest episode a config accepts (steps): greedy evaluations run episodes to their end."""
+
+
+def step_length(name: str, value: Any) -> None:
+    """ValueError unless ``value`` is a number of px in (0, :data:`MAX_STEP_PX`]."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (0 < value <= MAX_STEP_PX):
+        raise ValueError(f"{name} must be a positive number of px per step, at most {MAX_STEP_PX}, got {value!r}")
 
 
 def _int_to_float(value: Any) -> Any:

@@ -26,7 +26,7 @@ from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
 from usvnav.maps.geodesic import geodesic_lookup
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box, start_pool
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
-from usvnav.validate import check_literals, check_rewards, positive_int
+from usvnav.validate import MAX_EPISODE_STEPS, check_literals, check_rewards, positive_int, step_length
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -162,11 +162,14 @@ class FormationConfig:
     """A fixed-shape rollout solves the task only with all pair distances in range on this fraction of its
     poses (the flexible shape needs only arrival)."""
 
+    @property
+    def obs_dim(self) -> int:
+        return SENSOR_OBS_DIM if self.observation == "sensors" else FORMATION_OBS_DIM
+
     def __post_init__(self) -> None:
         check_literals(self)
-        if isinstance(self.speed, bool) or not (math.isfinite(self.speed) and self.speed > 0):
-            raise ValueError(f"speed must be a positive number of px per step, got {self.speed}")
-        positive_int("max_steps", self.max_steps)
+        step_length("speed", self.speed)
+        positive_int("max_steps", self.max_steps, maximum=MAX_EPISODE_STEPS)
         for name, (lo, hi) in zip(("D1", "D2", "D3"), self.ranges):
             if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
                 raise ValueError(f"formation range {name} must be 0 <= min < max, got ({lo}, {hi})")

@@ -39,7 +39,7 @@ from usvnav.maps.geometry import CollisionRaster, segment_hits_box
 from usvnav.maps.grid import OccupancyGrid
 from usvnav.maps.missions import Atlas, MissionPool, build_pool, tile_maps
 from usvnav.maps.procedural import generated_map
-from usvnav.validate import check_literals, check_rewards, positive_int
+from usvnav.validate import MAX_EPISODE_STEPS, MAX_STEP_PX, check_literals, check_rewards, positive_int
 
 FloatArray = NDArray[np.float64]
 PROGRESS_CAP = 2.0
@@ -47,6 +47,8 @@ PROGRESS_CAP = 2.0
 EVAL_MAP_SEED = 1_000_000
 """Seeds of the generated maps evaluated during training start here, far from any training seed."""
 EVAL_POOL_SEED = 12345
+MAX_RAYS = 1024
+"""Most range readings of the sensor fan (a third of a degree apart)."""
 
 
 @dataclass(frozen=True)
@@ -134,25 +136,25 @@ class GeneralistConfig:
         lo, hi = self.speed
         if not (0 < lo <= hi <= 200):
             raise ValueError(f"speed must be least <= most px per step in (0, 200], got {self.speed!r}")
-        positive_int("max_steps", self.max_steps)
-        positive_int("n_rays", self.n_rays)
+        positive_int("max_steps", self.max_steps, maximum=MAX_EPISODE_STEPS)
+        positive_int("n_rays", self.n_rays, maximum=MAX_RAYS)
         check_literals(self)
         if self.sensor_fan == "actions" and self.n_rays < SINGLE_ACTIONS_DEG.size:
             raise ValueError(f"sensor_fan 'actions' needs n_rays >= {SINGLE_ACTIONS_DEG.size}, got {self.n_rays}")
         positive_int("goals_per_map", self.goals_per_map)
-        positive_int("clearance", self.clearance, minimum=0)
+        positive_int("clearance", self.clearance, minimum=0, maximum=64)
         if self.clearance and not self.shield:
             raise ValueError("clearance is kept by the shield: set shield >= 1 too")
-        if not (math.isfinite(self.sensor_range) and self.sensor_range > 0):
-            raise ValueError(f"sensor_range must be a positive number of px, got {self.sensor_range!r}")
+        if not (math.isfinite(self.sensor_range) and 1 <= self.sensor_range <= MAX_STEP_PX):
+            raise ValueError(f"sensor_range must be a number of px in [1, {MAX_STEP_PX}], got {self.sensor_range!r}")
         lo, hi = self.mission_px
         if not (0 <= lo < hi and math.isfinite(hi)):
             raise ValueError(f"mission_px must be 0 <= least < most, got {self.mission_px!r}")
-        if not (math.isfinite(self.goal_half) and self.goal_half > 0):
-            raise ValueError(f"goal_half must be a positive number of px, got {self.goal_half!r}")
         for name in ("train_maps", "eval_maps", "eval_missions"):
             positive_int(name, getattr(self, name))
         positive_int("map_size", self.map_size, minimum=64)
+        if not (math.isfinite(self.goal_half) and 0 < 4 * self.goal_half <= self.map_size):
+            raise ValueError(f"goal_half must be a number of px in (0, map_size / 4], got {self.goal_half!r}")
         positive_int("map_seed", self.map_seed, minimum=0)
         if not (isinstance(self.solve_rate, int | float) and 0.0 <= self.solve_rate <= 1.0):
             raise ValueError(f"solve_rate must be in [0, 1], got {self.solve_rate!r}")

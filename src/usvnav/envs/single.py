@@ -20,7 +20,7 @@ from usvnav.envs.kinematics import advance, wrap_angle
 from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box, start_pool
 from usvnav.maps.grid import OccupancyGrid, Scenario
-from usvnav.validate import positive_int
+from usvnav.validate import MAX_EPISODE_STEPS, MAX_STEP_PX, positive_int, step_length
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -51,11 +51,14 @@ class SingleUSVConfig:
     random_start: bool = False
     """Start each episode at a random safe water cell with a random heading instead of the scenario start."""
 
+    @property
+    def obs_dim(self) -> int:
+        return OBS_DIM
+
     def __post_init__(self) -> None:
-        if isinstance(self.speed, bool) or not (math.isfinite(self.speed) and self.speed > 0):
-            raise ValueError(f"speed must be a positive number of px per step, got {self.speed}")
-        positive_int("max_steps", self.max_steps)
-        positive_int("safety_half", self.safety_half, minimum=0)
+        step_length("speed", self.speed)
+        positive_int("max_steps", self.max_steps, maximum=MAX_EPISODE_STEPS)
+        positive_int("safety_half", self.safety_half, minimum=0, maximum=MAX_STEP_PX)
 
 
 class SingleUSVCore(BatchedCore):

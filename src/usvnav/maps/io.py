@@ -17,9 +17,11 @@ from numpy.typing import NDArray
 
 from usvnav.io import atomic_write_bytes
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+from usvnav.validate import MAX_STEP_PX
 
-MAX_SIDE = 20000
-"""Largest accepted map side in px (a 20000 x 20000 grid is 400 MB of bool; anything bigger is a mistake)."""
+MAX_SIDE = MAX_STEP_PX
+"""Largest accepted map side in px (20000: a 20000 x 20000 grid is 400 MB of bool; anything bigger is a
+mistake)."""
 
 
 def _check_grid_array(arr: NDArray[Any], where: str) -> NDArray[np.bool_]:
@@ -123,6 +125,8 @@ def load_png(path: str | Path, name: str | None = None) -> OccupancyGrid:
     path = Path(path)
     if not path.is_file():
         raise MapError(f"map file not found: {path}")
+    bomb_limit = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = MAX_SIDE * MAX_SIDE  # our own limit (checked below) replaces PIL's warning threshold
     try:
         with Image.open(path) as img:
             img.load()
@@ -135,6 +139,8 @@ def load_png(path: str | Path, name: str | None = None) -> OccupancyGrid:
         raise MapError(f"{path}: not a readable image ({exc})") from None
     except Image.DecompressionBombError as exc:  # pragma: no cover - depends on PIL limits
         raise MapError(f"{path}: image too large ({exc})") from None
+    finally:
+        Image.MAX_IMAGE_PIXELS = bomb_limit
     return _with_sidecar(_check_grid_array(occ, str(path)), path, name)
 
 
