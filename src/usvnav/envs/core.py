@@ -71,6 +71,9 @@ class BatchedCore:
         self.autoreset = autoreset
         self.steps = np.zeros(num_envs, np.int64)
         self.rng = np.random.default_rng()
+        self.env_rngs: list[np.random.Generator] | None = None
+        """One generator per env (None: ``rng`` serves the batch): N envs then draw what N one-env cores seeded
+        alike would (Gymnasium's ``SyncVectorEnv``); set by the vector env wrappers."""
         self.shielded = False
         """Whether ``mask`` can forbid actions (learners then act and bootstrap among the allowed ones only)."""
         self.mask = np.ones((num_envs, self.n_actions), bool)
@@ -149,10 +152,17 @@ class BatchedCore:
             target[...] = value
         self._refresh_masks()
 
+    def _random(self, idx: NDArray[np.intp]) -> Any:
+        """The generator behind the random draws of a restart of the envs ``idx``: the batch's own, or with
+        ``env_rngs`` each env's (:class:`PerEnvRandom`)."""
+        return self.rng if self.env_rngs is None else PerEnvRandom(self.env_rngs, idx)
+
     def _check_actions(self, actions: NDArray[np.integer]) -> NDArray[np.integer]:
         a = np.asarray(actions)
         if a.shape != (self.num_envs,):
             raise ValueError(f"expected {self.num_envs} actions, got shape {a.shape}")
+        if a.dtype == np.bool_ or not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"actions must be integers (indices of the {self.n_actions} actions), got {a.dtype}")
         if a.size and (a.min() < 0 or a.max() >= self.n_actions):
             raise ValueError(f"actions must be in 0..{self.n_actions - 1}")
         return a
@@ -186,3 +196,26 @@ class BatchedCore:
         return StepBatch(
             obs, final_obs, reward, terminated, truncated, success, collision, terms, self.mask, self.final_mask
         )
+
+
+class PerEnvRandom:
+    """Draws for a batch of envs, each env's from its own generator and in the amounts a one-env core draws (one
+    value per call): a batch of N envs restarts as N single envs seeded alike would. Only the calls the cores'
+    restarts make (``choice``, ``random``, ``uniform``), each with ``size`` = the number of envs."""
+
+    def __init__(self, gens: list[np.random.Generator], idx: NDArray[np.intp]) -> None:
+        self.gens, self.idx = gens, idx
+
+    def _each(self, size: int, draw: Any) -> NDArray[Any]:
+        if size != self.idx.size:
+            raise ValueError(f"a per-env draw needs one value per env ({self.idx.size}), got size {size}")
+        return np.array([draw(self.gens[i]) for i in self.idx])
+
+    def choice(self, a: NDArray[Any], size: int) -> NDArray[Any]:
+        return self._each(size, lambda g: g.choice(a, size=1)[0])
+
+    def random(self, size: int) -> FloatArray:
+        return self._each(size, lambda g: g.random(1)[0])
+
+    def uniform(self, low: float, high: float, size: int) -> FloatArray:
+        return self._each(size, lambda g: g.uniform(low, high, 1)[0])

@@ -128,6 +128,8 @@ class _CoreEnv(gym.Env[NDArray[np.float32], np.int64]):
         return self.core.mask[0].copy()
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
+        if isinstance(action, bool | np.bool_) or not self.action_space.contains(action):
+            raise ValueError(f"{action!r} ({type(action).__name__}) invalid: not an action of {self.action_space}")
         out = self.core.step(np.asarray([action], np.int64).reshape(1))
         self._trail.append(self._poses())
         info = {
@@ -272,7 +274,11 @@ class _CoreVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[n
     """A batched core behind Gymnasium's ``VectorEnv`` API (same-step auto-reset).
 
     When sub-env ``i`` ends, the returned observation is already the first of its next episode; the final
-    observation is in ``info["final_obs"][i]`` (Gymnasium's ``AutoresetMode.SAME_STEP``). ``info`` also carries
+    observation is in ``info["final_obs"][i]`` and its outcome in ``info["final_info"]`` (Gymnasium's
+    ``AutoresetMode.SAME_STEP``, with the ``_final_obs`` / ``_final_info`` masks). Seeds are SyncVectorEnv's: an
+    int ``s`` seeds sub-env ``i`` with ``s + i``, a list gives each its own, and every sub-env draws its random
+    starts from its own generator, so the native env and ``SyncVectorEnv(..., autoreset_mode=SAME_STEP)`` step
+    alike (tested). ``info`` also carries
     ``success``, ``collision`` and ``reward_terms`` as arrays, ``action_mask`` (N, n_actions) of the returned
     observations and, where episodes ended, ``final_action_mask`` of the final ones.
     """
@@ -290,17 +296,26 @@ class _CoreVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[n
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        if isinstance(seed, list):
-            seed = seed[0] if seed else None
-        super().reset(seed=seed)
+        if isinstance(seed, list | tuple):
+            if len(seed) != self.num_envs:
+                raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds, got a list of {len(seed)}")
+            seeds: list[int | None] = list(seed)
+        else:
+            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]  # as SyncVectorEnv does
+        super().reset(seed=seeds[0])
         self.core.rng = self.np_random
+        if seed is not None or self.core.env_rngs is None:
+            self.core.env_rngs = [gym.utils.seeding.np_random(s)[0] for s in seeds]
         self.core.reset_envs(np.arange(self.num_envs))
         return self.core.observe(), {"action_mask": self.core.mask.astype(np.int8)}
 
     def step(  # type: ignore[override]
         self, actions: NDArray[np.int64]
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
-        out = self.core.step(np.asarray(actions, np.int64))
+        a = np.asarray(actions)
+        if a.dtype == np.bool_ or not np.issubdtype(a.dtype, np.integer) or not self.action_space.contains(a):
+            raise ValueError(f"{actions!r} invalid: not an action of {self.action_space}")
+        out = self.core.step(a.astype(np.int64))
         info: dict[str, Any] = {
             "success": out.success,
             "collision": out.collision,
@@ -311,6 +326,9 @@ class _CoreVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[n
         if done.any():
             info["final_obs"] = out.final_obs  # rows where ``_final_obs`` is False equal ``obs``
             info["_final_obs"] = done
+            info["final_info"] = {"success": out.success, "_success": done, "collision": out.collision,
+                                  "_collision": done}  # fmt: skip
+            info["_final_info"] = done
             info["final_action_mask"] = out.final_mask.astype(np.int8)
         return out.obs, out.reward, out.terminated, out.truncated, info
 

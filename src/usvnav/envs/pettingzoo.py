@@ -26,7 +26,10 @@ class FormationParallelEnv(ParallelEnv[str, np.ndarray, int]):
 
     metadata = {"name": "usvnav_formation_v0", "render_modes": []}
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r} is not supported (none is: use FormationUSV-v0 to render)")
+        self.render_mode = None
         self.core = make_formation_core(1, autoreset=False, **kwargs)
         self.possible_agents = list(VESSEL_NAMES)
         self.agents: list[str] = []
@@ -64,6 +67,10 @@ class FormationParallelEnv(ParallelEnv[str, np.ndarray, int]):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"actions missing for agent(s) {missing}")
+        for agent in VESSEL_NAMES:
+            act = actions[agent]
+            if isinstance(act, bool | np.bool_) or not self._act_space.contains(act):
+                raise ValueError(f"{act!r} ({type(act).__name__}) invalid for {agent}: not an action of Discrete(3)")
         a0, a1, a2 = (np.asarray(actions[a], np.int64) for a in VESSEL_NAMES)
         joint = joint_action(a0, a1, a2)
         out = self.core.step(np.array([joint], np.int64))

@@ -110,11 +110,12 @@ class SingleUSVCore(BatchedCore):
             check_scenario(self.grid, Scenario((x, y, phi), self.scenario.goal, self.scenario.goal_half))
             self.x[idx], self.y[idx], self.phi[idx] = x, y, wrap_angle(np.array(phi))
         elif self.config.random_start:
-            cells = self.rng.choice(self._random_start_cells(), size=n)
+            rng = self._random(idx)
+            cells = rng.choice(self._random_start_cells(), size=n)
             iy, ix = np.divmod(cells, self.grid.width)
-            self.x[idx] = ix + self.rng.random(n)
-            self.y[idx] = iy + self.rng.random(n)
-            self.phi[idx] = self.rng.uniform(-math.pi, math.pi, n)
+            self.x[idx] = ix + rng.random(n)
+            self.y[idx] = iy + rng.random(n)
+            self.phi[idx] = rng.uniform(-math.pi, math.pi, n)
         else:
             self.x[idx], self.y[idx], self.phi[idx] = self.scenario.start
         self.steps[idx] = 0
