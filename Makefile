@@ -2,8 +2,12 @@
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-# CPU build of PyTorch (on this machine's disk; an unpinned torch would pull a multi-GB CUDA build).
+# PyTorch before the package. Here the CPU build comes from the local wheel cache; elsewhere plain PyPI resolves
+# torch on Linux to the CUDA build (several GB): give PyTorch's CPU index, e.g.
+#   make test TORCH_INDEX=https://download.pytorch.org/whl/cpu
+# and for a GPU the CUDA build: make test TORCH_SPEC=torch (then train with --device cuda).
 TORCH_SPEC ?= torch==2.13.0
+TORCH_INDEX ?=
 DEMO_OUT ?= demo-out
 
 .PHONY: demo test lint typecheck bench clean
@@ -11,7 +15,7 @@ DEMO_OUT ?= demo-out
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q "$(TORCH_SPEC)"
+	$(BIN)/pip install -q "$(TORCH_SPEC)" $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
 
 $(VENV)/.installed: $(BIN)/python pyproject.toml
 	$(BIN)/pip install -q -e .

@@ -118,3 +118,13 @@ def test_gymnasium_takes_a_numpy_grid():
         gym.make("usvnav/SingleUSV-v0", map=occ)
     with pytest.raises(Exception, match="all land"):
         gym.make("usvnav/SingleUSV-v0", map=np.ones((10, 10), bool), start=(1.0, 1.0, 0.0), goal=(5.0, 5.0))
+
+
+def test_export_csv_of_a_map_without_a_georeference_has_no_empty_or_false_columns(tmp_path):
+    from usvnav.export import path_csv
+
+    result = {"vessels": [{"name": "usv", "path": [[1.0, 2.0, 0.5], [3.0, 4.0, 0.25]]}]}
+    rows = path_csv(result, 1.0).splitlines()
+    assert rows[0] == "vessel,point,x_px,y_px,phi_rad" and rows[2] == "usv,1,3.000,4.000,0.250000"
+    scaled = path_csv(result, 2.0).splitlines()  # a scale but no georeference: metres, no lat/lon
+    assert scaled[0].endswith("x_m,y_m") and scaled[1].endswith(",2.00,4.00")

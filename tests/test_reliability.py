@@ -80,17 +80,17 @@ def test_sigkill_then_resume_continues_and_matches_an_uninterrupted_run(tmp_path
 
 
 @pytest.mark.slow
-def test_sigint_writes_a_checkpoint_and_says_how_to_resume(tmp_path):
+@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_writes_a_checkpoint_and_says_how_to_resume(tmp_path, sig, status):
+    """Ctrl-C or SIGTERM (a scheduler's stop): a checkpoint, the resume command, and 128 + the signal."""
     run = tmp_path / "run"
-    p = cli(*TRAIN, "--out", str(run), "--episodes", "40000", "--checkpoint-every", "1000")
+    p = cli(*TRAIN, "--out", str(run), "--episodes", "40000", "--solved-evals", "0", "--checkpoint-every", "1000")
     while not (run / "metrics.csv").exists():
         time.sleep(0.02)
     time.sleep(0.5)
-    p.send_signal(signal.SIGINT)
+    p.send_signal(sig)
     out, err = p.communicate(timeout=60)
-    if p.returncode == 0:
-        pytest.skip("training solved before the signal arrived")
-    assert p.returncode == 130, err
+    assert p.returncode == status, err
     assert "--resume" in err
     _, meta = read_checkpoint(run)
     assert meta["state"]["episodes"] == len(metrics_rows(run)) - 1

@@ -235,7 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("reproduce", help="every paper scenario with the baselines, as DIR/REPORT.md")
     budget = rp.add_mutually_exclusive_group()
-    budget.add_argument("--quick", action="store_true", help="capped budgets, about 15 minutes on 2 cores (default)")
+    budget.add_argument("--quick", action="store_true", help="capped budgets, about 10-12 minutes on 2 cores (default)")
     budget.add_argument("--full", action="store_true", help="the paper's episode budgets")
     rp.add_argument("--out", type=Path, required=True, help="report folder (an interrupted report resumes)")
     rp.add_argument("--seed", type=_seed, default=0, help="training seed of every scenario (default 0)")
@@ -415,7 +415,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         )
     except TrainingInterrupted as exc:
         print(f"usvnav: {exc}; continue with: usvnav train {cfg.kind} --resume {run}", file=sys.stderr)
-        return 130
+        return 128 + exc.signum
     except TrainingDiverged as exc:
         print(f"usvnav: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED

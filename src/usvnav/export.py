@@ -95,25 +95,24 @@ def qgc_wpl(lat_lon: list[list[float]]) -> str:
 
 
 def path_csv(result: dict[str, Any], metres_per_px: float) -> str:
+    """The route as CSV: px and heading always; metres where the map has a scale (``metres_per_px`` other than
+    1, or a georeference), latitude and longitude where it is georeferenced (no column of NaN or of px called
+    metres)."""
+    georef = all("lat_lon" in v for v in result["vessels"])
+    metres = georef or metres_per_px != 1.0
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["vessel", "point", "x_px", "y_px", "phi_rad", "x_m", "y_m", "lat", "lon"])
+    w.writerow(
+        ["vessel", "point", "x_px", "y_px", "phi_rad", *(["x_m", "y_m"] if metres else []), *(["lat", "lon"] * georef)]
+    )
     for v in result["vessels"]:
-        geo = v.get("lat_lon") or [[float("nan"), float("nan")]] * len(v["path"])
-        for i, ((x, y, phi), (lat, lon)) in enumerate(zip(v["path"], geo)):
-            w.writerow(
-                [
-                    v["name"],
-                    i,
-                    f"{x:.3f}",
-                    f"{y:.3f}",
-                    f"{phi:.6f}",
-                    f"{x * metres_per_px:.2f}",
-                    f"{y * metres_per_px:.2f}",
-                    f"{lat:.8f}",
-                    f"{lon:.8f}",
-                ]
-            )
+        for i, (x, y, phi) in enumerate(v["path"]):
+            row = [v["name"], i, f"{x:.3f}", f"{y:.3f}", f"{phi:.6f}"]
+            if metres:
+                row += [f"{x * metres_per_px:.2f}", f"{y * metres_per_px:.2f}"]
+            if georef:
+                row += [f"{c:.8f}" for c in v["lat_lon"][i]]
+            w.writerow(row)
     return buf.getvalue()
 
 

@@ -49,7 +49,12 @@ class TrainSummary:
 
 
 class TrainingInterrupted(KeyboardInterrupt):
-    """Ctrl-C / SIGTERM during training: a checkpoint was written and the run can be resumed."""
+    """Ctrl-C / SIGTERM during training: a checkpoint was written and the run can be resumed. ``signum``: the
+    signal (the command line exits with 128 + it, the shells' convention: 130 for Ctrl-C, 143 for SIGTERM)."""
+
+    def __init__(self, message: str, signum: int) -> None:
+        super().__init__(message)
+        self.signum = signum
 
 
 class TrainingDiverged(RuntimeError):
@@ -131,7 +136,9 @@ def _train_locked(
                     reporter.on_eval(state, entry, s.log.recent_stats(), s.env_steps_per_s())
                 if stop.requested:
                     s.save(obs)
-                    raise TrainingInterrupted(f"training interrupted at episode {state.episodes}; checkpoint written")
+                    raise TrainingInterrupted(
+                        f"training interrupted at episode {state.episodes}; checkpoint written", stop.requested
+                    )
                 if time.perf_counter() - last_ckpt > checkpoint_every_s:
                     s.save(obs)
                     last_ckpt = time.perf_counter()
@@ -404,7 +411,8 @@ class StopSignals:
     (outside the main thread signals cannot be caught and nothing is installed)."""
 
     def __init__(self) -> None:
-        self.requested = False
+        self.requested = 0
+        """The signal received (0: none)."""
         self._previous: dict[Any, Any] = {}
 
     def __enter__(self) -> StopSignals:
@@ -414,7 +422,7 @@ class StopSignals:
         if threading.current_thread() is threading.main_thread():
 
             def handler(signum: int, frame: Any) -> None:
-                self.requested = True
+                self.requested = signum
 
             self._previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
         return self
