@@ -212,7 +212,14 @@ def build_parser() -> argparse.ArgumentParser:
     mb.add_argument(
         "--size", type=_bounded_int(16, MAX_SIDE, "pixels per side"), default=None, help="pixels per side (default 500)"
     )
-    mb.add_argument("--source", choices=["gshhg", "osm"], default=None, help="coastline data (default gshhg)")
+    mb.add_argument(
+        "--source",
+        default=None,
+        metavar="gshhg|osm|FILE",
+        help="coastline data: GSHHG (default), OpenStreetMap (both via roaring-landmask), or a file of land "
+        "polygons (GeoJSON, Shapefile, GeoPackage; needs the chart extra)",
+    )
+    mb.add_argument("--licence", help="the licence of a --source FILE, recorded in the sidecar")
     mb.add_argument(
         "--start",
         type=_finite,
@@ -297,7 +304,7 @@ def _maps_build(args: argparse.Namespace) -> int:
     for lat in (bbox.lat_min, bbox.lat_max, *(v[0] for v in (args.start, args.goal) if v)):
         if not -90 <= lat <= 90:
             raise CliError(f"latitude {lat:g} is outside -90..90")
-    grid = build_harbour(args.name, bbox, size, source)
+    grid = build_harbour(args.name, bbox, size, source, args.licence)
     start = tuple(args.start) if args.start else (preset.start if preset and args.bbox is None else None)
     goal = tuple(args.goal) if args.goal else (preset.goal if preset and args.bbox is None else None)
     if (start is None) != (goal is None):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -133,11 +134,16 @@ class Georef:
         return np.asarray(col), self.height - np.asarray(row)
 
 
-def build_harbour(name: str, bbox: BBox, size: int = 500, source: str = "gshhg") -> OccupancyGrid:
-    """Rasterise the coastline inside ``bbox`` onto a ``size`` x ``size`` UTM grid (see the module docstring)."""
+def build_harbour(
+    name: str, bbox: BBox, size: int = 500, source: str = "gshhg", licence: str | None = None
+) -> OccupancyGrid:
+    """Rasterise the coastline inside ``bbox`` onto a ``size`` x ``size`` UTM grid (see the module docstring).
+    ``source``: ``gshhg``, ``osm``, or the path of a chart file of land polygons (:mod:`usvnav.maps.chart`; its
+    ``licence`` is recorded in the sidecar)."""
     bbox.validate()
-    if source not in SOURCES:
-        raise MapError(f"unknown coastline source {source!r}; use one of {', '.join(SOURCES)}")
+    chart = None if source in SOURCES else Path(source)
+    if chart is not None and chart.suffix == "":
+        raise MapError(f"unknown coastline source {source!r}; use one of {', '.join(SOURCES)} or a chart file")
     if isinstance(size, bool) or not isinstance(size, int) or not 16 <= size <= 8000:
         raise MapError(f"--size must be an integer in 16..8000 px, got {size!r}")
     import pyproj
@@ -157,11 +163,19 @@ def build_harbour(name: str, bbox: BBox, size: int = 500, source: str = "gshhg")
     cx, cy = float(mx.min() + mx.max()) / 2, float(my.min() + my.max()) / 2
     left, top = cx - extent / 2, cy + extent / 2
     transform = [mpp, 0.0, left, 0.0, -mpp, top]
-    cols, rows = np.meshgrid(np.arange(size) + 0.5, np.arange(size) + 0.5)
-    inv = pyproj.Transformer.from_crs(epsg, 4326, always_xy=True)
-    lon, lat = inv.transform(left + cols * mpp, top - rows * mpp)
-    require_extra()
-    land = np.asarray(_landmask(source).contains_many(lon.ravel(), lat.ravel()), bool).reshape(size, size)
+    if chart is not None:
+        from usvnav.maps.chart import chart_land, chart_source
+
+        land = chart_land(chart, epsg, transform, size)
+        provenance = chart_source(chart, licence)
+        source = chart.name
+    else:
+        cols, rows = np.meshgrid(np.arange(size) + 0.5, np.arange(size) + 0.5)
+        inv = pyproj.Transformer.from_crs(epsg, 4326, always_xy=True)
+        lon, lat = inv.transform(left + cols * mpp, top - rows * mpp)
+        require_extra()
+        land = np.asarray(_landmask(source).contains_many(lon.ravel(), lat.ravel()), bool).reshape(size, size)
+        provenance = {**SOURCES[source], "provider": source}
     if land.all():
         raise MapError(f"bbox {bbox.as_json()} is all land in {source}: nothing to navigate")
     if not land.any():
@@ -172,7 +186,7 @@ def build_harbour(name: str, bbox: BBox, size: int = 500, source: str = "gshhg")
         "metres_per_px": mpp,
         "bbox": bbox.as_json(),
         "size": size,
-        "source": {**SOURCES[source], "provider": source},
+        "source": provenance,
     }
     return OccupancyGrid(land[::-1].copy(), name, None, mpp, meta)
 
