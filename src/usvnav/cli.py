@@ -169,29 +169,8 @@ def _bench_parser(sub: Any) -> None:
     bn.add_argument("--out", type=Path, required=True, help="folder for results.json and RESULTS.md")
 
 
-def build_parser() -> argparse.ArgumentParser:
-
-    p = _Parser(prog="usvnav", description="Deep-RL path planning for unmanned surface vehicles.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    t = sub.add_parser("train", help="train a DQN policy and write a run directory")
-    kinds = t.add_subparsers(dest="kind", required=True, parser_class=_Parser)
-    for kind, what in (
-        ("single", "one USV on one map and mission"),
-        ("formation", "a three-USV leader-follower formation on one map and mission"),
-        ("generalist", "one USV policy for any map and mission (generated maps, range sensors)"),
-    ):
-        _train_parser(kinds.add_parser(kind, help=f"train {what}"), kind)
-
-    e = sub.add_parser("eval", help="greedy rollout of a trained run from its scenario start")
-    e.add_argument("run", type=Path, help="run directory (from usvnav train)")
-    e.add_argument("--json", type=Path, help="write the rollout JSON here (default RUN/eval.json)")
-    e.add_argument("--plot", type=Path, help="write the trajectory figure here (default RUN/trajectory.png)")
-
-    pl = sub.add_parser("plot", help="training curve and trajectory figures of a run")
-    pl.add_argument("run", type=Path, help="run directory (from usvnav train)")
-    pl.add_argument("--window", type=_positive_int, default=1000, help="moving-average window (episodes)")
-
+def _maps_parser(sub: Any) -> None:
+    """``usvnav maps list|show|build``."""
     m = sub.add_parser("maps", help="list, show and export maps")
     msub = m.add_subparsers(dest="maps_command", required=True, parser_class=_Parser)
     msub.add_parser("list", help="the named maps")
@@ -230,6 +209,32 @@ def build_parser() -> argparse.ArgumentParser:
     mb.add_argument("--goal", type=_finite, nargs=2, metavar=("LAT", "LON"), help="mission goal")
     mb.add_argument("--goal-half-m", type=_positive_float, default=200.0, help="goal area half-size (m)")
     mb.add_argument("--out", type=Path, default=Path("."), help="folder for NAME.png and NAME.json")
+
+
+def build_parser() -> argparse.ArgumentParser:
+
+    p = _Parser(prog="usvnav", description="Deep-RL path planning for unmanned surface vehicles.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    t = sub.add_parser("train", help="train a DQN policy and write a run directory")
+    kinds = t.add_subparsers(dest="kind", required=True, parser_class=_Parser)
+    for kind, what in (
+        ("single", "one USV on one map and mission"),
+        ("formation", "a three-USV leader-follower formation on one map and mission"),
+        ("generalist", "one USV policy for any map and mission (generated maps, range sensors)"),
+    ):
+        _train_parser(kinds.add_parser(kind, help=f"train {what}"), kind)
+
+    e = sub.add_parser("eval", help="greedy rollout of a trained run from its scenario start")
+    e.add_argument("run", type=Path, help="run directory (from usvnav train)")
+    e.add_argument("--json", type=Path, help="write the rollout JSON here (default RUN/eval.json)")
+    e.add_argument("--plot", type=Path, help="write the trajectory figure here (default RUN/trajectory.png)")
+
+    pl = sub.add_parser("plot", help="training curve and trajectory figures of a run")
+    pl.add_argument("run", type=Path, help="run directory (from usvnav train)")
+    pl.add_argument("--window", type=_positive_int, default=1000, help="moving-average window (episodes)")
+
+    _maps_parser(sub)
 
     ex = sub.add_parser("export", help="georeferenced paths of a run: GeoJSON, QGC WPL 110 mission, CSV")
     ex.add_argument("run", type=Path, help="run directory (from usvnav train)")
