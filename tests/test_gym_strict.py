@@ -43,11 +43,18 @@ def test_vector_env_seeds_as_syncvectorenv_and_checks_a_seed_list():
         venv.reset(seed=[0, 1, 2])
 
 
-def test_native_vector_env_steps_like_syncvectorenv_with_random_starts():
-    n, kwargs = 6, {"random_start": True, "speed": 50}
-    native = gym.make_vec(SINGLE, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+@pytest.mark.parametrize(
+    "env_id, kwargs, n_actions",
+    [
+        (SINGLE, {"random_start": True, "speed": 50}, 13),
+        ("usvnav/FormationUSV-v0", {"random_start": True, "shield": 2, "viability": 6}, 27),
+    ],
+)
+def test_native_vector_env_steps_like_syncvectorenv_with_random_starts(env_id, kwargs, n_actions):
+    n = 6
+    native = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
     sync = gym.vector.SyncVectorEnv(
-        [lambda: gym.make(SINGLE, disable_env_checker=True, **kwargs) for _ in range(n)],
+        [lambda: gym.make(env_id, disable_env_checker=True, **kwargs) for _ in range(n)],
         autoreset_mode=AutoresetMode.SAME_STEP,
     )
     o1, _ = native.reset(seed=7)
@@ -56,7 +63,7 @@ def test_native_vector_env_steps_like_syncvectorenv_with_random_starts():
     rng = np.random.default_rng(0)
     ended = 0
     for _ in range(120):
-        act = rng.integers(0, 13, n)
+        act = rng.integers(0, n_actions, n)
         r1, r2 = native.step(act), sync.step(act)
         for k in range(4):  # obs, reward, terminated, truncated
             np.testing.assert_array_equal(r1[k], r2[k])

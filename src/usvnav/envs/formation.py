@@ -294,7 +294,7 @@ class FormationCore(BatchedCore):
         if broken_rules(x[None], y[None], self.config.position_rules)[0]:
             raise ValueError(f"start triangle breaks the formation position rules {self.config.position_rules}")
 
-    def _random_leader_starts(self, n: int) -> NDArray[np.float64]:
+    def _random_leader_starts(self, idx: NDArray[np.intp]) -> NDArray[np.float64]:
         if self._start_cells is None:
             sc = self.scenario
             pool, _ = start_pool(self.grid.occ, sc.start[:2], sc.goal, SAFETY_MARGIN_PX)
@@ -310,17 +310,18 @@ class FormationCore(BatchedCore):
         downhill, cells_pool, lattice = self._downhill, self._start_cells, self._viability
         assert downhill is not None
 
-        def draw(k: int) -> NDArray[np.float64]:
-            """k leader poses: a pool cell's centre, heading down the geodesic +- the spread (with a viability
-            lattice, rounded to its heading bins, which the 10 deg turns then never leave)."""
-            iy, ix = np.divmod(self.rng.choice(cells_pool, size=k), self.grid.width)
-            heading = downhill[iy, ix] + self.rng.uniform(-START_HEADING_SPREAD, START_HEADING_SPREAD, k)
+        def draw(envs: NDArray[np.intp]) -> NDArray[np.float64]:
+            """Leader poses of the envs ``envs``: a pool cell's centre, heading down the geodesic +- the spread
+            (with a viability lattice, rounded to its heading bins, which the 10 deg turns then never leave)."""
+            rng, k = self._random(envs), envs.size
+            iy, ix = np.divmod(rng.choice(cells_pool, size=k), self.grid.width)
+            heading = downhill[iy, ix] + rng.uniform(-START_HEADING_SPREAD, START_HEADING_SPREAD, k)
             if lattice is not None:
                 bin_width = math.radians(10.0)
                 heading = lattice.offset + bin_width * np.round((heading - lattice.offset) / bin_width)
             return np.stack([ix + 0.5, iy + 0.5, wrap_angle(heading)], axis=1)
 
-        out = draw(n)
+        out = draw(idx)
         if lattice is not None:  # redraw starts the coupled shield cannot keep (a few rounds; see shield_mask)
             (ox1, oy1), (ox2, oy2) = self.config.offsets
             for _ in range(8):
@@ -331,7 +332,7 @@ class FormationCore(BatchedCore):
                 bad = np.flatnonzero(~reachable | (afloat < need[:, None]).any(axis=1))
                 if bad.size == 0:
                     break
-                out[bad] = draw(bad.size)
+                out[bad] = draw(idx[bad])
         return out
 
     def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
@@ -344,7 +345,7 @@ class FormationCore(BatchedCore):
             x, y, phi = self.triangle(start)
             self.x[idx], self.y[idx], self.phi[idx] = x, y, phi
         elif self.config.random_start:
-            leaders = self._random_leader_starts(idx.size)
+            leaders = self._random_leader_starts(idx)
             x, y, _ = self.triangle((0.0, 0.0, 0.0))
             self.x[idx] = leaders[:, :1] + x
             self.y[idx] = leaders[:, 1:2] + y
