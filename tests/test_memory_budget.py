@@ -2,16 +2,10 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
 
+from cli_helpers import run_cli
 from usvnav.config import resolve_config
-
-
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "usvnav.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 @pytest.mark.parametrize(

@@ -5,27 +5,16 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
+from cli_helpers import one_line, run_cli
 from usvnav.cli import main
 from usvnav.maps import load_map, named_map, save_npy
 from usvnav.maps.grid import OccupancyGrid
 from usvnav.runs import load_config
-
-
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "usvnav.cli", *args], capture_output=True, text=True, timeout=300)
-
-
-def one_line(r) -> str:
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
-    return lines[0]
 
 
 def test_an_exported_named_map_loads_back_with_its_mission(tmp_path):

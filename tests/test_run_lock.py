@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from cli_helpers import run_cli
 from usvnav.runs import LOCK, RunError, writer_lock
 
 TRAIN = ["train", "single", "--scenario", "fig10d", "--seed", "3", "--quiet"]
@@ -19,10 +20,6 @@ def popen(*args):
     return subprocess.Popen(
         [sys.executable, "-m", "usvnav.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
-
-
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "usvnav.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 def wait_for(path, p, timeout=60.0):
