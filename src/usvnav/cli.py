@@ -468,6 +468,13 @@ def _describe(result: dict[str, Any]) -> str:
             f", all pairs in range on {m['fraction_steps_all_pairs_in_range']:.0%} of steps, "
             f"min vessel gap {m['min_inter_vessel_distance_px']:.1f} px"
         )
+        if "reform" in m:  # eval JSONs written before the re-forming metrics lack it
+            r = m["reform"]
+            text += (
+                f", {len(r['deformations'])} deformations, "
+                f"{'re-formed' if r['re_formed'] else 'not re-formed'}"
+                f"{', arrives in shape' if r['arrives_in_shape'] else ', arrives out of shape'}"
+            )
     return text
 
 

@@ -64,7 +64,8 @@ def formation_metrics(path: NDArray[np.float64], core: FormationCore) -> dict[st
         "pair_fraction_in_range": {n: float(in_range[:, k].mean()) for k, n in enumerate(names)},
         "fraction_steps_all_pairs_in_range": float(in_range.all(axis=1).mean()),
         "min_inter_vessel_distance_px": float(d.min()),
-        "narrows": narrows_metrics(path, d, core),
+        "narrows": (narrows := narrows_metrics(path, d, core)),
+        "reform": reform_metrics(path, in_range.all(axis=1), np.asarray(narrows["inside"]), core),
     }
 
 
@@ -84,9 +85,54 @@ def narrows_metrics(path: NDArray[np.float64], d: NDArray[np.float64], core: For
     return {
         "threshold_px": threshold,
         "passage_width_px": [float(w) for w in width],
+        "inside": [bool(v) for v in inside],
         "steps_inside": int(inside.sum()),
         "pair_min_max_inside_px": span(inside),
         "pair_min_max_outside_px": span(~inside),
+    }
+
+
+PAIRS = ((0, 1), (0, 2), (1, 2))
+"""The vessels of each pair, in :data:`PAIR_NAMES` order."""
+REFORM_STEPS = 5
+"""A deformation re-forms when all pairs are back in range within this many steps of its cause being behind."""
+
+
+def reform_metrics(
+    path: NDArray[np.float64], shape: NDArray[np.bool_], narrows: NDArray[np.bool_], core: FormationCore
+) -> dict[str, Any]:
+    """Whether the formation comes back after it deforms. ``shape[t]``: all pairs in range at pose ``t``;
+    ``narrows[t]``: the leader in water narrower than the triangle (:func:`narrows_metrics`).
+
+    A *deformation* is a maximal run of poses out of shape. Its *cause* at a pose is the narrows, or land between
+    two vessels (the segment joining them touches land: exact test); the cause is *behind* after the last pose of
+    the run at which one holds (a run without a cause counts from its start). It *re-forms* when the formation is in
+    shape within :data:`REFORM_STEPS` steps of that (never, if the run lasts to the end). ``re_formed``: every
+    deformation re-forms and the formation arrives in shape."""
+    x, y = path[:, :, 0], path[:, :, 1]
+    a, b = np.array([p[0] for p in PAIRS]), np.array([p[1] for p in PAIRS])
+    between = core.raster.segment_blocked(x[:, a].ravel(), y[:, a].ravel(), x[:, b].ravel(), y[:, b].ravel())
+    blocked = np.asarray(np.asarray(between).reshape(-1, len(PAIRS)).any(axis=1), bool)
+    events: list[dict[str, Any]] = []
+    reform_steps: list[int | None] = []
+    out = np.flatnonzero(~shape)
+    for run in np.split(out, np.flatnonzero(np.diff(out) > 1) + 1) if out.size else []:
+        t0, t1 = int(run[0]), int(run[-1])
+        caused = [t for t in range(t0, t1 + 1) if narrows[t] or blocked[t]]
+        behind = caused[-1] + 1 if caused else t0
+        back = t1 + 1 if t1 + 1 < shape.size else None
+        cause = "none"
+        if caused:
+            cause = "narrows" if narrows[t0 : t1 + 1].any() else "land between vessels"
+        reform_steps.append(None if back is None else back - behind)
+        events.append({"start": t0, "end": t1, "cause": cause, "steps_to_reform": reform_steps[-1]})
+    outside = ~narrows
+    return {
+        "deformations": events,
+        "arrives_in_shape": bool(shape[-1]),
+        "fraction_in_shape_outside_narrows": float(shape[outside].mean()) if outside.any() else None,
+        "max_pair_distance_px": float(pair_distances(x, y).max()),
+        "re_formed": bool(shape[-1]) and all(k is not None and k <= REFORM_STEPS for k in reform_steps),
     }
 
 
