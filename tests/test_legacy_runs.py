@@ -51,7 +51,18 @@ def test_legacy_run_evaluates_to_the_same_rollout(legacy, run):
     before = json.loads((legacy / run / "eval.json").read_text())
     r = cli("eval", str(legacy / run), "--json", str(legacy / "e.json"), "--plot", str(legacy / "e.png"))
     assert r.returncode in (0, 1), r.stderr
-    assert json.loads((legacy / "e.json").read_text()) == before
+    assert_contains(json.loads((legacy / "e.json").read_text()), before)
+
+
+def assert_contains(now, before, where="eval"):
+    """Every value the legacy eval JSON holds is there unchanged; keys added since (newer metrics) may be new."""
+    if isinstance(before, dict):
+        assert isinstance(now, dict), where
+        for key, value in before.items():
+            assert key in now, f"{where}.{key} missing"
+            assert_contains(now[key], value, f"{where}.{key}")
+    else:
+        assert now == before, where
 
 
 @pytest.mark.slow
