@@ -109,16 +109,17 @@ class TrainConfig:
             raise ValueError(f"epsilon must be a number in [0, 1], got {eps!r}")
         if not isinstance(self.env, tuple(ENV_CONFIGS.values())):
             raise ValueError(f"env must be one of {', '.join(c.__name__ for c in ENV_CONFIGS.values())}")
-        for name, size in (("start", 3), ("goal", 2), ("goal_area_half", 0)):
+
+        def finite(v: Any) -> bool:
+            return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+        for name, size in (("start", 3), ("goal", 2)):
             value = getattr(self, name)
-            numbers = value if size else (value,)
-            if value is not None and not (
-                (not size or (isinstance(value, tuple) and len(value) == size))
-                and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in numbers)
-                and (size or value > 0)
-            ):
-                what = f"{size} finite numbers" if size else "a positive number of px"
-                raise ValueError(f"{name} must be {what}, got {value!r}")
+            if value is not None and not (isinstance(value, tuple) and len(value) == size and all(map(finite, value))):
+                raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
+        half = self.goal_area_half
+        if half is not None and not (finite(half) and half > 0):
+            raise ValueError(f"goal_area_half must be a positive number of px, got {half!r}")
         if not self.env.uses_map and (self.start, self.goal, self.goal_area_half) != (None, None, None):
             raise ValueError(f"start, goal and goal_area_half are a map's mission; the {self.kind} draws its own")
 

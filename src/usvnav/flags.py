@@ -80,9 +80,8 @@ def add_setting_flags(parser: argparse.ArgumentParser, kind: str) -> dict[str, s
         default = _value_at(defaults, path)
         doc = _short_help(field_docs(owner).get(f.name, ""))
         shown = default if "const" not in f.metadata else bool(default)
-        kwargs["help"] = (
-            f"{doc} (default: {'the map' + chr(39) + 's own' if f.metadata.get('map_task') else _show(shown)})"
-        )
+        shown_text = "the map's own" if f.metadata.get("map_task") else _show(shown)
+        kwargs["help"] = f"{doc} (default: {shown_text})"
         flag = "--" + f.metadata.get("flag", f.name).replace("_", "-")
         action = parser.add_argument(flag, dest=f.name, default=None, **kwargs)
         dests[action.dest] = f.name

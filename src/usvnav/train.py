@@ -124,11 +124,11 @@ def _train_locked(
                 s.log.record(step, state, cfg.episodes, s.wall_now())
                 # ---- learn
                 if state.env_steps >= cfg.learning_starts:
-                    for _ in range(cfg.updates_per_step):
-                        with np.errstate(all="ignore"):  # a diverging loss is reported below, not as warnings
+                    with np.errstate(all="ignore"):  # a diverging loss is reported here, not as warnings
+                        for _ in range(cfg.updates_per_step):
                             loss = agent.update(memory.sample(cfg.dqn.batch_size, s.rng_replay))
-                        if not math.isfinite(loss):
-                            raise s.diverged(f"the loss became {loss}")
+                            if not math.isfinite(loss):
+                                raise s.diverged(f"the loss became {loss}")
                 # ---- evaluate greedily from the scenario start
                 if state.env_steps >= state.next_eval:
                     state.next_eval += cfg.eval_every

@@ -312,10 +312,7 @@ class _CoreVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[n
     def step(  # type: ignore[override]
         self, actions: NDArray[np.int64]
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
-        a = np.asarray(actions)
-        if a.dtype == np.bool_ or not np.issubdtype(a.dtype, np.integer) or not self.action_space.contains(a):
-            raise ValueError(f"{actions!r} invalid: not an action of {self.action_space}")
-        out = self.core.step(a.astype(np.int64))
+        out = self.core.step(np.asarray(actions))  # the core refuses non-integer, out-of-range or misshapen ones
         info: dict[str, Any] = {
             "success": out.success,
             "collision": out.collision,

@@ -274,8 +274,8 @@ class CollisionRaster:
         Exact by the ray ranges: a move of length ``v`` is clear iff the range along it exceeds ``v`` (the
         segment test's semantics); a turn whose range exceeds ``depth * v`` keeps clear by sailing straight on,
         one whose range lies between ``v`` and ``depth * v`` is settled ``depth - 1`` moves deep from the pose it
-        reaches (depth first, straight on tried first, early exit). A turn of the same bearing as a sensor ray
-        reads its range off the fan."""
+        reaches (depth first, early exit; its turns tried best first by the range sensed nearest their heading,
+        deeper ones straight on first). A turn of the same bearing as a sensor ray reads its range off the fan."""
         from usvnav.maps.raycast import sense_fans
 
         x, y, phi, speed = (np.ascontiguousarray(v, np.float64).ravel() for v in (x, y, phi, speed))
