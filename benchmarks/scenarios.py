@@ -57,6 +57,8 @@ def run_one(job: tuple[str, int, dict[str, Any], str]) -> dict[str, Any]:
         "clearance_px": result["metrics"]["min_clearance_px"],
         "metres_per_px": result["metres_per_px"],
         "narrows": m.get("narrows"),
+        "reform": m.get("reform"),
+        "turns_deg": m["heading_change_sum_deg"],
     }
 
 
@@ -111,10 +113,41 @@ def main() -> None:
                 f"| {r['figure']} | {r['seed']} | {nr['steps_inside']} | {spans(nr['pair_min_max_inside_px'])} | "
                 f"{spans(nr['pair_min_max_outside_px'])} |"
             )
+    reform = [r for r in rows if r["reform"]]
+    if reform:
+        print("\nre-forming (flexible rule: arrives in shape, every deformation back in range within 5 steps of its")
+        print("cause, no pair over 2 x D3 max, in range on >= 80% of the steps outside the narrows):")
+        print(
+            "| scenario | seed | in shape outside narrows | deformations (cause: steps to re-form) | "
+            "arrives in shape | widest pair px | leader turns deg |"
+        )
+        print("|---|---:|---:|---|---|---:|---:|")
+        for r in reform:
+            f = r["reform"]
+            out = f["fraction_in_shape_outside_narrows"]
+            events = ", ".join(f"{e['cause']}: {e['steps_to_reform']}" for e in f["deformations"]) or "none"
+            print(
+                f"| {r['figure']} | {r['seed']} | {'-' if out is None else f'{out:.0%}'} | {events} | "
+                f"{'yes' if f['arrives_in_shape'] else 'no'} | {f['max_pair_distance_px']:.0f} | {r['turns_deg']:.0f} |"
+            )
+    by_scenario: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        by_scenario.setdefault(r["figure"], []).append(r)
+    print("\n| scenario | seeds solved (3 in a row) | greedy evaluations solving | median wall s | wall s range |")
+    print("|---|---:|---:|---:|---|")
+    for fig, rs in by_scenario.items():
+        walls = sorted(r["wall_s"] for r in rs)
+        median = (
+            walls[len(walls) // 2] if len(walls) % 2 else 0.5 * (walls[len(walls) // 2 - 1] + walls[len(walls) // 2])
+        )
+        print(
+            f"| {fig} | {sum(r['solved'] for r in rs)}/{len(rs)} | {sum(r['eval_solved'] for r in rs)}/{len(rs)} | "
+            f"{median:.0f} | {walls[0]:.0f}-{walls[-1]:.0f} |"
+        )
     n_ok = sum(r["eval_solved"] for r in rows)
     print(
         f"\n{n_ok}/{len(rows)} greedy evaluations solve the task (goal reached collision-free; a fixed "
-        "formation also in shape on at least 90% of steps)"
+        "formation also in shape on at least 90% of steps, a flexible one re-forming as above)"
     )
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))

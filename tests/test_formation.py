@@ -64,6 +64,10 @@ def test_rigid_straight_step_hand_computed():
             "formation_position": 0.0,
             "action": 0.0,
             "progress": 0.0,  # off by default (the paper's MDP)
+            "shape_error": 0.0,  # off by default
+            "shape_nominal": 0.0,  # off by default
+            "clearance": 0.0,  # off by default
+            "arrival_in_shape": 0.0,  # off by default
         }
     )
     assert float(out.reward[0]) == pytest.approx(-0.046)
@@ -218,6 +222,10 @@ def test_pettingzoo_view_assembles_the_joint_action():
         "formation_position",
         "action",
         "progress",
+        "shape_error",
+        "shape_nominal",
+        "clearance",
+        "arrival_in_shape",
     }
 
 

@@ -58,3 +58,28 @@ def test_slow_re_forming_is_not_re_formed():
     core = core_on(np.zeros((200, 400), bool))
     r = formation_metrics(path_east(14, f2_out=set(range(2, 9))), core)["reform"]
     assert r["deformations"][0]["steps_to_reform"] == 7 and r["arrives_in_shape"] and not r["re_formed"]
+
+
+def test_the_flexible_solve_rule_asks_every_clause():
+    core = core_on(np.zeros((200, 400), bool))
+    assert core.config.flexible_solve == "reform" and core.config.min_in_shape_outside_narrows == 0.8
+    assert core.solves(True, path_east(15, f2_out={3, 4, 5}))  # re-forms in 3 steps; 12 / 15 poses in shape
+    assert not core.solves(False, path_east(15))  # no arrival
+    assert not core.solves(True, path_east(12, f2_out={3, 4, 5}))  # 9 / 12 poses in shape < 0.8
+    assert not core.solves(True, path_east(40, f2_out=set(range(2, 9))))  # 7 steps to re-form
+    assert not core.solves(True, path_east(10, f2_out={9}))  # arrives out of shape
+    tall = core_on(np.zeros((300, 400), bool))
+    far = path_east(15, f2_out={4}, f2_y=221.0)  # follower 2 132.5 px from follower 1 for one pose: > 2 x D3 max
+    assert tall.shape_report(far)["max_pair_distance_px"] > 130.0 and not tall.solves(True, far)
+    assert tall.solves(True, path_east(15, f2_out={4}, f2_y=215.0))  # 126.6 px: still together
+    arrival = make_formation_core(1, map=core.grid, flexible_solve="arrival")
+    assert arrival.solves(True, path_east(10, f2_out={9}))  # usvnav 0.1's rule: the leader's arrival is enough
+
+
+def test_the_solve_rule_can_ask_for_clearance():
+    occ = np.zeros((200, 400), bool)
+    occ[60:64, 200:204] = True  # 26 px below follower 1's track (y = 90): its clearance is 26 px
+    path = path_east(12)  # every vessel further than that from the map's edges
+    grid = OccupancyGrid(occ, "w", Scenario((100.0, 100.0, 0.0), (380.0, 100.0), 10.0))
+    assert make_formation_core(1, map=grid, solve_clearance_px=25.0).solves(True, path)
+    assert not make_formation_core(1, map=grid, solve_clearance_px=27.0).solves(True, path)

@@ -209,11 +209,18 @@ class TrainConfig:
         try:
             # The kind chose the task config, so ``env`` goes in built (dacite keeps a value of the union's type).
             raw_env = d.pop("env", {})
-            env = from_mapping(ENV_CONFIGS[kind], _migrate_generalist(raw_env) if kind == "generalist" else raw_env)
+            migrate = {"generalist": _migrate_generalist, "formation": _migrate_formation}.get(kind)
+            env = from_mapping(ENV_CONFIGS[kind], migrate(raw_env) if migrate else raw_env)
             return from_mapping(TrainConfig, {**d, "env": env})  # type: ignore[no-any-return]
         except ValueError as exc:
             text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(exc))  # one line, whatever the keys
             raise ValueError(f"config: {text}") from None
+
+
+def _migrate_formation(env: dict[str, Any]) -> dict[str, Any]:
+    """A formation's ``env`` as written before the flexible shape had to re-form: such runs stopped training on the
+    leader's arrival, which is what their evaluations keep judging ("arrival")."""
+    return {"flexible_solve": "arrival", **env}
 
 
 def _migrate_generalist(env: dict[str, Any]) -> dict[str, Any]:

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import ClassVar, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.envs.kinematics import advance, wrap_angle
+from usvnav.envs.shape import PAIRS, in_narrows, land_between, pair_distances, passage_width, reform_report
 from usvnav.envs.viability import ViabilityTable
 from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
 from usvnav.maps.geodesic import geodesic_lookup
@@ -42,12 +43,13 @@ FORMATION_OBS_DIM = 9
 SENSOR_ANGLES_DEG = (-90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0)
 """Bearings (relative to each vessel's heading) of the range sensor of ``observation="sensors"``."""
 SENSOR_OBS_DIM = FORMATION_OBS_DIM + 3 * len(SENSOR_ANGLES_DEG) + 3
+RELATIVE_OBS_DIM = FORMATION_OBS_DIM + 4 + 2 + 3 + 3
+"""``observation="relative"``: the paper's 9, the followers in the leader's frame (4), their heading offsets (2), the
+three pair-range errors (3) and the leader's chart guidance (3)."""
 START_HEADING_SPREAD = math.radians(30.0)
 """Exploring starts head down the geodesic towards the goal, plus a uniform turn of at most this much."""
 PROGRESS_STEP_CAP = 3.0
 """Largest gain or loss (in steps) the turning-aware progress term credits for one step."""
-PAIRS = ((0, 1), (0, 2), (1, 2))
-"""The pairs of the formation-distance term: (leader, f1) -> D1, (leader, f2) -> D2, (f1, f2) -> D3."""
 
 
 def joint_action(a_leader: NDArray[np.integer], a_f1: NDArray[np.integer], a_f2: NDArray[np.integer]) -> NDArray:
@@ -80,6 +82,24 @@ class FormationRewardConfig:
     """r_fp per broken relative-position rule (eq. 15)."""
     action: float = -0.5
     """r_action when the three next headings are not all equal (fixed mode only)."""
+    shape_error: float = 0.0
+    """usvnav's addition, off in the paper's MDP: reward per step times the summed range error of the three pairs,
+    each pair's distance outside its range as a fraction of the range's maximum (capped at 1 per pair): a graded
+    formation term (as formation control and VMAS's formation tasks use) that says which way is back into shape,
+    where eq. (14) only says in or out. Must be <= 0."""
+    shape_nominal: float = 0.0
+    """usvnav's addition, off in the paper's MDP: reward per step times the summed distance error of the three pairs
+    to the start triangle's (nominal) distances, each as a fraction of its range's maximum (capped at 1 per
+    pair): pulls the shape towards the middle of its ranges, not only back inside them. Must be <= 0."""
+    clearance: float = 0.0
+    """usvnav's addition, off in the paper's MDP: reward per vessel per step times how deep its next position lies
+    inside ``clearance_px`` of land (1 on land, 0 at ``clearance_px`` or further): the paper's safety-square term of
+    the single USV (eq. 9's r_sur), graded, for each vessel of the formation. Must be <= 0."""
+    clearance_px: float = 6.0
+    """The clearance (px) below which the ``clearance`` term starts."""
+    arrival_in_shape: float = 0.0
+    """usvnav's addition, off in the paper's MDP: extra reward when the leader arrives with all three pairs in
+    range (the flexible shape's arrival in formation). Must be >= 0."""
     progress: float = 0.0
     """usvnav's addition, off in the paper's MDP: reward per px the leader gains on the fast-marching geodesic
     distance to the goal area (``progress * (g(s) - g(s'))``, land and obstacles respected). The paper's L1 term
@@ -92,8 +112,12 @@ class FormationRewardConfig:
         check_rewards(self, "formation reward")
         if self.terminal <= 0 or self.obstacle >= 0:
             raise ValueError("formation rewards need terminal > 0 and obstacle < 0")
-        if min(-self.formation_distance, -self.formation_position, -self.action, self.l_dist, self.progress) < 0:
-            raise ValueError("formation penalties must be <= 0 and l_dist, progress >= 0")
+        penalties = [self.formation_distance, self.formation_position, self.action, self.shape_error]
+        penalties += [self.shape_nominal, self.clearance]
+        if max(penalties) > 0 or min(self.l_dist, self.progress, self.arrival_in_shape) < 0:
+            raise ValueError("formation penalties must be <= 0 and l_dist, progress, arrival_in_shape >= 0")
+        if not (math.isfinite(self.clearance_px) and 0 < self.clearance_px <= 100):
+            raise ValueError(f"clearance_px must be a number of px in (0, 100], got {self.clearance_px!r}")
 
 
 @dataclass(frozen=True)
@@ -126,11 +150,14 @@ class FormationConfig:
     """Vessels closer than this (px) after a step count as a collision."""
     position_rules: tuple[str, ...] = ("f2_above_leader", "f2_above_f1", "leader_right_of_f1")
     """Relative-position rules of eq. (15) as the README resolves them; any subset of :data:`POSITION_RULES`."""
-    observation: Literal["paper", "sensors"] = "paper"
+    observation: Literal["paper", "sensors", "relative"] = "paper"
     """"paper": the paper's 9 features (eq. 11). "sensors" (usvnav's addition): those 9, then per vessel the ranges of
     :data:`SENSOR_ANGLES_DEG` over ``sensor_range`` (0..1), then the leader's guidance: geodesic distance to the
     goal / (W + H) and the cos, sin of the bearing of the geodesic's descent relative to its heading (what a
-    vessel knows from a chart and its own range sensor)."""
+    vessel knows from a chart and its own range sensor). "relative" (usvnav's addition): the 9, then each follower's
+    position in the leader's frame / D3 max, each follower's heading minus the leader's / 60 deg (clipped to
+    +-1), each pair's signed range error (distance minus the nearest point of its range, / its maximum) and the
+    leader's guidance: the shape as the formation itself sees it."""
     sensor_range: float = 150.0
     """Range (px) of the range sensor; readings are divided by it."""
     shield: int = 0
@@ -160,11 +187,22 @@ class FormationConfig:
     geodesic towards the goal area +- 30 deg (evaluation always starts from the scenario start)."""
     min_in_shape: float = 0.9
     """A fixed-shape rollout solves the task only with all pair distances in range on this fraction of its
-    poses (the flexible shape needs only arrival)."""
+    poses."""
+    flexible_solve: Literal["reform", "arrival"] = "reform"
+    """When a flexible-shape rollout solves the task. "reform": it arrives collision-free in shape, every
+    deformation re-forms within :data:`usvnav.envs.shape.REFORM_STEPS` steps of its cause being behind, no pair is
+    ever further apart than :data:`usvnav.envs.shape.MAX_SPREAD` x D3 max, and all pairs are in range on
+    ``min_in_shape_outside_narrows`` of the poses outside the narrows (:mod:`usvnav.envs.shape`). "arrival": the
+    leader arrives collision-free (usvnav 0.1's rule, which a formation that disbands meets)."""
+    min_in_shape_outside_narrows: float = 0.8
+    """The fraction of a flexible rollout's poses outside the narrows that must be in shape (rule "reform")."""
+    solve_clearance_px: float = 0.0
+    """A flexible rollout (rule "reform") solves the task only keeping every vessel at least this far (px) from land
+    all along its path (Fig. 14(b)'s larger safety margin; 0: any collision-free path)."""
 
     @property
     def obs_dim(self) -> int:
-        return SENSOR_OBS_DIM if self.observation == "sensors" else FORMATION_OBS_DIM
+        return {"sensors": SENSOR_OBS_DIM, "relative": RELATIVE_OBS_DIM}.get(self.observation, FORMATION_OBS_DIM)
 
     def __post_init__(self) -> None:
         check_literals(self)
@@ -185,8 +223,12 @@ class FormationConfig:
             raise ValueError(f"viability_cell must be a lattice cell of 0.5 to 10 px, got {self.viability_cell!r}")
         if self.viability and not self.shield:
             raise ValueError("viability extends the shield: set shield >= 1 too")
-        if not (isinstance(self.min_in_shape, int | float) and 0.0 <= self.min_in_shape <= 1.0):
-            raise ValueError(f"min_in_shape must be in [0, 1], got {self.min_in_shape!r}")
+        if not (math.isfinite(self.solve_clearance_px) and 0.0 <= self.solve_clearance_px <= 100.0):
+            raise ValueError(f"solve_clearance_px must be a number of px in [0, 100], got {self.solve_clearance_px!r}")
+        for name in ("min_in_shape", "min_in_shape_outside_narrows"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not (isinstance(value, int | float) and 0.0 <= value <= 1.0):
+                raise ValueError(f"{name} must be in [0, 1], got {value!r}")
         if not (math.isfinite(self.sensor_range) and self.sensor_range > 0):
             raise ValueError(f"sensor_range must be a positive number of px, got {self.sensor_range}")
         unknown = set(self.position_rules) - set(POSITION_RULES)
@@ -213,11 +255,6 @@ def broken_rules(x: FloatArray, y: FloatArray, rules: tuple[str, ...]) -> NDArra
     return out
 
 
-def pair_distances(x: FloatArray, y: FloatArray) -> FloatArray:
-    """(N, 3) distances d(leader, f1), d(leader, f2), d(f1, f2)."""
-    return np.stack([np.hypot(x[:, i] - x[:, j], y[:, i] - y[:, j]) for i, j in PAIRS], axis=1)
-
-
 class FormationCore(BatchedCore):
     """N formations of three vessels on one map, stepped together (struct of arrays of shape (N, 3))."""
 
@@ -240,6 +277,9 @@ class FormationCore(BatchedCore):
         self._lo = np.array([r[0] for r in self.config.ranges])
         self._hi = np.array([r[1] for r in self.config.ranges])
         self.check_start(self.scenario.start)
+        tx, ty, _ = self.triangle((0.0, 0.0, 0.0))
+        self._nominal = pair_distances(tx[None], ty[None])[0]
+        """The start triangle's pair distances (px)."""
         self.x = np.zeros((num_envs, 3))
         self.y = np.zeros((num_envs, 3))
         self.phi = np.zeros((num_envs, 3))
@@ -247,7 +287,8 @@ class FormationCore(BatchedCore):
         self._geodesic: NDArray[np.float32] | None = None
         self._downhill: NDArray[np.float64] | None = None
         sensors = self.config.observation == "sensors"
-        if self.config.rewards.progress > 0 or self.config.random_start or sensors:
+        guided = sensors or self.config.observation == "relative"
+        if self.config.rewards.progress > 0 or self.config.random_start or guided:
             self._geodesic = geodesic_lookup(grid, self.scenario)
             gy, gx = np.gradient(self._geodesic.astype(np.float64))
             self._downhill = np.arctan2(-gy, -gx)
@@ -261,8 +302,8 @@ class FormationCore(BatchedCore):
             )
             self._viability = table if self.config.viability else None
             self._turning = table if self.config.progress_metric == "turning" else None
+        self.obs_dim = self.config.obs_dim
         if sensors:
-            self.obs_dim = SENSOR_OBS_DIM
             self._sensor_angles = np.deg2rad(np.array(SENSOR_ANGLES_DEG))
 
     # ---------------------------------------------------------------- resets
@@ -366,10 +407,29 @@ class FormationCore(BatchedCore):
         return float(self.pairs_in_range(d).all(axis=1).mean())
 
     def solves(self, success: bool, path: FloatArray) -> bool:
-        """Arrival collision-free; a fixed shape must also keep its ranges on ``min_in_shape`` of the poses."""
+        """Arrival collision-free; a fixed shape must also keep its ranges on ``min_in_shape`` of the poses, a
+        flexible one re-form as ``flexible_solve`` says."""
+        cfg = self.config
         if not success:
             return False
-        return self.config.mode != "fixed" or self.in_shape_fraction(path) >= self.config.min_in_shape
+        if cfg.mode == "fixed":
+            return self.in_shape_fraction(path) >= cfg.min_in_shape
+        if cfg.flexible_solve == "arrival":
+            return True
+        r = self.shape_report(path)
+        outside = r["fraction_in_shape_outside_narrows"]
+        enough = outside is None or outside >= cfg.min_in_shape_outside_narrows
+        clear = cfg.solve_clearance_px == 0 or all(
+            self.raster.path_clearance(path[:, k, :2]) >= cfg.solve_clearance_px for k in range(3)
+        )
+        return bool(r["re_formed"] and r["keeps_together"] and enough and clear)
+
+    def shape_report(self, path: FloatArray) -> dict[str, Any]:
+        """Deformations, their causes and re-forming along a rollout ``path`` (:func:`usvnav.envs.shape.reform_report`),
+        with ``narrows`` (per pose) and ``passage_width_px``."""
+        narrows, width = in_narrows(self.raster, path, float(self._hi[2]))
+        report = reform_report(path, self._lo, self._hi, narrows, land_between(self.raster, path))
+        return {**report, "narrows": narrows, "passage_width_px": width}
 
     def observe(self) -> NDArray[np.float32]:
         """(N, 9): ``(x_i / W, y_i / H, phi_i / pi)`` for leader, follower 1, follower 2."""
@@ -380,15 +440,29 @@ class FormationCore(BatchedCore):
         paper = obs.reshape(self.num_envs, FORMATION_OBS_DIM)
         if self.obs_dim == FORMATION_OBS_DIM:
             return paper
-        r = self.config.sensor_range
-        rays = self.raster.ray_ranges(
-            self.x[:, :, None], self.y[:, :, None], self.phi[:, :, None] + self._sensor_angles, r
-        )
         lx, ly = self.x[:, 0], self.y[:, 0]
         g = self.geodesic_px(lx, ly) / (self.grid.width + self.grid.height)
         rel = self._cell_lookup(self._downhill, lx, ly) - self.phi[:, 0]
         guide = np.stack([np.minimum(g, 1.0), np.cos(rel), np.sin(rel)], axis=1)
+        if self.config.observation == "relative":
+            return np.concatenate([paper, self._relative_features(), guide], axis=1, dtype=np.float32)
+        r = self.config.sensor_range
+        rays = self.raster.ray_ranges(
+            self.x[:, :, None], self.y[:, :, None], self.phi[:, :, None] + self._sensor_angles, r
+        )
         return np.concatenate([paper, (rays / r).reshape(self.num_envs, -1), guide], axis=1, dtype=np.float32)
+
+    def _relative_features(self) -> FloatArray:
+        """(N, 9): the followers in the leader's frame / D3 max, their heading offsets / 60 deg (clipped to +-1),
+        the pairs' signed range errors / their maxima (``observation="relative"``)."""
+        scale = float(self._hi[2])
+        c, s = np.cos(self.phi[:, :1]), np.sin(self.phi[:, :1])
+        dx, dy = self.x[:, 1:] - self.x[:, :1], self.y[:, 1:] - self.y[:, :1]
+        ahead, port = (c * dx + s * dy) / scale, (c * dy - s * dx) / scale
+        turn = np.clip(wrap_angle(self.phi[:, 1:] - self.phi[:, :1]) / math.radians(60.0), -1.0, 1.0)
+        d = pair_distances(self.x, self.y)
+        error = (d - np.clip(d, self._lo, self._hi)) / self._hi
+        return np.concatenate([ahead, port, turn, error], axis=1)
 
     def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """Lower and upper bounds of every observation feature."""
@@ -396,6 +470,10 @@ class FormationCore(BatchedCore):
         hi = np.ones(FORMATION_OBS_DIM, np.float32)
         if self.obs_dim == FORMATION_OBS_DIM:
             return lo, hi
+        if self.config.observation == "relative":  # positions and errors are unbounded in principle
+            lo = np.concatenate([lo, np.full(4, -np.inf), [-1.0, -1.0], np.full(3, -1.0), [0.0, -1.0, -1.0]])
+            hi = np.concatenate([hi, np.full(4, np.inf), [1.0, 1.0], np.full(3, np.inf), [1.0, 1.0, 1.0]])
+            return lo.astype(np.float32), hi.astype(np.float32)
         n = 3 * len(SENSOR_ANGLES_DEG)
         lo = np.concatenate([lo, np.zeros(n + 1, np.float32), [-1.0, -1.0]]).astype(np.float32)
         return lo, np.ones(self.obs_dim, np.float32)
@@ -418,7 +496,9 @@ class FormationCore(BatchedCore):
         collision = n_collisions > 0
         success = segment_hits_box(x[:, 0], y[:, 0], x1[:, 0], y1[:, 0], gx, gy, self.scenario.goal_half)
         success &= ~collision
-        out_of_range = (~self.pairs_in_range(d)).sum(axis=1)
+        in_range = self.pairs_in_range(d)
+        out_of_range = (~in_range).sum(axis=1)
+        error = np.minimum((np.maximum(self._lo - d, 0.0) + np.maximum(d - self._hi, 0.0)) / self._hi, 1.0)
         headings_differ = (np.abs(wrap_angle(phi1[:, 1:] - phi1[:, :1])) > 1e-9).any(axis=1)
         terms = {
             "terminal": np.where(success, rc.terminal, 0.0),
@@ -426,6 +506,10 @@ class FormationCore(BatchedCore):
             "distance": -rc.l_dist * (np.abs(x1[:, 0] - gx) + np.abs(y1[:, 0] - gy)),
             "formation_distance": rc.formation_distance * out_of_range,
             "formation_position": rc.formation_position * broken_rules(x1, y1, cfg.position_rules),
+            "shape_error": rc.shape_error * error.sum(axis=1),
+            "shape_nominal": rc.shape_nominal * np.minimum(np.abs(d - self._nominal) / self._hi, 1.0).sum(axis=1),
+            "clearance": self._clearance_term(x1, y1),
+            "arrival_in_shape": np.where(success & in_range.all(axis=1), rc.arrival_in_shape, 0.0),
             "action": np.where(headings_differ, rc.action, 0.0) if cfg.mode == "fixed" else np.zeros(len(a)),
             "progress": self._progress(x[:, 0], y[:, 0], phi[:, 0], x1[:, 0], y1[:, 0], phi1[:, 0]),
         }
@@ -435,6 +519,14 @@ class FormationCore(BatchedCore):
             self.final_mask = self.shield_mask(x1, y1, phi1)
             self.mask = self.final_mask.copy()  # rows of auto-reset envs are replaced in reset_envs
         return self._end_step(reward, success, collision, terms)
+
+    def _clearance_term(self, x1: FloatArray, y1: FloatArray) -> FloatArray:
+        rc = self.config.rewards
+        if rc.clearance == 0:
+            return np.zeros(x1.shape[0])
+        near = np.maximum(1.0 - self.raster.clearance(x1, y1) / rc.clearance_px, 0.0)
+        result: FloatArray = rc.clearance * near.sum(axis=1)
+        return result
 
     def shield_mask(self, x: FloatArray, y: FloatArray, phi: FloatArray) -> BoolArray:
         """(n, 27) joint actions the shield allows from poses ``x, y, phi`` of shape (n, 3) (see ``shield``).
@@ -536,12 +628,8 @@ class FormationCore(BatchedCore):
         return self._lo.copy(), self._hi.copy()
 
     def passage_width(self, x: FloatArray, y: FloatArray, phi: FloatArray, cap: float) -> FloatArray:
-        """Width (px) of open water across a track: the range to land abeam to port plus to starboard, each
-        capped at ``cap`` (the range sensor's reading at +-90 deg)."""
-        port = self.raster.ray_ranges(x, y, phi + math.pi / 2, cap)
-        starboard = self.raster.ray_ranges(x, y, phi - math.pi / 2, cap)
-        result: FloatArray = port + starboard
-        return result
+        """Width (px) of open water across a track (:func:`usvnav.envs.shape.passage_width`)."""
+        return passage_width(self.raster, x, y, phi, cap)
 
     def pairs_in_range(self, d: FloatArray) -> BoolArray:
         """Which pair distances ``d`` (..., 3) lie inside their allowed ranges D1, D2, D3."""

@@ -137,6 +137,17 @@ def _fmt_run(r: dict[str, Any], summary: dict[str, Any], geodesic: float, latenc
     shape = ""
     if r.get("kind") == "formation":
         shape = f", in shape {m['fraction_steps_all_pairs_in_range']:.0%} of steps"
+        reform = m.get("reform")
+        if reform:
+            outside = reform["fraction_in_shape_outside_narrows"]
+            shape += (
+                f" ({'-' if outside is None else f'{outside:.0%}'} outside the narrows), "
+                f"{len(reform['deformations'])} deformations "
+                f"({', '.join(e['cause'] for e in reform['deformations']) or 'none'}), "
+                f"{'re-formed' if reform['re_formed'] else 'not re-formed'}, "
+                f"{'arrives in shape' if reform['arrives_in_shape'] else 'arrives out of shape'}, "
+                f"widest pair {reform['max_pair_distance_px']:.0f} px"
+            )
     return (
         f"{outcome}, path {m['path_length_px']:.0f} px ({m['path_length_px'] / geodesic:.2f} x geodesic), "
         f"clearance {m['min_clearance_px']:.1f} px{shape}; trained {summary['episodes']:,} episodes, "
@@ -145,20 +156,72 @@ def _fmt_run(r: dict[str, Any], summary: dict[str, Any], geodesic: float, latenc
     )
 
 
-def _verdict(name: str, r: dict[str, Any], results: dict[str, dict[str, Any]]) -> str:
-    """Does usvnav show what the paper reports for this scenario?"""
-    solved = bool(r["metrics"].get("solved", r["success"]))
+MIN_CLEARANCE_PX = 3.0
+"""Fig. 14(b)'s "larger safety margin": the flexible formation keeps at least this far from land on a paper map."""
+
+
+def _fixed_of(name: str) -> str | None:
+    """The fixed-shape scenario a flexible one is compared with (same map)."""
+    if name == "fig17b":
+        return "fig17a"
+    return "fig12" + name[-1] if name.startswith("fig14") else None
+
+
+def clauses(name: str, r: dict[str, Any], results: dict[str, dict[str, Any]]) -> list[tuple[str, bool]]:
+    """Each clause of the paper's sentence for this scenario, and whether the greedy rollout ``r`` holds it
+    (``results``: the scenarios evaluated so far, for the fixed shape on the same map)."""
+    m = r["metrics"]
+    solved = bool(m.get("solved", r["success"]))
     if name == "fig12d":
-        return "matches (the fixed shape fails)" if not solved else "differs: the fixed shape succeeded"
-    if name.startswith("fig14") or name == "fig17b":
-        fixed = results.get("fig17a" if name == "fig17b" else "fig12" + name[-1])
-        if not solved:
-            return "falls short: no collision-free arrival"
-        if fixed is None or not fixed["success"]:
-            return "matches (the fixed shape did not arrive)"
-        shorter = r["metrics"]["path_length_px"] <= fixed["metrics"]["path_length_px"] * (1 + 1e-9)
-        return "matches (path no longer than fixed)" if shorter else "partly: arrives, but a longer path than fixed"
-    return "matches" if solved else "falls short"
+        return [("the fixed shape fails on the dense map", not solved)]
+    if r.get("kind") != "formation" or (name[:5] != "fig14" and name not in ("fig16", "fig17b")):
+        return [("arrives collision-free" + (" in shape" if r.get("kind") == "formation" else ""), solved)]
+    reform = m.get("reform", {})
+    out: list[tuple[str, bool]] = [
+        ("arrives collision-free", bool(r["success"])),
+        ("arrives in shape", bool(reform.get("arrives_in_shape"))),
+        ("every deformation re-forms within 5 steps of its cause", bool(reform.get("re_formed"))),
+        ("no pair ever further apart than 2 x D3 max", bool(reform.get("keeps_together"))),
+    ]
+    if name != "fig14d":
+        outside = reform.get("fraction_in_shape_outside_narrows")
+        out.append(("in shape on >= 80% of the steps outside the narrows", outside is None or outside >= 0.8))
+    fixed = results.get(_fixed_of(name) or "") or {"success": False, "metrics": {}}
+    fixed_ok = bool(fixed["success"])
+    if name in ("fig14a", "fig14b"):  # shorter and safer
+        shorter = fixed_ok and m["path_length_px"] <= fixed["metrics"]["path_length_px"] * (1 + 1e-9)
+        safer = fixed_ok and m["min_clearance_px"] >= fixed["metrics"]["min_clearance_px"]
+        out += [("path no longer than the fixed shape's", not fixed_ok or shorter)]
+        out += [("clearance at least the fixed shape's", not fixed_ok or safer)]
+    if name.startswith("fig14"):  # a paper map
+        out += [(f"clearance at least {MIN_CLEARANCE_PX:g} px", m["min_clearance_px"] >= MIN_CLEARANCE_PX)]
+    causes = [e["cause"] for e in reform.get("deformations", [])]
+    if name in ("fig14c", "fig14d"):
+        out.append(("splits around an obstacle (land between vessels)", "land between vessels" in causes))
+        if name == "fig14d":
+            out.append(("the fixed shape collides on this map", not fixed_ok))
+    if name == "fig16":
+        nar = m.get("narrows", {})
+        inside, outside_span = nar.get("pair_min_max_inside_px") or {}, nar.get("pair_min_max_outside_px") or {}
+        d3_in, d3_out = inside.get("follower_1-follower_2"), outside_span.get("follower_1-follower_2")
+        shrinks = d3_in is not None and d3_out is not None and d3_in[0] < d3_out[0]
+        out.append(("shrinks in the narrows (followers closer than anywhere outside)", shrinks))
+        out.append(("passes the narrows", nar.get("steps_inside", 0) > 0))
+    if name == "fig17b":
+        turns = m["heading_change_sum_deg"]
+        straighter = fixed_ok and turns < fixed["metrics"]["heading_change_sum_deg"]
+        out.append(("leader straighter than the fixed shape's (heading-change sum)", not fixed_ok or straighter))
+    return out
+
+
+def _verdict(name: str, r: dict[str, Any], results: dict[str, dict[str, Any]]) -> str:
+    """Does usvnav show what the paper reports for this scenario? "matches" only when every clause holds, else
+    "falls short: " and the clauses that do not."""
+    held = clauses(name, r, results)
+    failed = [c for c, ok in held if not ok]
+    if failed:
+        return "falls short: " + "; ".join(failed)
+    return "matches (" + "; ".join(c for c, _ in held) + ")"
 
 
 def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) -> Path:

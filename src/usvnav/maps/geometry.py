@@ -193,6 +193,18 @@ class CollisionRaster:
         dy = np.maximum(np.maximum(oy - y, y - (oy + 1)), 0.0)
         return np.where(self.point_blocked(x, y), 0.0, np.hypot(dx, dy))
 
+    def path_clearance(self, xy: FloatArray) -> float:
+        """The smallest :meth:`clearance` along a polyline ``xy`` (T, 2), sampled every 0.5 px of each segment and at
+        every vertex."""
+        xy = np.asarray(xy, np.float64)
+        pts = [xy[:1]]
+        for a, b in zip(xy[:-1], xy[1:]):
+            n = max(int(math.ceil(np.hypot(*(b - a)) * 2)), 1)
+            t = np.linspace(0, 1, n + 1)[1:, None]
+            pts.append(a + (b - a) * t)
+        samples = np.concatenate(pts)
+        return float(self.clearance(samples[:, 0], samples[:, 1]).min())
+
     def ray_ranges(
         self, x: FloatArray, y: FloatArray, phi: FloatArray, max_range: float, min_step: float = 2.0, iters: int = 100
     ) -> FloatArray:
