@@ -172,10 +172,11 @@ def test_formation_train_eval_outputs(tmp_path):
     for f in ("trajectory.png", "pair_distances.png", "training_curve.png"):
         assert (run / f).is_file()
     meta = json.loads((run / "policy.json").read_text())
-    assert meta["network"] == [9, 20, 27, 27]
+    assert meta["network"] == [21, 20, 27, 27]  # the relative observation: 21 features
     cfg = json.loads((run / "config.json").read_text())  # the flexible scenarios' learning aids
     env = cfg["env"]
-    assert env["shield"] == 3 and env["rewards"]["progress"] == 0.005 and env["observation"] == "paper"
+    assert env["shield"] == 3 and env["rewards"]["progress"] == 0.005 and env["observation"] == "relative"
+    assert env["rewards"]["shape_nominal"] == -0.5 and cfg["dqn"]["lr"] == 0.003
     nar = m["narrows"]
     assert nar["threshold_px"] == 65.0 and len(nar["passage_width_px"]) == ev["steps"] + 1
 

@@ -74,6 +74,18 @@ def test_every_scenario_resolves_to_its_own_task():
     assert scenario_config("fig14d").env.viability == 25 and scenario_config("fig14d", shield=2).env.shield == 2
 
 
+def test_every_flexible_scenario_has_the_shape_aids_and_the_paper_mdp_has_none():
+    for name, sc in SCENARIOS.items():
+        if sc.mode == "flexible":
+            cfg = scenario_config(name)
+            assert cfg.env.observation == "relative" and cfg.env.rewards.shape_nominal < 0, name
+            assert cfg.env.rewards.arrival_in_shape > 0 and cfg.env.shield and cfg.env.rewards.progress > 0, name
+    paper = resolve_config("formation", "table4-flexible", {"map": "simple"})
+    r = paper.env.rewards
+    assert paper.env.observation == "paper" and not paper.env.shield
+    assert r.shape_nominal == r.shape_error == r.clearance == r.arrival_in_shape == r.progress == 0.0
+
+
 def test_flat_legacy_config_with_an_epsilon_schedule_is_refused():
     flat = json.loads((Path(__file__).parent / "data/legacy_runs/single-fig10a/config.json").read_text())
     assert TrainConfig.from_json(flat).env.speed == 30.0

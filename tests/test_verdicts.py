@@ -24,6 +24,7 @@ def result(**metrics: Any) -> dict[str, Any]:
             "fraction_in_shape_outside_narrows": 0.9,
             "deformations": [{"start": 3, "end": 5, "cause": "land between vessels", "steps_to_reform": 2}],
         },
+        "pair_range_px": {"leader-follower_1": [20.0, 45.0], "follower_1-follower_2": [30.0, 65.0]},
         "narrows": {
             "steps_inside": 4,
             "pair_min_max_inside_px": {"follower_1-follower_2": [12.0, 40.0]},
@@ -61,7 +62,7 @@ def test_all_clauses_hold_matches(name):
         ("fig17b", {"reform": {"fraction_in_shape_outside_narrows": 0.7}}, "on >= 80% of the steps"),
         ("fig14c", {"reform": {"deformations": []}}, "splits around an obstacle"),
         ("fig14d", {"min_clearance_px": 1.0}, "clearance at least 3 px"),
-        ("fig16", {"narrows": {"pair_min_max_inside_px": {"follower_1-follower_2": [36.0, 50.0]}}}, "shrinks"),
+        ("fig16", {"narrows": {"pair_min_max_inside_px": {"follower_1-follower_2": [31.0, 50.0]}}}, "shrinks"),
         ("fig16", {"narrows": {"steps_inside": 0}}, "passes the narrows"),
         ("fig17b", {"heading_change_sum_deg": 150.0}, "leader straighter than the fixed shape's"),
     ],

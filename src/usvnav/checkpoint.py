@@ -43,6 +43,9 @@ class LoopState:
     solved: bool = False
     wall_before_s: float = 0.0
     """Wall time spent by earlier processes of this run (a resumed run's clock continues)."""
+    best_rank: int = 0
+    """The best greedy outcome so far, whose network an unsolved run keeps: 2 solved the task, 1 arrived
+    collision-free without solving it (a formation out of shape), 0 none."""
 
 
 class Loaded(NamedTuple):
@@ -128,6 +131,8 @@ def load_checkpoint(
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(f"{where}: does not match the run's config ({exc})") from None
     best = {k[len("best.") :]: v for k, v in tensors.items() if k.startswith("best.")} or None
+    if best is not None and "best_rank" not in meta["state"]:
+        state.best_rank = 2  # written before the rank: a kept network was one that solved the task
     return Loaded(state, tensors["loop.obs"], tensors["loop.ep_return"], tensors["loop.ep_len"], best)
 
 

@@ -475,6 +475,7 @@ def _describe(result: dict[str, Any]) -> str:
                 f"{'re-formed' if r['re_formed'] else 'not re-formed'}"
                 f"{', arrives in shape' if r['arrives_in_shape'] else ', arrives out of shape'}"
             )
+        text += f"; {'solves' if m.get('solved', result['success']) else 'does not solve'} the task"
     return text
 
 

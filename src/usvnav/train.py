@@ -292,11 +292,13 @@ class GreedyEvaluator:
         self.core = core
         self.solved_evals = solved_evals
         self.best_policy: dict[str, NDArray[np.float32]] | None = None
-        """The online network of the last evaluation that solved the task (see :meth:`kept_policy`)."""
+        """The online network of the last evaluation of the best outcome so far (``LoopState.best_rank``; see
+        :meth:`kept_policy`)."""
 
     def kept_policy(self, agent: DQNAgent, state: LoopState) -> dict[str, NDArray[np.float32]]:
         """The network a run writes as its policy: the final one of a solved run; of an unsolved run, for the
-        tasks of one mission (one greedy rollout passes or fails), the last that passed. A task evaluated on a
+        tasks of one mission (one greedy rollout passes or fails), the last that passed, else the last that at
+        least arrived collision-free (a formation out of shape), else the final one. A task evaluated on a
         mission set (the generalist) keeps its final network: its evaluations' success rates differ by noise
         (256 missions: about +-1.1 points), and keeping the last one above the bar would select that noise over
         more training (the first generalist trained this way kept a network 5 M steps older with 2.4% longer
@@ -320,10 +322,11 @@ class GreedyEvaluator:
             entry.update(success=outcome["success_rate"], collision=outcome["collision_rate"], in_shape=1.0)
             entry.update(steps=outcome["mean_steps"], solves=ok)
         state.evals.append(entry)
-        if ok:
-            self.best_policy = agent.online.state_dict()
-            if state.first_solved is None:
-                state.first_solved = state.env_steps
+        rank = 2 if ok else int(bool(entry["success"]) and self.core.needs_scenario)
+        if rank and rank >= state.best_rank:
+            self.best_policy, state.best_rank = agent.online.state_dict(), rank
+        if ok and state.first_solved is None:
+            state.first_solved = state.env_steps
         state.streak = state.streak + 1 if ok else 0
         state.solved = bool(self.solved_evals) and state.streak >= self.solved_evals
         return entry

@@ -202,10 +202,9 @@ def clauses(name: str, r: dict[str, Any], results: dict[str, dict[str, Any]]) ->
             out.append(("the fixed shape collides on this map", not fixed_ok))
     if name == "fig16":
         nar = m.get("narrows", {})
-        inside, outside_span = nar.get("pair_min_max_inside_px") or {}, nar.get("pair_min_max_outside_px") or {}
-        d3_in, d3_out = inside.get("follower_1-follower_2"), outside_span.get("follower_1-follower_2")
-        shrinks = d3_in is not None and d3_out is not None and d3_in[0] < d3_out[0]
-        out.append(("shrinks in the narrows (followers closer than anywhere outside)", shrinks))
+        inside, ranges = nar.get("pair_min_max_inside_px") or {}, m.get("pair_range_px", {})
+        shrinks = any(span is not None and span[0] < ranges[pair][0] for pair, span in inside.items() if pair in ranges)
+        out.append(("shrinks in the narrows (a pair closer than its range there)", shrinks))
         out.append(("passes the narrows", nar.get("steps_inside", 0) > 0))
     if name == "fig17b":
         turns = m["heading_change_sum_deg"]
@@ -236,7 +235,9 @@ def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) ->
         "Each row: what the paper reports, what usvnav measured (greedy rollout from the scenario start after "
         "training from scratch), and the classical planners on the same map (fast marching with land inflated "
         "by 2 px; the 8-connected grid shortest path). Geodesic = the fast-marching distance from the start to "
-        "the goal area. Formation scenarios run at 30 px/step (see the README).",
+        'the goal area. Formation scenarios run at 30 px/step (see the README). A verdict says "matches" only when '
+        'every clause of the paper\'s sentence for that figure holds (listed), else "falls short:" and the clauses '
+        "that do not (`usvnav.experiments.reproduce.clauses`).",
         "",
     ]
     results: dict[str, dict[str, Any]] = {}
@@ -255,6 +256,11 @@ def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) ->
             geodesic = base["fmm"]["metrics"]["geodesic_px"]
             fig = out / "figures" / f"{c.scenario}.png"
             shutil.copyfile(out / "runs" / c.scenario / "trajectory.png", fig)
+            links = f"[png](figures/{fig.name})"
+            pairs = out / "runs" / c.scenario / "pair_distances.png"
+            if pairs.is_file():  # a formation's pair distances over time, ranges and narrows shaded
+                shutil.copyfile(pairs, out / "figures" / f"{c.scenario}-pairs.png")
+                links += f", [pairs](figures/{c.scenario}-pairs.png)"
             cells = []
             for method in ("fmm", "astar"):
                 m = base[method]["metrics"]
@@ -267,7 +273,7 @@ def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) ->
             measured = _fmt_run(r, summary, geodesic, decision_latency_s(out / "runs" / c.scenario))
             lines.append(
                 f"| {sc.figure} | {sc.map} | {c.paper} | {measured} | "
-                f"{_verdict(c.scenario, r, results)} | {cells[0]} | {cells[1]} | [png](figures/{fig.name}) |"
+                f"{_verdict(c.scenario, r, results)} | {cells[0]} | {cells[1]} | {links} |"
             )
         lines.append("")
     trained = sum(json.loads((out / "runs" / n / "summary.json").read_text())["wall_s"] for n in results)

@@ -53,10 +53,24 @@ turning-limited time to go (about 22 steps from the start), capped here. On the 
 3-step shield alone trains and the lattice lengthened the path (docs/results/formation_learning_aids.md)."""
 
 
+FLEXIBLE_SHAPE: dict[str, Any] = {
+    "observation": "relative",
+    "shape_nominal": -0.5,
+    "arrival_in_shape": 10.0,
+    "lr": 3e-3,
+}
+"""What makes the flexible formation keep and regain its shape (docs/results/flexible_reform.md): the followers in
+the leader's frame in the observation, a graded pull towards the start triangle's pair distances (-0.5 per unit of
+summed error, each pair's error a fraction of its range's maximum), +10 for arriving in shape, and a learning rate
+of 0.003 (at 0.01 the greedy policy kept and lost the shape from one evaluation to the next)."""
+FLEXIBLE_AIDS: dict[str, Any] = {"progress": FLEXIBLE_PROGRESS, "shield": FLEXIBLE_SHIELD, **FLEXIBLE_SHAPE}
+"""Every flexible scenario's additions to the paper's MDP and learner."""
+
+
 def _formation(fig: int, letter: str, map_name: str, mode: str) -> NamedScenario:
     settings: dict[str, Any] = {"map": map_name, "speed": FORMATION_SPEED, "mode": mode}
     if mode == "flexible":
-        settings.update(progress=FLEXIBLE_PROGRESS, shield=FLEXIBLE_SHIELD)
+        settings.update(FLEXIBLE_AIDS)
         if map_name in ("complex", "dense"):  # exploring starts where the scenario start alone did not train
             settings["random_start"] = True
         if map_name == "dense":
@@ -90,8 +104,7 @@ SCENARIOS: dict[str, NamedScenario] = {
         ),
         NamedScenario(
             "fig16", "Fig. 16", "formation", "flexible formation through the Portsmouth Harbour entrance",
-            {"map": "portsmouth", **_HARBOUR, "mode": "flexible", "progress": FLEXIBLE_PROGRESS,
-             "shield": FLEXIBLE_SHIELD, "viability": NARROW_VIABILITY},
+            {"map": "portsmouth", **_HARBOUR, "mode": "flexible", **FLEXIBLE_AIDS, "viability": NARROW_VIABILITY},
         ),
         NamedScenario(
             "fig17a", "Fig. 17 (fixed)", "formation", "fixed formation around the Plymouth breakwater",
@@ -99,7 +112,7 @@ SCENARIOS: dict[str, NamedScenario] = {
         ),
         NamedScenario(
             "fig17b", "Fig. 17 (flexible)", "formation", "flexible formation around the Plymouth breakwater",
-            {"map": "plymouth", **_HARBOUR, "mode": "flexible"},
+            {"map": "plymouth", **_HARBOUR, "mode": "flexible", **FLEXIBLE_AIDS},
         ),
     )
 }  # fmt: skip
