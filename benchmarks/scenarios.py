@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import ast
 import json
+import statistics
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -137,9 +138,7 @@ def main() -> None:
     print("|---|---:|---:|---:|---|")
     for fig, rs in by_scenario.items():
         walls = sorted(r["wall_s"] for r in rs)
-        median = (
-            walls[len(walls) // 2] if len(walls) % 2 else 0.5 * (walls[len(walls) // 2 - 1] + walls[len(walls) // 2])
-        )
+        median = statistics.median(walls)
         print(
             f"| {fig} | {sum(r['solved'] for r in rs)}/{len(rs)} | {sum(r['eval_solved'] for r in rs)}/{len(rs)} | "
             f"{median:.0f} | {walls[0]:.0f}-{walls[-1]:.0f} |"

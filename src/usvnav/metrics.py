@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from usvnav.envs.core import BatchedCore
 from usvnav.envs.formation import JOINT_TABLE, VESSEL_ACTIONS_DEG, VESSEL_NAMES, FormationCore
 from usvnav.envs.kinematics import wrap_angle
-from usvnav.envs.shape import pair_distances
+from usvnav.envs.shape import pair_distances, range_error
 from usvnav.envs.single import SINGLE_ACTIONS_DEG
 from usvnav.maps.geometry import CollisionRaster
 from usvnav.maps.grid import OccupancyGrid
@@ -48,7 +48,7 @@ def formation_metrics(path: NDArray[np.float64], core: FormationCore) -> dict[st
     narrows, and the deformations and re-forming of :meth:`FormationCore.shape_report`."""
     d = pair_distances(path[:, :, 0], path[:, :, 1])
     lo, hi = core.pair_ranges
-    excess = np.maximum(lo - d, 0.0) + np.maximum(d - hi, 0.0)
+    excess = np.abs(range_error(d, lo, hi))
     in_range = excess == 0.0
     names = PAIR_NAMES
     report = core.shape_report(path)

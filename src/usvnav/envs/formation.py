@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.envs.kinematics import advance, wrap_angle
-from usvnav.envs.shape import PAIRS, in_narrows, land_between, pair_distances, passage_width, reform_report
+from usvnav.envs.shape import PAIRS, in_narrows, land_between, pair_distances, range_error, reform_report
 from usvnav.envs.viability import ViabilityTable
 from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
 from usvnav.maps.geodesic import geodesic_lookup
@@ -461,7 +461,7 @@ class FormationCore(BatchedCore):
         ahead, port = (c * dx + s * dy) / scale, (c * dy - s * dx) / scale
         turn = np.clip(wrap_angle(self.phi[:, 1:] - self.phi[:, :1]) / math.radians(60.0), -1.0, 1.0)
         d = pair_distances(self.x, self.y)
-        error = (d - np.clip(d, self._lo, self._hi)) / self._hi
+        error = range_error(d, self._lo, self._hi) / self._hi
         return np.concatenate([ahead, port, turn, error], axis=1)
 
     def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
@@ -498,7 +498,6 @@ class FormationCore(BatchedCore):
         success &= ~collision
         in_range = self.pairs_in_range(d)
         out_of_range = (~in_range).sum(axis=1)
-        error = np.minimum((np.maximum(self._lo - d, 0.0) + np.maximum(d - self._hi, 0.0)) / self._hi, 1.0)
         headings_differ = (np.abs(wrap_angle(phi1[:, 1:] - phi1[:, :1])) > 1e-9).any(axis=1)
         terms = {
             "terminal": np.where(success, rc.terminal, 0.0),
@@ -506,8 +505,8 @@ class FormationCore(BatchedCore):
             "distance": -rc.l_dist * (np.abs(x1[:, 0] - gx) + np.abs(y1[:, 0] - gy)),
             "formation_distance": rc.formation_distance * out_of_range,
             "formation_position": rc.formation_position * broken_rules(x1, y1, cfg.position_rules),
-            "shape_error": rc.shape_error * error.sum(axis=1),
-            "shape_nominal": rc.shape_nominal * np.minimum(np.abs(d - self._nominal) / self._hi, 1.0).sum(axis=1),
+            "shape_error": self._shape_term(rc.shape_error, range_error(d, self._lo, self._hi)),
+            "shape_nominal": self._shape_term(rc.shape_nominal, d - self._nominal),
             "clearance": self._clearance_term(x1, y1),
             "arrival_in_shape": np.where(success & in_range.all(axis=1), rc.arrival_in_shape, 0.0),
             "action": np.where(headings_differ, rc.action, 0.0) if cfg.mode == "fixed" else np.zeros(len(a)),
@@ -519,6 +518,13 @@ class FormationCore(BatchedCore):
             self.final_mask = self.shield_mask(x1, y1, phi1)
             self.mask = self.final_mask.copy()  # rows of auto-reset envs are replaced in reset_envs
         return self._end_step(reward, success, collision, terms)
+
+    def _shape_term(self, coefficient: float, error: FloatArray) -> FloatArray:
+        """``coefficient`` times the summed pair errors (px, (N, 3)), each / its range's maximum, capped at 1."""
+        if coefficient == 0:
+            return np.zeros(error.shape[0])
+        result: FloatArray = coefficient * np.minimum(np.abs(error) / self._hi, 1.0).sum(axis=1)
+        return result
 
     def _clearance_term(self, x1: FloatArray, y1: FloatArray) -> FloatArray:
         rc = self.config.rewards
@@ -626,10 +632,6 @@ class FormationCore(BatchedCore):
     def pair_ranges(self) -> tuple[FloatArray, FloatArray]:
         """(lower, upper) bounds of the pair distances D1, D2, D3 (px)."""
         return self._lo.copy(), self._hi.copy()
-
-    def passage_width(self, x: FloatArray, y: FloatArray, phi: FloatArray, cap: float) -> FloatArray:
-        """Width (px) of open water across a track (:func:`usvnav.envs.shape.passage_width`)."""
-        return passage_width(self.raster, x, y, phi, cap)
 
     def pairs_in_range(self, d: FloatArray) -> BoolArray:
         """Which pair distances ``d`` (..., 3) lie inside their allowed ranges D1, D2, D3."""

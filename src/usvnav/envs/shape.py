@@ -36,6 +36,13 @@ def pair_distances(x: FloatArray, y: FloatArray) -> FloatArray:
     return np.stack([np.hypot(x[..., i] - x[..., j], y[..., i] - y[..., j]) for i, j in PAIRS], axis=-1)
 
 
+def range_error(d: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """Signed distance (px) of each pair distance ``d`` (..., 3) outside its range: negative below ``lo``, positive
+    above ``hi``, 0 inside."""
+    result: FloatArray = d - np.clip(d, lo, hi)
+    return result
+
+
 def passage_width(raster: CollisionRaster, x: FloatArray, y: FloatArray, phi: FloatArray, cap: float) -> FloatArray:
     """Width (px) of open water across a track: the range to land abeam to port plus to starboard, each capped at
     ``cap``."""
@@ -71,7 +78,7 @@ def reform_report(
     (never, if the run lasts to the end). ``re_formed``: every deformation re-forms and the formation arrives in
     shape; ``keeps_together``: no pair ever further apart than :data:`MAX_SPREAD` x D3 max."""
     d = pair_distances(path[:, :, 0], path[:, :, 1])
-    shape: BoolArray = np.asarray(((d >= lo) & (d <= hi)).all(axis=1), bool)
+    shape: BoolArray = np.asarray((range_error(d, lo, hi) == 0.0).all(axis=1), bool)
     events: list[dict[str, Any]] = []
     reform_steps: list[int | None] = []
     out = np.flatnonzero(~shape)
