@@ -76,10 +76,11 @@ def test_axis_aligned_and_diagonal_rays_by_hand():
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.integers(0, 10_000), st.floats(10.0, 300.0), st.integers(1, 13))
+@given(st.integers(0, 10_000), st.floats(10.0, 300.0), st.integers(1, 30))
 def test_ray_fans_are_the_rays(seed, max_range, n_angles):
-    """Fans of any size (rays are marched four at a time, so also the groups of one to three) read the ranges of
-    the single rays; from land or off the map every ray reads 0."""
+    """Fans of any size (four lanes march the rays, each taking the next ray of the fan when its own ends, so
+    also fans of fewer rays than lanes) read the ranges of the single rays; from land or off the map every ray
+    reads 0."""
     grid = generated_map(seed, size=128)
     raster = CollisionRaster.build(grid, 0)
     rng = np.random.default_rng(seed)

@@ -10,7 +10,9 @@ against a bisection on the exact segment test.
 
 Each step of a ray depends on the one before (where it is decides how far it jumps), so one ray at a time
 leaves the processor waiting on every lookup; the fans and the shield march :data:`LANES` rays in lockstep
-(:func:`_cast_group`), whose steps overlap: the same numbers, 1.5-1.8 x faster.
+(:func:`_cast_group`), whose steps overlap, each lane taking the next ray of the list as soon as its own ends
+(the rays of one fan take from 1 to dozens of steps: lanes that waited for the slowest of their group of four
+idled; ``benchmarks/generalist_env_throughput.py``).
 """
 
 from __future__ import annotations
@@ -28,30 +30,44 @@ LANES = 4
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _touches(table: NDArray[np.uint8], pad: int, px: float, py: float, eps: float) -> bool:
-    """Whether the point lies in the closure of an obstacle square of the padded grid: the (at most four) squares
-    within ``eps`` of it. The point must lie inside the padding's outer ring (see :func:`_enters`)."""
-    x_lo, x_hi = int(math.floor(px - eps)) + pad, int(math.floor(px + eps)) + pad
-    y_lo, y_hi = int(math.floor(py - eps)) + pad, int(math.floor(py + eps)) + pad
-    return (
-        table[y_lo, x_lo] == LAND or table[y_lo, x_hi] == LAND or table[y_hi, x_lo] == LAND or table[y_hi, x_hi] == LAND
-    )
+def _next_crossing(p: float, d: float, eps: float) -> float:
+    """Distance along the ray (unit direction component ``d``) from coordinate ``p`` to the next integer grid
+    line ahead, skipping one within ``eps``; ``inf`` for a component within 1e-12 of 0 (the ray runs along the
+    grid lines). Mirrored to the positive direction: one formula for both signs."""
+    if abs(d) <= 1e-12:
+        return math.inf
+    q = p if d > 0.0 else -p
+    line = math.floor(q) + 1.0
+    if line - q <= eps:
+        line += 1.0
+    return (line - q) / abs(d)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _next_crossing(p: float, d: float, eps: float) -> float:
-    """Parameter (distance along a unit direction component ``d``) to the next integer grid line ahead of ``p``."""
-    if d > 1e-12:
-        line = math.floor(p) + 1.0
-        if line - p <= eps:
-            line += 1.0
-        return (line - p) / d
-    if d < -1e-12:
-        line = math.ceil(p) - 1.0
-        if p - line <= eps:
-            line -= 1.0
-        return (line - p) / d
-    return math.inf
+def _march(
+    table: NDArray[np.uint8], pad: int, x0: float, y0: float, c: float, s: float, t: float, max_range: float, eps: float
+) -> tuple[float, bool]:
+    """One step of the ray from ``(x0, y0)`` along ``(c, s)`` at range ``t``: ``(t, done)``. Far from land it
+    jumps by the cell's lower bound on the obstacle distance; near land (a cell whose bound is below 1 px) it
+    stops if the point lies in the closure of an obstacle square (the at most four squares within ``eps`` of
+    it), else goes on to the next grid line. The point lies inside the padding's first ring (see
+    :func:`_enters`)."""
+    px, py = x0 + t * c, y0 + t * s
+    jump = table[int(math.floor(py)) + pad, int(math.floor(px)) + pad]
+    if jump == LAND or jump < 1:
+        x_lo, x_hi = int(math.floor(px - eps)) + pad, int(math.floor(px + eps)) + pad
+        y_lo, y_hi = int(math.floor(py - eps)) + pad, int(math.floor(py + eps)) + pad
+        if (
+            table[y_lo, x_lo] == LAND or table[y_lo, x_hi] == LAND or table[y_hi, x_lo] == LAND
+            or table[y_hi, x_hi] == LAND
+        ):  # fmt: skip
+            return t, True
+        t += min(_next_crossing(px, c, eps), _next_crossing(py, s, eps))
+    else:
+        t += float(jump)
+    if t >= max_range:
+        return max_range, True
+    return t, False
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -65,24 +81,6 @@ def _enters(table: NDArray[np.uint8], pad: int, x0: float, y0: float) -> bool:
     h, w = table.shape
     ix, iy = int(math.floor(x0)) + pad, int(math.floor(y0)) + pad
     return 0 <= ix < w and 0 <= iy < h and table[iy, ix] != LAND
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _march(
-    table: NDArray[np.uint8], pad: int, x0: float, y0: float, c: float, s: float, t: float, max_range: float, eps: float
-) -> tuple[float, bool]:
-    """One step of a ray at range ``t``: ``(t, done)``. Far from land it jumps by the cell's lower bound on the
-    obstacle distance; near land it tests the squares at the point, then goes on to the next grid line."""
-    px, py = x0 + t * c, y0 + t * s
-    jump = float(table[int(math.floor(py)) + pad, int(math.floor(px)) + pad])
-    if jump < 1.0 or jump == LAND:
-        if _touches(table, pad, px, py, eps):
-            return t, True
-        jump = min(_next_crossing(px, c, eps), _next_crossing(py, s, eps))
-    t += jump
-    if t >= max_range:
-        return max_range, True
-    return t, False
 
 
 @njit(cache=True, nogil=True)
@@ -106,38 +104,66 @@ def _cast_group(
     y0: float,
     c: NDArray[np.float64],
     s: NDArray[np.float64],
-    j0: int,
     max_range: float,
     eps: float,
     out: NDArray[np.float64],
+    enough: float = math.inf,
 ) -> None:
-    """``out[j]`` = the range of the ray along ``(c[j], s[j])`` from ``(x0, y0)`` for ``j`` in ``j0 .. j0 + 3``
-    (those below ``c.size``): four rays marched in lockstep, whose independent steps the processor overlaps
-    (each ray's own steps depend one on the next); the same numbers as four :func:`_cast`."""
-    n = min(c.size - j0, LANES)
-    if not _enters(table, pad, x0, y0):
-        out[j0 : j0 + n] = 0.0
+    """``out[j]`` = the range of the ray along ``(c[j], s[j])`` from ``(x0, y0)``, for every ``j`` (the same
+    numbers as :func:`_cast` on each): :data:`LANES` rays marched in lockstep, each lane taking the next ray of
+    the list as soon as its own ends, so no lane idles until the list runs out. With ``enough`` it stops as
+    soon as one ray is known to reach beyond it; the others' ``out`` are then lower bounds (0 if not begun)."""
+    n = c.size
+    out[:n] = 0.0
+    if n == 0 or not _enters(table, pad, x0, y0):
         return
-    c0, s0, c1, s1 = c[j0], s[j0], c[min(j0 + 1, c.size - 1)], s[min(j0 + 1, c.size - 1)]
-    c2, s2, c3, s3 = c[min(j0 + 2, c.size - 1)], s[min(j0 + 2, c.size - 1)], c[j0 + n - 1], s[j0 + n - 1]
+    last = n - 1
+    k0, k1, k2, k3 = 0, min(1, last), min(2, last), min(3, last)
+    a0, a1, a2, a3 = True, n > 1, n > 2, n > 3
+    c0, s0, c1, s1, c2, s2, c3, s3 = c[k0], s[k0], c[k1], s[k1], c[k2], s[k2], c[k3], s[k3]
     t0 = t1 = t2 = t3 = 0.0
-    d0, d1, d2, d3 = False, n < 2, n < 3, n < 4
-    while not (d0 and d1 and d2 and d3):
-        if not d0:
-            t0, d0 = _march(table, pad, x0, y0, c0, s0, t0, max_range, eps)
-        if not d1:
-            t1, d1 = _march(table, pad, x0, y0, c1, s1, t1, max_range, eps)
-        if not d2:
-            t2, d2 = _march(table, pad, x0, y0, c2, s2, t2, max_range, eps)
-        if not d3:
-            t3, d3 = _march(table, pad, x0, y0, c3, s3, t3, max_range, eps)
-    out[j0] = t0
-    if n > 1:
-        out[j0 + 1] = t1
-    if n > 2:
-        out[j0 + 2] = t2
-    if n > 3:
-        out[j0 + 3] = t3
+    nxt = LANES
+    while a0 or a1 or a2 or a3:  # the lanes written out: numba keeps their state in registers
+        if a0:
+            t0, done = _march(table, pad, x0, y0, c0, s0, t0, max_range, eps)
+            if done:
+                out[k0] = t0
+                if t0 > enough:
+                    return
+                a0 = nxt < n
+                if a0:
+                    k0, nxt, t0 = nxt, nxt + 1, 0.0
+                    c0, s0 = c[k0], s[k0]
+        if a1:
+            t1, done = _march(table, pad, x0, y0, c1, s1, t1, max_range, eps)
+            if done:
+                out[k1] = t1
+                if t1 > enough:
+                    return
+                a1 = nxt < n
+                if a1:
+                    k1, nxt, t1 = nxt, nxt + 1, 0.0
+                    c1, s1 = c[k1], s[k1]
+        if a2:
+            t2, done = _march(table, pad, x0, y0, c2, s2, t2, max_range, eps)
+            if done:
+                out[k2] = t2
+                if t2 > enough:
+                    return
+                a2 = nxt < n
+                if a2:
+                    k2, nxt, t2 = nxt, nxt + 1, 0.0
+                    c2, s2 = c[k2], s[k2]
+        if a3:
+            t3, done = _march(table, pad, x0, y0, c3, s3, t3, max_range, eps)
+            if done:
+                out[k3] = t3
+                if t3 > enough:
+                    return
+                a3 = nxt < n
+                if a3:
+                    k3, nxt, t3 = nxt, nxt + 1, 0.0
+                    c3, s3 = c[k3], s[k3]
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -179,36 +205,33 @@ def _keeps_clear(
 ) -> bool:
     """Whether some sequence of ``depth`` moves of length ``v`` (each a heading change of cosine and sine
     ``ct``, ``st``, then a straight move) from the point ``(x, y)`` heading ``(ch, sh)`` stays clear: the first
-    move's turns tried in the order ``rank`` (turn indices), :data:`LANES` at a time, deeper moves' straight on
-    first (``straight_first``); early exit. A move whose end lies on land is blocked without casting. ``c``,
-    ``s``, ``r`` are scratch of ``LANES`` floats."""
+    move's turns cast in the order ``rank`` (turn indices; the march stops at the first that can sail straight on
+    for the rest), then the deeper moves from the poses those reach, straight on first (``straight_first``). A
+    move whose end lies on land is blocked without casting. ``c``, ``s``, ``r`` are scratch of ``rank.size``
+    floats."""
     h_max, w_max = table.shape
-    nxt = 0
-    while nxt < rank.size:
-        n = 0  # the next LANES turns whose move does not end on land
-        while n < LANES and nxt < rank.size:
-            m = rank[nxt]
-            cq, sq = ch * ct[m] - sh * st[m], sh * ct[m] + ch * st[m]
-            ix, iy = int(math.floor(x + v * cq)) + pad, int(math.floor(y + v * sq)) + pad
-            if 0 <= ix < w_max and 0 <= iy < h_max and table[iy, ix] != LAND:
-                c[n], s[n] = cq, sq
-                n += 1
-            nxt += 1
-        if n == 0:
-            return False
-        _cast_group(table, pad, x, y, c[:n], s[:n], 0, depth * v + 1.0, eps, r)
-        for q in range(n):
-            if r[q] > depth * v:  # straight on for the rest stays clear
-                return True
-        if depth < 2:
-            continue
-        c2, s2, r2 = np.empty(LANES), np.empty(LANES), np.empty(LANES)
-        for q in range(n):
-            if r[q] > v and _keeps_clear(
-                table, pad, x + v * c[q], y + v * s[q], c[q], s[q], v, ct, st, straight_first, straight_first,
-                depth - 1, eps, c2, s2, r2,
-            ):  # fmt: skip
-                return True
+    n = 0  # the turns whose move does not end on land
+    for m in rank:
+        cq, sq = ch * ct[m] - sh * st[m], sh * ct[m] + ch * st[m]
+        ix, iy = int(math.floor(x + v * cq)) + pad, int(math.floor(y + v * sq)) + pad
+        if 0 <= ix < w_max and 0 <= iy < h_max and table[iy, ix] != LAND:
+            c[n], s[n] = cq, sq
+            n += 1
+    if n == 0:
+        return False
+    _cast_group(table, pad, x, y, c[:n], s[:n], depth * v + 1.0, eps, r, depth * v)
+    for q in range(n):
+        if r[q] > depth * v:  # straight on for the rest stays clear
+            return True
+    if depth < 2:
+        return False
+    c2, s2, r2 = np.empty(rank.size), np.empty(rank.size), np.empty(rank.size)
+    for q in range(n):  # every range is exact here: no ray reached beyond depth * v
+        if r[q] > v and _keeps_clear(
+            table, pad, x + v * c[q], y + v * s[q], c[q], s[q], v, ct, st, straight_first, straight_first,
+            depth - 1, eps, c2, s2, r2,
+        ):  # fmt: skip
+            return True
     return False
 
 
@@ -266,12 +289,11 @@ def sense_fans(
         c, s = dirs[i, 0], dirs[i, 1]
         for j in range(angles.size):
             c[j], s[j] = cp * ca[j] - sp * sa[j], sp * ca[j] + cp * sa[j]
-        for j in range(0, angles.size, LANES):
-            _cast_group(table, pad, x[i], y[i], c[: angles.size], s[: angles.size], j, sensor_range, eps, rays[i])
+        _cast_group(table, pad, x[i], y[i], c[: angles.size], s[: angles.size], sensor_range, eps, rays[i])
         v = speed[i]
         lookahead = max(depth, 1)
         cap = lookahead * v + 1.0
-        n = 0  # the turns without a ray of the fan that reaches far enough: cast here, LANES at a time
+        n = 0  # the turns without a ray of the fan that reaches far enough: cast here
         for k in range(n_turns):
             j = ray_of_turn[k]
             if j >= 0 and cap <= sensor_range:
@@ -280,8 +302,7 @@ def sense_fans(
                 ranks[i, n] = k
                 c[n], s[n] = cp * ct[k] - sp * st[k], sp * ct[k] + cp * st[k]
                 n += 1
-        for g in range(0, n, LANES):
-            _cast_group(table, pad, x[i], y[i], c[:n], s[:n], g, cap, eps, work[i, 0])
+        _cast_group(table, pad, x[i], y[i], c[:n], s[:n], cap, eps, work[i, 0])
         for q in range(n):
             reach[i, ranks[i, q]] = work[i, 0, q]
         for k in range(n_turns):
