@@ -109,6 +109,37 @@ def test_generated_maps_are_reproducible_and_connected(family):
     assert not np.array_equal(generated_map(0, family, 128).occ, generated_map(1, family, 128).occ)
 
 
+def test_a_seed_draws_the_families_it_drew_before_the_ria():
+    """Maps asked for by seed alone come from the first five families, as before the ria family existed (every
+    trained generalist's maps and the bench's depend on it). A ria's goals mostly lie out of sight behind land
+    (in a creek, up another arm of the estuary), as on the real harbours, and more often than on open water."""
+    from usvnav.maps.procedural import SEEDED_FAMILIES
+
+    assert "ria" not in SEEDED_FAMILIES and set(SEEDED_FAMILIES) | {"ria"} == set(FAMILIES)
+    drawn = {generated_map(seed, size=64).name.split("-")[1] for seed in range(60)}
+    assert drawn == set(SEEDED_FAMILIES)
+
+    def out_of_sight(family: str) -> float:
+        hidden = []
+        for seed in range(4):
+            grid = generated_map(seed, family)
+            pool = build_pool([grid], 4, np.random.default_rng(seed), 10.0, 40.0, 400.0)
+            entry, xy = pool.sample(np.random.default_rng(seed), 200)
+            goal = pool.goals[entry]
+            hidden.append(CollisionRaster.build(grid, 0).segment_blocked(xy[:, 0], xy[:, 1], goal[:, 0], goal[:, 1]))
+        return float(np.concatenate(hidden).mean())
+
+    assert out_of_sight("ria") > 0.35 > 0.15 > out_of_sight("open")
+
+
+def test_ria_maps_join_the_training_maps():
+    cfg = GeneralistConfig(train_maps=2, ria_maps=2, map_size=128, goals_per_map=1, map_seed=5, mission_px=(10.0, 90.0))
+    names = [m.name for m in GeneralistCore.build(cfg, None, 2).maps]
+    assert names[2:] == ["gen-ria-5", "gen-ria-6"] and not any("ria" in n for n in names[:2])
+    with pytest.raises(ValueError, match="ria_maps"):
+        GeneralistConfig(ria_maps=-1)
+
+
 def test_mission_pools_are_connected_and_reproducible():
     maps = [generated_map(s, size=128) for s in range(4)]
     a = build_pool(maps, 3, np.random.default_rng(5), min_px=30.0, max_px=200.0)
@@ -285,9 +316,9 @@ def test_configs_written_before_the_lookahead_read_as_they_were_trained():
 
     d = resolve_config("generalist").to_json()
     d["env"]["shield"] = True
-    del d["env"]["sensor_fan"], d["env"]["clearance"]
+    del d["env"]["sensor_fan"], d["env"]["clearance"], d["env"]["ria_maps"]
     env = TrainConfig.from_json(d).env
-    assert (env.shield, env.sensor_fan, env.clearance) == (1, "uniform", 0)
+    assert (env.shield, env.sensor_fan, env.clearance, env.ria_maps) == (1, "uniform", 0, 0)
     with pytest.raises(ValueError, match="shield must be a lookahead"):
         GeneralistConfig(shield=True)
     with pytest.raises(ValueError, match="clearance is kept by the shield"):

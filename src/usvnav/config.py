@@ -158,7 +158,7 @@ class TrainConfig:
         sizes = [obs_dim, *self.dqn.hidden, n_actions]
         params = sum((a + 1) * b for a, b in zip(sizes, sizes[1:]))
         if isinstance(env, GeneralistConfig):
-            maps = env.train_maps + env.eval_maps
+            maps = env.train_maps + env.ria_maps + env.eval_maps
             map_cells = maps * env.map_size**2
             pools = maps * env.goals_per_map * env.map_size**2 * 8.0  # geodesic field and descent, float32
         else:
@@ -226,8 +226,9 @@ def _migrate_formation(env: dict[str, Any]) -> dict[str, Any]:
 def _migrate_generalist(env: dict[str, Any]) -> dict[str, Any]:
     """A generalist's ``env`` as written before the shield had a lookahead, a clearance and the sensor fan a
     layout: ``shield`` true / false was the 1-step shield on / off, the rays were spread evenly, and the shield
-    kept no margin from land."""
+    kept no margin from land; and before the ria maps (none trained on)."""
     env = dict(env)
+    env.setdefault("ria_maps", 0)
     if isinstance(env.get("shield"), bool):
         env["shield"] = int(env["shield"])
         env.setdefault("sensor_fan", "uniform")

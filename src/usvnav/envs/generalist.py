@@ -115,7 +115,12 @@ class GeneralistConfig:
     goals_per_map: int = 4
     """Goals per map in the mission pool."""
     train_maps: int = 192
-    """Generated maps trained on: seeds ``map_seed`` .. ``map_seed + train_maps - 1`` (all families)."""
+    """Generated maps trained on: seeds ``map_seed`` .. ``map_seed + train_maps - 1`` (the five families a seed
+    draws from)."""
+    ria_maps: int = 0
+    """Ria maps trained on besides (drowned valleys with dead-end creeks, :mod:`usvnav.maps.procedural`): seeds
+    ``map_seed`` .. ``map_seed + ria_maps - 1`` of the ``ria`` family. 48 measured on one seed: the harbours and
+    Falmouth's creeks as without, the generated and paper suites 0.2-0.8 points higher (README)."""
     map_size: int = 256
     """Side (px) of the generated maps."""
     map_seed: int = 0
@@ -152,6 +157,7 @@ class GeneralistConfig:
             raise ValueError(f"mission_px must be 0 <= least < most, got {self.mission_px!r}")
         for name in ("train_maps", "eval_maps", "eval_missions"):
             positive_int(name, getattr(self, name))
+        positive_int("ria_maps", self.ria_maps, minimum=0)
         positive_int("map_size", self.map_size, minimum=64)
         if not (math.isfinite(self.goal_half) and 0 < 4 * self.goal_half <= self.map_size):
             raise ValueError(f"goal_half must be a number of px in (0, map_size / 4], got {self.goal_half!r}")
@@ -304,7 +310,10 @@ class GeneralistCore(BatchedCore):
             maps = [generated_map(seed, size=config.map_size) for seed in seeds]
             return cls(maps, num_envs, config, autoreset, pool_seed=EVAL_POOL_SEED)
         seeds = range(config.map_seed, config.map_seed + config.train_maps)
-        return cls([generated_map(seed, size=config.map_size) for seed in seeds], num_envs, config, autoreset)
+        maps = [generated_map(seed, size=config.map_size) for seed in seeds]
+        rias = range(config.map_seed, config.map_seed + config.ria_maps)
+        maps += [generated_map(seed, "ria", size=config.map_size) for seed in rias]
+        return cls(maps, num_envs, config, autoreset)
 
     # ---------------------------------------------------------------- resets
     def reset_envs(self, idx: NDArray[np.intp], start: tuple[float, float, float] | None = None) -> None:
