@@ -31,6 +31,49 @@ def test_nominal_error_hand_computed():
     assert t["shape_nominal"] == pytest.approx(0.0, abs=1e-12)  # straight on together: the triangle translates
 
 
+def test_shape_terms_scaled_in_the_narrows_only():
+    """Walls along rows 84 and 132: after joint action 21 the water abeam the leader (129.54, 105.21, heading
+    10 deg) is 20.5 px to starboard (to y = 85) and 27.2 px to port (to y = 132): 47.7 px < D3 max, the narrows;
+    the shape terms are then multiplied by ``shape_in_narrows``. In open water the factor never applies."""
+    occ = np.zeros((300, 300), bool)
+    occ[84, :] = occ[132, :] = True
+    channel = OccupancyGrid(occ, "channel")
+    full = step_once(21, grid=channel, goal=(280.0, 110.0), **rewards(shape_nominal=-0.2, shape_error=-0.5))[1]
+    half = step_once(
+        21, grid=channel, goal=(280.0, 110.0), **rewards(shape_nominal=-0.2, shape_error=-0.5, shape_in_narrows=0.25)
+    )[1]
+    expected = -0.2 * float((np.abs(D - NOMINAL) / np.array([45.0, 45.0, 65.0])).sum())
+    assert full["shape_nominal"] == pytest.approx(expected, abs=1e-9)
+    assert half["shape_nominal"] == pytest.approx(0.25 * expected, abs=1e-9)
+    assert step_once(21, **rewards(shape_nominal=-0.2, shape_in_narrows=0.0))[1]["shape_nominal"] == pytest.approx(
+        expected, abs=1e-9
+    )
+    with pytest.raises(ValueError, match="shape_in_narrows"):
+        FormationRewardConfig(shape_in_narrows=1.5)
+
+
+def test_position_rules_in_the_leader_frame():
+    """The start triangle turned rigidly with the leader: the paper's map-frame rules break beyond -55 deg (follower
+    2 falls below follower 1 at -67 deg; two rules at +90), the leader-frame rules never; heading east both agree."""
+    from usvnav.envs.formation import POSITION_RULES, broken_rules
+
+    offsets = np.array([[0.0, 0.0], [-30.0, -10.0], [-10.0, 30.0]])
+    for deg, in_map in ((0, 0), (-45, 0), (-67, 1), (-90, 1), (90, 2), (180, 3)):
+        th = math.radians(deg)
+        turned = offsets @ np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]]).T
+        x, y = turned[None, :, 0], turned[None, :, 1]
+        assert broken_rules(x, y, POSITION_RULES)[0] == in_map, deg
+        assert broken_rules(x, y, POSITION_RULES, np.array([th]))[0] == 0, deg
+    east = {k: step_once(21, position_frame=k, **rewards())[1]["formation_position"] for k in ("map", "leader")}
+    assert east["map"] == east["leader"]
+
+
+def test_headings_apart_costs_only_when_the_headings_differ():
+    assert step_once(21, **rewards(headings_apart=-0.1))[1]["action"] == pytest.approx(-0.1)  # turns 10, 0, -10
+    assert step_once(13, **rewards(headings_apart=-0.1))[1]["action"] == 0.0  # all straight on
+    assert step_once(21, **rewards())[1]["action"] == 0.0  # off by default in the flexible mode
+
+
 def test_range_error_counts_only_outside_the_range():
     # D2 = (25, 45): leader - follower 2 at 21.986811 px is 3.013189 px short, / 45.
     _, t = step_once(21, ranges=((20, 45), (25, 45), (30, 65)), **rewards(shape_error=-0.5))

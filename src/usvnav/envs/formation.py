@@ -91,6 +91,14 @@ class FormationRewardConfig:
     """usvnav's addition, off in the paper's MDP: reward per step times the summed distance error of the three pairs
     to the start triangle's (nominal) distances, each as a fraction of its range's maximum (capped at 1 per
     pair): pulls the shape towards the middle of its ranges, not only back inside them. Must be <= 0."""
+    headings_apart: float = 0.0
+    """usvnav's addition, off in the paper's MDP: reward in the flexible mode when the three next headings are not
+    all equal (the fixed mode's ``action`` term, as a cost): vessels that keep one heading translate the triangle
+    exactly, so the shape deforms only where a vessel turns on its own. Must be <= 0."""
+    shape_in_narrows: float = 1.0
+    """Factor on the ``shape_error`` and ``shape_nominal`` terms where the leader is in the narrows (open water
+    across its track narrower than D3 max, :func:`usvnav.envs.shape.in_narrows`: where the flexible shape may
+    deform): 1 the same everywhere, 0 free to deform there, as the flexible solve rule judges it. In [0, 1]."""
     clearance: float = 0.0
     """usvnav's addition, off in the paper's MDP: reward per vessel per step times how deep its next position lies
     inside ``clearance_px`` of land (1 on land, 0 at ``clearance_px`` or further): the paper's safety-square term of
@@ -113,11 +121,13 @@ class FormationRewardConfig:
         if self.terminal <= 0 or self.obstacle >= 0:
             raise ValueError("formation rewards need terminal > 0 and obstacle < 0")
         penalties = [self.formation_distance, self.formation_position, self.action, self.shape_error]
-        penalties += [self.shape_nominal, self.clearance]
+        penalties += [self.shape_nominal, self.clearance, self.headings_apart]
         if max(penalties) > 0 or min(self.l_dist, self.progress, self.arrival_in_shape) < 0:
             raise ValueError("formation penalties must be <= 0 and l_dist, progress, arrival_in_shape >= 0")
         if not (math.isfinite(self.clearance_px) and 0 < self.clearance_px <= 100):
             raise ValueError(f"clearance_px must be a number of px in (0, 100], got {self.clearance_px!r}")
+        if not 0.0 <= self.shape_in_narrows <= 1.0:
+            raise ValueError(f"shape_in_narrows must be in [0, 1], got {self.shape_in_narrows!r}")
 
 
 @dataclass(frozen=True)
@@ -150,6 +160,11 @@ class FormationConfig:
     """Vessels closer than this (px) after a step count as a collision."""
     position_rules: tuple[str, ...] = ("f2_above_leader", "f2_above_f1", "leader_right_of_f1")
     """Relative-position rules of eq. (15) as the README resolves them; any subset of :data:`POSITION_RULES`."""
+    position_frame: Literal["map", "leader"] = "map"
+    """Where the position rules are read: "map" the paper's (y up and x right of the map), which hold the start
+    triangle of a formation heading east but break it turned (heading south-east beyond -55 deg follower 2 falls
+    below follower 1), so a formation that turns is pushed into a column; "leader" (usvnav's addition) the same
+    rules in the leader's frame (port for up, ahead for right): the triangle keeps them at any heading."""
     observation: Literal["paper", "sensors", "relative"] = "paper"
     """"paper": the paper's 9 features (eq. 11). "sensors" (usvnav's addition): those 9, then per vessel the ranges of
     :data:`SENSOR_ANGLES_DEG` over ``sensor_range`` (0..1), then the leader's guidance: geodesic distance to the
@@ -239,19 +254,28 @@ class FormationConfig:
 POSITION_RULES = ("f2_above_leader", "f2_above_f1", "leader_right_of_f1")
 """Eq. (15) as the README resolves it: follower 2 has greater y than the leader and than follower 1; the leader
 has greater x than follower 1 (the paper prints the three cases with inconsistent indices; this set is the
-resolution)."""
+resolution). See ``FormationConfig.position_frame`` for the same rules in the leader's frame."""
 
 
-def broken_rules(x: FloatArray, y: FloatArray, rules: tuple[str, ...]) -> NDArray[np.int64]:
-    """Number of broken position rules per formation; ``x``, ``y`` have shape (N, 3)."""
+def broken_rules(
+    x: FloatArray, y: FloatArray, rules: tuple[str, ...], leader_phi: FloatArray | None = None
+) -> NDArray[np.int64]:
+    """Number of broken position rules per formation; ``x``, ``y`` have shape (N, 3). With ``leader_phi`` (N,)
+    the rules are read in each leader's frame: "above" is to port of its heading and "right" ahead (for a
+    leader heading +x the same as in the map's frame)."""
+    if leader_phi is None:
+        up, right = y, x
+    else:
+        c, s = np.cos(leader_phi)[:, None], np.sin(leader_phi)[:, None]
+        up, right = -s * x + c * y, c * x + s * y  # to port, ahead
     checks = {
-        "f2_above_leader": y[:, 2] <= y[:, 0],
-        "f2_above_f1": y[:, 2] <= y[:, 1],
-        "leader_right_of_f1": x[:, 0] <= x[:, 1],
+        "f2_above_leader": lambda: up[:, 2] <= up[:, 0],
+        "f2_above_f1": lambda: up[:, 2] <= up[:, 1],
+        "leader_right_of_f1": lambda: right[:, 0] <= right[:, 1],
     }
     out = np.zeros(x.shape[0], np.int64)
     for r in rules:
-        out += checks[r]
+        out += checks[r]()
     return out
 
 
@@ -332,7 +356,7 @@ class FormationCore(BatchedCore):
         ]
         if bad:
             raise ValueError(f"start triangle breaks the formation ranges: {', '.join(bad)}")
-        if broken_rules(x[None], y[None], self.config.position_rules)[0]:
+        if broken_rules(x[None], y[None], self.config.position_rules, self._rule_frame(phi[None]))[0]:
             raise ValueError(f"start triangle breaks the formation position rules {self.config.position_rules}")
 
     def _random_leader_starts(self, idx: NDArray[np.intp]) -> NDArray[np.float64]:
@@ -499,17 +523,19 @@ class FormationCore(BatchedCore):
         in_range = self.pairs_in_range(d)
         out_of_range = (~in_range).sum(axis=1)
         headings_differ = (np.abs(wrap_angle(phi1[:, 1:] - phi1[:, :1])) > 1e-9).any(axis=1)
+        narrows_factor = self._narrows_factor(x1, y1, phi1)
         terms = {
             "terminal": np.where(success, rc.terminal, 0.0),
             "obstacle": rc.obstacle * n_collisions,
             "distance": -rc.l_dist * (np.abs(x1[:, 0] - gx) + np.abs(y1[:, 0] - gy)),
             "formation_distance": rc.formation_distance * out_of_range,
-            "formation_position": rc.formation_position * broken_rules(x1, y1, cfg.position_rules),
-            "shape_error": self._shape_term(rc.shape_error, range_error(d, self._lo, self._hi)),
-            "shape_nominal": self._shape_term(rc.shape_nominal, d - self._nominal),
+            "formation_position": rc.formation_position
+            * broken_rules(x1, y1, cfg.position_rules, self._rule_frame(phi1)),
+            "shape_error": self._shape_term(rc.shape_error, range_error(d, self._lo, self._hi), narrows_factor),
+            "shape_nominal": self._shape_term(rc.shape_nominal, d - self._nominal, narrows_factor),
             "clearance": self._clearance_term(x1, y1),
             "arrival_in_shape": np.where(success & in_range.all(axis=1), rc.arrival_in_shape, 0.0),
-            "action": np.where(headings_differ, rc.action, 0.0) if cfg.mode == "fixed" else np.zeros(len(a)),
+            "action": np.where(headings_differ, rc.action if cfg.mode == "fixed" else rc.headings_apart, 0.0),
             "progress": self._progress(x[:, 0], y[:, 0], phi[:, 0], x1[:, 0], y1[:, 0], phi1[:, 0]),
         }
         reward = np.asarray(sum(terms.values()), np.float64)
@@ -519,12 +545,26 @@ class FormationCore(BatchedCore):
             self.mask = self.final_mask.copy()  # rows of auto-reset envs are replaced in reset_envs
         return self._end_step(reward, success, collision, terms)
 
-    def _shape_term(self, coefficient: float, error: FloatArray) -> FloatArray:
-        """``coefficient`` times the summed pair errors (px, (N, 3)), each / its range's maximum, capped at 1."""
+    def _rule_frame(self, phi: FloatArray) -> FloatArray | None:
+        """The leaders' headings where the position rules are read in the leader's frame, else None (the map's)."""
+        return phi[:, 0] if self.config.position_frame == "leader" else None
+
+    def _shape_term(self, coefficient: float, error: FloatArray, factor: FloatArray | float = 1.0) -> FloatArray:
+        """``coefficient`` times the summed pair errors (px, (N, 3)), each / its range's maximum, capped at 1, times
+        ``factor`` (per env)."""
         if coefficient == 0:
             return np.zeros(error.shape[0])
-        result: FloatArray = coefficient * np.minimum(np.abs(error) / self._hi, 1.0).sum(axis=1)
+        result: FloatArray = coefficient * factor * np.minimum(np.abs(error) / self._hi, 1.0).sum(axis=1)
         return result
+
+    def _narrows_factor(self, x1: FloatArray, y1: FloatArray, phi1: FloatArray) -> FloatArray | float:
+        """Per env the factor ``shape_in_narrows`` where the leader's new pose is in the narrows, else 1."""
+        rc = self.config.rewards
+        if rc.shape_in_narrows == 1.0 or (rc.shape_error == 0 and rc.shape_nominal == 0):
+            return 1.0
+        path = np.stack([x1, y1, phi1], axis=-1)  # (N, 3 vessels, 3)
+        narrows, _ = in_narrows(self.raster, path, float(self._hi[2]))
+        return np.where(narrows, rc.shape_in_narrows, 1.0)
 
     def _clearance_term(self, x1: FloatArray, y1: FloatArray) -> FloatArray:
         rc = self.config.rewards
