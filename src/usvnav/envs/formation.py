@@ -269,13 +269,13 @@ def broken_rules(
         c, s = np.cos(leader_phi)[:, None], np.sin(leader_phi)[:, None]
         up, right = -s * x + c * y, c * x + s * y  # to port, ahead
     checks = {
-        "f2_above_leader": lambda: up[:, 2] <= up[:, 0],
-        "f2_above_f1": lambda: up[:, 2] <= up[:, 1],
-        "leader_right_of_f1": lambda: right[:, 0] <= right[:, 1],
+        "f2_above_leader": up[:, 2] <= up[:, 0],
+        "f2_above_f1": up[:, 2] <= up[:, 1],
+        "leader_right_of_f1": right[:, 0] <= right[:, 1],
     }
     out = np.zeros(x.shape[0], np.int64)
     for r in rules:
-        out += checks[r]()
+        out += checks[r]
     return out
 
 

@@ -8,7 +8,7 @@ Six families (:func:`generated_map`; the first five drawn from a seed, ``ria`` a
 * ``harbour``: a bay closed off by a land barrier with one or two narrow entrances (Portsmouth or Poole in
   miniature: bay -> entrance -> harbour), a coast and islands;
 * ``channel``: a winding channel between two shores, with islands in it;
-* ``ria``: a drowned river valley (Falmouth, Plymouth, Milford Haven): open sea along one side, one or two
+* ``ria``: a drowned river valley (Falmouth, Plymouth, Milford Haven): open sea along one side, two or three
   winding estuaries narrowing inland, creeks branching off them that narrow to dead ends (a few px), some of
   them pointing at a goal the estuary reaches only the long way round.
 
