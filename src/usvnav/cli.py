@@ -109,6 +109,7 @@ def _train_parser(t: argparse.ArgumentParser, kind: str) -> None:
 def _plan_parser(sub: Any) -> None:
     """``usvnav plan rl|fmm|astar|apf``: one mission, by a trained generalist or a classical planner."""
     from usvnav.experiments.scenarios import SCENARIOS
+    from usvnav.rollout import LOOKAHEAD
 
     pn = sub.add_parser(
         "plan", help="plan one mission: a trained generalist (rl), fast marching or an 8-connected grid path"
@@ -147,12 +148,21 @@ def _plan_parser(sub: Any) -> None:
         default=2,
         help="inflate land by this many px before planning (default 2)",
     )
+    pn.add_argument(
+        "--lookahead",
+        type=_bounded_int(0, 1000, "a whole number of steps"),
+        default=LOOKAHEAD,
+        metavar="STEPS",
+        help=f"rl: simulate each move this many steps ahead before deciding (default {LOOKAHEAD}; 0: the policy alone)",
+    )
     pn.add_argument("--json", type=Path, help="write the path JSON (the shape of usvnav eval)")
     pn.add_argument("--plot", type=Path, help="write the path figure")
 
 
 def _bench_parser(sub: Any) -> None:
     """``usvnav bench SUITE``: a fixed-seed mission suite, every method on the same missions."""
+    from usvnav.experiments.bench import METHODS
+
     bn = sub.add_parser("bench", help="a fixed-seed mission suite on unseen maps, every method on the same missions")
     bn.add_argument(
         "suite", choices=["generated", "paper", "harbours"], help="mission set: generated maps, the paper's, harbours"
@@ -160,7 +170,7 @@ def _bench_parser(sub: Any) -> None:
     bn.add_argument(
         "--n", type=_bounded_int(1, 100_000, "a number of missions"), default=200, help="missions (default 200)"
     )
-    bn.add_argument("--methods", default="rl,fmm,astar,apf", help="comma-separated: rl, fmm, astar, apf (default all)")
+    bn.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated: {', '.join(METHODS)} (default all)")
     bn.add_argument(
         "--policy", type=Path, metavar="RUN", help="generalist run directory (rl; default: the shipped one)"
     )
@@ -583,7 +593,7 @@ def _plan_rl(args: argparse.Namespace, grid: Any, mission: Any, map_name: str, s
 
     agent, cfg = _load_policy(args.policy)
     _check_sailable(grid, mission, float(speed or 25.0))
-    result = plan_rl_json(agent, cfg, grid, mission, map_name, float(speed or 25.0))
+    result = plan_rl_json(agent, cfg, grid, mission, map_name, float(speed or 25.0), args.lookahead)
     if args.json:
         atomic_write_json(args.json, result, indent=1)
     if args.plot:
@@ -621,12 +631,12 @@ def _describe_plan(result: dict[str, Any]) -> str:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from usvnav.experiments.bench import bench
+    from usvnav.experiments.bench import METHODS, bench
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    unknown = sorted(set(methods) - {"rl", "fmm", "astar", "apf"})
+    unknown = sorted(set(methods) - set(METHODS))
     if unknown:
-        raise CliError(f"unknown method(s) {unknown}; known: rl, fmm, astar, apf")
+        raise CliError(f"unknown method(s) {unknown}; known: {', '.join(METHODS)}")
     summary = bench(args.suite, args.n, methods, args.policy, args.out, args.seed, args.maps)
     print((args.out / "RESULTS.md").read_text().rstrip())
     return 0 if summary else 1
@@ -655,6 +665,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from usvnav.io import atomic_write_json
     from usvnav.maps import NAMED_MAPS, load_map, named_map
     from usvnav.plots import plot_map, plot_trajectories
+    from usvnav.rollout import LOOKAHEAD
     from usvnav.runs import POLICY
 
     out: Path = args.out
@@ -683,7 +694,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         agent, cfg = _load_policy(None)
         for name, speed in DEMO_MISSIONS:
             grid = load_map(name)
-            result = plan_rl_json(agent, cfg, grid, grid.scenario, name, speed)  # type: ignore[arg-type]
+            result = plan_rl_json(agent, cfg, grid, grid.scenario, name, speed, LOOKAHEAD)  # type: ignore[arg-type]
             atomic_write_json(out / f"plan-{name}.json", result, indent=1)
             plot_trajectories(grid, result, out / f"plan-{name}.png", title=f"{name}: shipped generalist")
             print(f"  {_describe_plan(result)}")

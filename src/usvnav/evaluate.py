@@ -52,9 +52,10 @@ def evaluate_missions(run_dir: str | Path) -> dict[str, Any]:
 
 
 def plan_missions(
-    agent: Any, cfg: TrainConfig, grid: OccupancyGrid, scenarios: list[Scenario], speed: float
+    agent: Any, cfg: TrainConfig, grid: OccupancyGrid, scenarios: list[Scenario], speed: float, lookahead: int = 0
 ) -> tuple[MissionRollouts, BatchedCore]:
-    """A trained generalist's greedy episodes on given missions of one map, all at once (one env each)."""
+    """A trained generalist's greedy episodes on given missions of one map, all at once (one env each), with a
+    ``lookahead`` of that many steps per decision (0: none; see :func:`usvnav.rollout.greedy_paths`)."""
     from dataclasses import replace
 
     from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
@@ -65,18 +66,25 @@ def plan_missions(
     core = GeneralistCore([grid], len(scenarios), env, autoreset=False, pool=mission_pool(grid, scenarios))
     start = np.array([sc.start for sc in scenarios], np.float64)
     core.set_missions(np.arange(len(scenarios)), start, np.full(len(scenarios), float(speed)))
-    return greedy_paths(core, agent), core
+    return greedy_paths(core, agent, lookahead), core
 
 
 def plan_rl_json(
-    agent: Any, cfg: TrainConfig, grid: OccupancyGrid, mission: Scenario, map_name: str, speed: float
+    agent: Any,
+    cfg: TrainConfig,
+    grid: OccupancyGrid,
+    mission: Scenario,
+    map_name: str,
+    speed: float,
+    lookahead: int = 0,
 ) -> dict[str, Any]:
-    """A trained generalist on one mission, in the shape of ``usvnav eval``'s JSON (lat/lon on georeferenced
-    maps), with the path's length against the fast-marching geodesic and the time per decision."""
+    """A trained generalist on one mission (``lookahead``: steps simulated ahead per decision, 0: none), in the
+    shape of ``usvnav eval``'s JSON (lat/lon on georeferenced maps), with the path's length against the
+    fast-marching geodesic and the time per decision."""
     from usvnav.maps.geodesic import geodesic_field
     from usvnav.metrics import path_metrics
 
-    ro, core = plan_missions(agent, cfg, grid, [mission], speed)
+    ro, core = plan_missions(agent, cfg, grid, [mission], speed, lookahead)
     n = int(ro.steps[0])
     path = ro.paths[: n + 1, 0]
     geo = geodesic_field(grid, mission, 2)[int(mission.start[1]), int(mission.start[0])]
@@ -91,6 +99,7 @@ def plan_rl_json(
         "map": map_name,
         "kind": "plan",
         "method": "rl",
+        "lookahead": lookahead,
         "goal": list(mission.goal),
         "goal_half": mission.goal_half,
         "speed": speed,

@@ -53,11 +53,24 @@ class MissionRollouts(NamedTuple):
     paths: NDArray[np.float64]
     """(T + 1, N, 3) poses, start first; an env's poses after its episode ended repeat its last one."""
     decision_s: float
-    """Wall time of the policy's decisions (the forward passes) over the whole rollout."""
+    """Wall time of the decisions over the whole rollout: the policy's forward passes, and with a lookahead its
+    simulation too."""
 
 
-def greedy_paths(core: BatchedCore, agent: DQNAgent) -> MissionRollouts:
-    """Greedy episodes of all N envs at once from their current state (no auto-reset), with their paths."""
+LOOKAHEAD = 30
+"""Horizon (steps) of ``usvnav plan rl``'s lookahead by default (600 px at 20 px a step)."""
+_BEST = 1e9
+
+
+def greedy_paths(core: BatchedCore, agent: DQNAgent, lookahead: int = 0) -> MissionRollouts:
+    """Greedy episodes of all N envs at once from their current state (no auto-reset), with their paths.
+
+    With ``lookahead`` H > 0 every decision is the rollout algorithm's (Bertsekas' policy rollout) over the
+    greedy policy: each allowed move is tried on a branch of the core (:meth:`GeneralistCore.branch`) and followed
+    by H - 1 greedy moves; the move whose branch ends best is taken: arriving soonest, else still clear with the
+    least geodesic distance to go, else colliding latest; a tie keeps the greedy move. So the policy can back out
+    of a dead end it would have sailed into. With H at least the steps left in the episode the result is never
+    worse than the greedy policy's (the greedy move's branch is the greedy episode itself; tested)."""
     import time
 
     n = core.num_envs
@@ -66,11 +79,16 @@ def greedy_paths(core: BatchedCore, agent: DQNAgent) -> MissionRollouts:
     steps = np.zeros(n, np.int64)
     poses = [np.stack([core.x, core.y, core.phi], axis=-1).reshape(n, 3)]
     decide = 0.0
+    obs = core.observe()
     for _ in range(core.config.max_steps):
         t0 = time.perf_counter()
-        a = agent.greedy(core.observe(), core.mask if core.shielded else None)
+        a = np.array(agent.greedy(obs, core.mask if core.shielded else None))
+        if lookahead > 0:
+            idx = np.flatnonzero(running)
+            a[idx] = _lookahead_moves(core, agent, idx, a[idx], lookahead)
         decide += time.perf_counter() - t0
         out = core.step(a)
+        obs = out.obs  # no auto-reset: the observation reached
         success |= running & out.success
         collision |= running & out.collision
         steps += running
@@ -80,6 +98,35 @@ def greedy_paths(core: BatchedCore, agent: DQNAgent) -> MissionRollouts:
         if not running.any():
             break
     return MissionRollouts(success, collision, steps, np.array(poses), decide)
+
+
+def _lookahead_moves(
+    core: BatchedCore, agent: DQNAgent, idx: NDArray[np.intp], greedy: NDArray[np.integer], horizon: int
+) -> NDArray[np.int64]:
+    """The rollout algorithm's move for each env ``idx`` (see :func:`greedy_paths`); ``greedy``: their greedy
+    moves."""
+    branch = getattr(core, "branch", None)
+    if branch is None:
+        raise TypeError(f"a lookahead needs a core that branches (the generalist's), not {core.kind!r}")
+    k = core.n_actions
+    rows, first = np.repeat(idx, k), np.tile(np.arange(k), idx.size)
+    sim = branch(rows)
+    alive = sim.mask[np.arange(rows.size), first] if core.shielded else np.ones(rows.size, bool)
+    allowed = alive.copy()
+    outcome, ended = np.zeros(rows.size), np.zeros(rows.size)
+    out = sim.step(first)
+    for h in range(horizon):
+        if h:
+            out = sim.step(agent.greedy(out.obs, sim.mask if sim.shielded else None))
+        arrived, crashed = alive & out.success, alive & out.collision
+        outcome[arrived], outcome[crashed], ended[arrived | crashed] = 1.0, -1.0, h
+        alive &= ~(out.terminated | out.truncated)
+        if not alive.any():
+            break
+    score = np.where(outcome > 0, _BEST - ended, np.where(outcome < 0, ended - _BEST, -sim.to_go / sim.speed))
+    score = np.where(allowed, score, -np.inf).reshape(idx.size, k)
+    keep = score[np.arange(idx.size), greedy] >= score.max(axis=1)
+    return np.where(keep, greedy, score.argmax(axis=1)).astype(np.int64)
 
 
 def greedy_missions(core: BatchedCore, agent: DQNAgent, seed: int = 0) -> dict[str, float]:

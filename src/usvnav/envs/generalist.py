@@ -25,6 +25,7 @@ capped at +-2 step lengths), and ``step_cost`` every step.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal
@@ -372,6 +373,18 @@ class GeneralistCore(BatchedCore):
         self.to_go = self.pool.geodesic(self.entry, self.x, self.y)
         self.steps[:] = 0
         self._refresh_masks()
+
+    def branch(self, rows: NDArray[np.intp]) -> GeneralistCore:
+        """A core whose envs are copies of this one's envs ``rows`` (repeats allowed), in the same states, on the
+        same maps and missions (the atlas, rasters and pool are shared, not copied; no auto-reset): what a planner
+        simulates ahead on without touching the episodes themselves."""
+        sim = copy.copy(self)
+        sim.num_envs, sim.autoreset, sim.rng, sim.env_rngs = int(rows.size), False, np.random.default_rng(0), None
+        for name in ("x", "y", "phi", "entry", "prev_action", "to_go", "speed", "steps", "mask", "_reach"):
+            setattr(sim, name, getattr(self, name)[rows].copy())
+        sim._sensed = self._sensed[:, rows].copy()
+        sim.final_mask = sim.mask.copy()
+        return sim
 
     def state_arrays(self) -> dict[str, NDArray[np.generic]]:
         extra = {"entry": self.entry, "prev_action": self.prev_action, "to_go": self.to_go, "speed": self.speed}

@@ -4,10 +4,11 @@ Suites: ``generated`` (procedural maps from seeds far from any training or evalu
 named maps of the paper), ``harbours`` (the shipped real-harbour presets and any map files given). A mission is a
 start pose and a goal area connected through water kept 2 px from land (fast marching); the mission set of a suite
 is a function of its seed and size only (tested). Methods: ``rl`` (a trained generalist, greedy, all missions of
-a map in one batch), ``fmm`` (gradient descent on the fast-marching field), ``astar`` (8-connected grid
-shortest path) and ``apf`` (the artificial potential field of the paper's ref. 4). Per method: arrival
-collision-free, collision, timeout, path length over the geodesic, minimum clearance, and the decision time per
-vessel-step (rl) or the planning time per mission (planners).
+a map in one batch), ``rl-lookahead`` (the same policy trying every move :data:`usvnav.rollout.LOOKAHEAD` steps
+ahead before it decides: the rollout algorithm), ``fmm`` (gradient descent on the fast-marching field),
+``astar`` (8-connected grid shortest path) and ``apf`` (the artificial potential field of the paper's ref. 4).
+Per method: arrival collision-free, collision, timeout, path length over the geodesic, minimum clearance, and the
+decision time per vessel-step (rl) or the planning time per mission (planners).
 """
 
 from __future__ import annotations
@@ -27,9 +28,9 @@ from usvnav.maps.geometry import CollisionRaster
 from usvnav.maps.grid import OccupancyGrid, Scenario
 from usvnav.maps.missions import build_pool
 from usvnav.maps.procedural import generated_map
-from usvnav.plots import plot_bench
 
 SUITES = ("generated", "paper", "harbours")
+METHODS = ("rl", "rl-lookahead", "fmm", "astar", "apf")
 BENCH_MAP_SEED = 2_000_000
 """Generated bench maps start at this seed (training uses 0.., evaluation during training 1,000,000..)."""
 HARBOURS = ("portsmouth", "plymouth", "poole", "falmouth", "milford-haven")
@@ -65,9 +66,10 @@ def missions(
     return _missions(grid, n, seed, speed, min_px, max_px)[0]
 
 
-START_LOOKAHEAD = 3
-"""A start heading is redrawn while no sequence of this many moves from it stays clear of land."""
+START_LOOKAHEAD = 12
+"""A start pose from which every sequence of this many moves hits land is no mission (see :func:`_missions`)."""
 HEADING_DRAWS = 16
+START_DRAWS = 64
 
 
 def _missions(
@@ -75,10 +77,12 @@ def _missions(
 ) -> tuple[list[Scenario], list[float]]:
     """:func:`missions` and the geodesic distance (px) of each start, read from the pool's own fields.
 
-    A start pose facing land so closely that every sequence of :data:`START_LOOKAHEAD` moves (13 heading
-    changes of at most 60 deg, ``speed`` px each) collides is no mission for a vessel that turns like the paper's:
-    its heading is redrawn (up to :data:`HEADING_DRAWS` times; 1.5% of first draws on the harbours at 20 px, 0.9%
-    on the generated maps at 25 px, 0.2% on the paper's maps at 30 px)."""
+    A start pose from which every sequence of :data:`START_LOOKAHEAD` moves (13 heading changes of at most
+    60 deg, ``speed`` px each: 240 px at 20 px) hits land is doomed, whatever the planner, for a vessel that
+    turns like the paper's: a creek narrower than its turn with the bow to the dead end, say (exact:
+    :func:`usvnav.envs.generalist.sailable`). Its heading is redrawn, and after :data:`HEADING_DRAWS` doomed
+    headings the whole mission. (usvnav 0.2 looked 3 moves ahead and kept a mission after 16 doomed headings:
+    every mission ``rl-lookahead`` lost on the harbours' mission sets 0-2, 6 of 600, was doomed within 12 moves.)"""
     from usvnav.envs.generalist import sailable
 
     rng = np.random.default_rng(seed)
@@ -89,11 +93,17 @@ def _missions(
     phi = bearing + rng.uniform(-math.pi / 2, math.pi / 2, n)
     raster = CollisionRaster.build(grid, 0)
     v = np.full(n, float(speed))
-    for _ in range(HEADING_DRAWS):
-        bad = np.flatnonzero(~sailable(raster, xy[:, 0], xy[:, 1], phi, v, START_LOOKAHEAD))
+    bad = np.arange(n)
+    for draw in range(1, START_DRAWS * HEADING_DRAWS + 1):
+        bad = bad[~sailable(raster, xy[bad, 0], xy[bad, 1], phi[bad], v[bad], START_LOOKAHEAD)]
         if bad.size == 0:
             break
+        if draw % HEADING_DRAWS == 0:  # no heading within 90 deg of the goal sails off from here
+            entry[bad], xy[bad] = pool.sample(rng, bad.size)
+            bearing[bad] = np.arctan2(pool.goals[entry[bad], 1] - xy[bad, 1], pool.goals[entry[bad], 0] - xy[bad, 0])
         phi[bad] = bearing[bad] + rng.uniform(-math.pi / 2, math.pi / 2, bad.size)
+    else:
+        raise ValueError(f"map {grid.name!r}: no start pose sails {START_LOOKAHEAD} moves of {speed:g} px")
     out = [
         Scenario((float(x), float(y), math.remainder(p, 2 * math.pi)), (float(gx), float(gy)), GOAL_HALF)
         for (x, y), p, (gx, gy) in zip(xy, phi, pool.goals[entry])
@@ -112,10 +122,12 @@ def bench(
     log: Any = print,
 ) -> dict[str, Any]:
     """Run a suite and write ``out/results.json``, ``out/RESULTS.md`` and ``out/bench.png``; returns the summary."""
+    from usvnav.plots import plot_bench
+
     maps = suite_maps(suite, extra_maps)
     per_map = [n // len(maps) + (1 if k < n % len(maps) else 0) for k in range(len(maps))]
     rows: list[dict[str, Any]] = []
-    agent, cfg = _load_policy(policy) if "rl" in methods else (None, None)
+    agent, cfg = _load_policy(policy) if {"rl", "rl-lookahead"} & set(methods) else (None, None)
     for k, (sm, count) in enumerate(zip(maps, per_map)):
         if count == 0:
             continue
@@ -158,10 +170,12 @@ def _run(
     from usvnav.metrics import path_metrics
 
     rows = []
-    if method == "rl":
+    if method in ("rl", "rl-lookahead"):
         from usvnav.evaluate import plan_missions
+        from usvnav.rollout import LOOKAHEAD
 
-        ro, core = plan_missions(agent, cfg, sm.grid, mission_set, sm.speed)
+        lookahead = LOOKAHEAD if method == "rl-lookahead" else 0
+        ro, core = plan_missions(agent, cfg, sm.grid, mission_set, sm.speed, lookahead)
         per_step = ro.decision_s / max(int(ro.steps.max()), 1) / len(mission_set)
         for i, sc in enumerate(mission_set):
             path = ro.paths[: ro.steps[i] + 1, i]
@@ -222,7 +236,7 @@ def _table(suite: str, n: int, seed: int, summary: dict[str, Any]) -> str:
         "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for method, s in summary.items():
-        unit = "per vessel-step" if method == "rl" else "per plan"
+        unit = "per vessel-step" if method.startswith("rl") else "per plan"
         lines.append(
             f"| {method} | {s['missions']} | {s['success']:.1%} | {s['collision']:.1%} | {s['timeout']:.1%} | "
             f"{s['median_ratio']:.3f} | {s['median_clearance_px']:.1f} | {s['median_seconds'] * 1e6:,.0f} us {unit} |"
