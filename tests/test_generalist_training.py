@@ -94,6 +94,8 @@ def test_train_generalist_then_plan_and_bench_from_the_command_line(tmp_path):
     assert r.returncode == 0, r.stderr
     res = json.loads((tmp_path / "b" / "results.json").read_text())
     assert {m["method"] for m in res["missions"]} == {"rl", "fmm"} and len(res["missions"]) == 20
+    assert sum(res["per_map"][name]["fmm"]["missions"] for name in res["per_map"]) == 10
+    assert "Arrived per map" in (tmp_path / "b" / "RESULTS.md").read_text()
 
 
 def test_plan_rl_bad_inputs_are_one_line_and_exit_2(tmp_path):
@@ -185,3 +187,13 @@ def test_shipped_policy_plans_a_harbour_mission_given_in_lat_lon(tmp_path):
     lat, lon = result["vessels"][0]["lat_lon"][0]
     assert (lat, lon) == pytest.approx((50.31802, -4.14896), abs=1e-6)  # the start, back from px to WGS84
     assert result["metrics"]["geodesic_px"] > 0 and result["vessels"][0]["length_m"] > 0
+
+
+def test_bench_success_intervals_are_wilson_score_intervals():
+    """Hand-computed: 38 of 40, p = 0.95, z = 1.96: centre (p + z^2 / 2n) / (1 + z^2 / n) = 0.9106, half-width
+    z sqrt(p (1 - p) / n + z^2 / 4n^2) / (1 + z^2 / n) = 0.0756."""
+    from usvnav.experiments.bench import wilson_interval
+
+    low, high = wilson_interval(38, 40)
+    assert low == pytest.approx(0.9106 - 0.0756, abs=5e-4) and high == pytest.approx(0.9106 + 0.0756, abs=5e-4)
+    assert wilson_interval(40, 40)[1] == 1.0 and wilson_interval(0, 10)[0] == 0.0

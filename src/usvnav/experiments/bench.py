@@ -125,10 +125,10 @@ def bench(
     from usvnav.plots import plot_bench
 
     maps = suite_maps(suite, extra_maps)
-    per_map = [n // len(maps) + (1 if k < n % len(maps) else 0) for k in range(len(maps))]
+    counts = [n // len(maps) + (1 if k < n % len(maps) else 0) for k in range(len(maps))]
     rows: list[dict[str, Any]] = []
     agent, cfg = _load_policy(policy) if {"rl", "rl-lookahead"} & set(methods) else (None, None)
-    for k, (sm, count) in enumerate(zip(maps, per_map)):
+    for k, (sm, count) in enumerate(zip(maps, counts)):
         if count == 0:
             continue
         mission_set, geodesic = _missions(sm.grid, count, seed * 1000 + k, sm.speed)
@@ -137,10 +137,15 @@ def bench(
             rows += _run(method, sm, mission_set, geodesic, agent, cfg)
             log(f"{suite}: {sm.name} {method}: {count} missions in {time.perf_counter() - t0:.1f} s")
     summary = {m: _summarise([r for r in rows if r["method"] == m]) for m in methods}
+    per_map = {
+        sm.name: {m: _summarise([r for r in rows if r["method"] == m and r["map"] == sm.name]) for m in methods}
+        for sm, count in zip(maps, counts)
+        if count
+    }
     out.mkdir(parents=True, exist_ok=True)
-    results = {"suite": suite, "n": n, "seed": seed, "summary": summary, "missions": rows}
+    results = {"suite": suite, "n": n, "seed": seed, "summary": summary, "per_map": per_map, "missions": rows}
     atomic_write_json(out / "results.json", results)
-    (out / "RESULTS.md").write_text(_table(suite, n, seed, summary))
+    (out / "RESULTS.md").write_text(_table(suite, n, seed, summary, per_map))
     plot_bench(results, out / "bench.png")
     return summary
 
@@ -210,15 +215,27 @@ def _row(sm, method, sc, success, collision, m, geodesic, seconds):  # type: ign
     }
 
 
+def wilson_interval(successes: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (scipy's): honest near 0 and 100%, where the normal one is not."""
+    from scipy.stats import binomtest
+
+    if n == 0:
+        return float("nan"), float("nan")
+    ci = binomtest(successes, n).proportion_ci(level, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
 def _summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     def rate(key: str) -> float:
         return float(np.mean([r[key] for r in rows])) if rows else float("nan")
 
     ratios = [r["ratio"] for r in rows if r["success"] and math.isfinite(r["ratio"])]
     clear = [r["min_clearance_px"] for r in rows if r["success"]]
+    low, high = wilson_interval(sum(bool(r["success"]) for r in rows), len(rows))
     return {
         "missions": len(rows),
         "success": rate("success"),
+        "success_ci95": [low, high],
         "collision": rate("collision"),
         "timeout": rate("timeout"),
         "median_ratio": float(np.median(ratios)) if ratios else float("nan"),
@@ -227,18 +244,32 @@ def _summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def _table(suite: str, n: int, seed: int, summary: dict[str, Any]) -> str:
+def _table(
+    suite: str, n: int, seed: int, summary: dict[str, Any], per_map: dict[str, dict[str, Any]] | None = None
+) -> str:
     lines = [
         f"# usvnav bench {suite} (n = {n}, seed {seed})",
         "",
-        "| method | missions | arrived | collided | timed out | median path / geodesic | median min clearance px | "
-        "time |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| method | missions | arrived | 95% interval | collided | timed out | median path / geodesic | "
+        "median min clearance px | time |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for method, s in summary.items():
         unit = "per vessel-step" if method.startswith("rl") else "per plan"
+        low, high = s["success_ci95"]
         lines.append(
-            f"| {method} | {s['missions']} | {s['success']:.1%} | {s['collision']:.1%} | {s['timeout']:.1%} | "
-            f"{s['median_ratio']:.3f} | {s['median_clearance_px']:.1f} | {s['median_seconds'] * 1e6:,.0f} us {unit} |"
+            f"| {method} | {s['missions']} | {s['success']:.1%} | {low:.1%}-{high:.1%} | {s['collision']:.1%} | "
+            f"{s['timeout']:.1%} | {s['median_ratio']:.3f} | {s['median_clearance_px']:.1f} | "
+            f"{s['median_seconds'] * 1e6:,.0f} us {unit} |"
         )
+    if per_map:
+        methods = list(summary)
+        lines += ["", "Arrived per map (Wilson 95% interval):", ""]
+        lines += ["| map | missions | " + " | ".join(methods) + " |", "|---|---:|" + "---:|" * len(methods)]
+        for name, by_method in per_map.items():
+            cells = [
+                f"{s['success']:.1%} ({s['success_ci95'][0]:.0%}-{s['success_ci95'][1]:.0%})"
+                for s in by_method.values()
+            ]
+            lines.append(f"| {name} | {next(iter(by_method.values()))['missions']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
