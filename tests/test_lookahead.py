@@ -103,3 +103,28 @@ def test_plan_rl_looks_ahead_by_default_and_says_so(tmp_path):
     assert runs[2][0] == 1 and runs[2][1]["lookahead"] == 0 and runs[2][1]["collision"]
     r = subprocess.run([*argv, "--lookahead", "-1"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "--lookahead" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+DOOMED = {
+    "falmouth": [(188.1267549797183, 296.94714066316567, -2.558419421474268),
+                 (362.88894356571984, 217.20222558309302, -0.4914961861092011),
+                 (320.38000224556697, 176.59112684033664, -0.09162304886052741)],
+    "poole": [(282.47975620476336, 148.9908006692384, -1.3114898127847552)],
+    "milford-haven": [(235.98223859958674, 302.54072470062135, 0.7298472156288279)],
+    "portsmouth": [(316.7127686626762, 436.49488806253703, 0.23986507220639064)],
+}  # fmt: skip
+"""The six starts of the missions the lookahead lost on the harbour bench's sets 0-2 while it looked 3 moves
+ahead (and kept a mission after 16 doomed headings)."""
+
+
+def test_the_missions_the_lookahead_lost_were_doomed_from_the_start():
+    """Every sequence of 12 moves from each of them hits land at 20 px (exact), though five pass 3 moves: no
+    vessel turning 60 deg a step sails them, whatever plans it."""
+    passed_3 = 0
+    for name, starts in DOOMED.items():
+        raster = CollisionRaster.build(load_map(name), 0)
+        x, y, phi = np.array(starts).T
+        v = np.full(len(starts), 20.0)
+        assert not sailable(raster, x, y, phi, v, START_LOOKAHEAD).any(), name
+        passed_3 += int(sailable(raster, x, y, phi, v, 3).sum())
+    assert passed_3 == 5

@@ -81,8 +81,9 @@ def _missions(
     60 deg, ``speed`` px each: 240 px at 20 px) hits land is doomed, whatever the planner, for a vessel that
     turns like the paper's: a creek narrower than its turn with the bow to the dead end, say (exact:
     :func:`usvnav.envs.generalist.sailable`). Its heading is redrawn, and after :data:`HEADING_DRAWS` doomed
-    headings the whole mission. (usvnav 0.2 looked 3 moves ahead and kept a mission after 16 doomed headings:
-    every mission ``rl-lookahead`` lost on the harbours' mission sets 0-2, 6 of 600, was doomed within 12 moves.)"""
+    headings the whole mission. (Until 2026-12-15 the bench looked 3 moves ahead and kept a mission after 16
+    doomed headings: every mission ``rl-lookahead`` lost on the harbours' mission sets 0-2, 6 of 600, was doomed
+    within 12 moves.)"""
     from usvnav.envs.generalist import sailable
 
     rng = np.random.default_rng(seed)
