@@ -627,6 +627,7 @@ def _describe_plan(result: dict[str, Any]) -> str:
         f"rl on {result['map']}: {outcome} in {result['steps']} steps, path {m['path_length_px']:.1f} px{metres} "
         f"({m['ratio_to_geodesic']:.2f} x geodesic), min clearance {m['min_clearance_px']:.1f} px, "
         f"{m['decision_s_per_step'] * 1e6:.0f} us per decision"
+        + (f" (looking {result['lookahead']} steps ahead)" if result.get("lookahead") else "")
     )
 
 
