@@ -16,11 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from usvnav.evaluate import plan_missions, plan_rl_json
-from usvnav.experiments.bench import _load_policy, _missions, suite_maps, wilson_interval
+from usvnav.experiments.bench import _load_policy, _missions, suite_maps
 from usvnav.maps import load_map
 from usvnav.maps.grid import Scenario
 from usvnav.metrics import path_metrics
 from usvnav.plots import plot_trajectory_grid
+from usvnav.stats import wilson_interval
 
 FALMOUTH = (
     Scenario((263.3692863060944, 134.09329210875143, 1.7524579058067822), (462.5, 254.5), 10.0),

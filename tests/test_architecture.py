@@ -2,7 +2,7 @@
 
 The layers, lowest first (a module may import its own layer and those below, never one above):
 
-    io, validate                                    small shared helpers
+    io, validate, stats                             small shared helpers
     maps                                            grids, files, generation, coastlines, geometry, geodesic,
                                                     ray casting, procedural maps, missions
     envs                                            kinematics, rewards, the batched cores, Gymnasium/PettingZoo
@@ -26,7 +26,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "usvnav"
 
 LAYERS: list[set[str]] = [
-    {"io", "validate"},
+    {"io", "validate", "stats"},
     {"maps"},
     {"envs"},
     {"dqn"},

@@ -192,7 +192,7 @@ def test_shipped_policy_plans_a_harbour_mission_given_in_lat_lon(tmp_path):
 def test_bench_success_intervals_are_wilson_score_intervals():
     """Hand-computed: 38 of 40, p = 0.95, z = 1.96: centre (p + z^2 / 2n) / (1 + z^2 / n) = 0.9106, half-width
     z sqrt(p (1 - p) / n + z^2 / 4n^2) / (1 + z^2 / n) = 0.0756."""
-    from usvnav.experiments.bench import wilson_interval
+    from usvnav.stats import wilson_interval
 
     low, high = wilson_interval(38, 40)
     assert low == pytest.approx(0.9106 - 0.0756, abs=5e-4) and high == pytest.approx(0.9106 + 0.0756, abs=5e-4)

@@ -221,6 +221,37 @@ def _maps_parser(sub: Any) -> None:
     mb.add_argument("--out", type=Path, default=Path("."), help="folder for NAME.png and NAME.json")
 
 
+def _sweep_parser(sub: Any) -> None:
+    """``usvnav sweep``: scenarios x settings x seeds on Ray, each trial a run directory."""
+    sw = sub.add_parser(
+        "sweep", help="scenarios x settings x seeds as Ray tasks, each trial a run (pip install 'usvnav[sweep]')"
+    )
+    sw.add_argument("--out", type=Path, required=True, help="sweep folder (re-run it to finish an interrupted sweep)")
+    sw.add_argument("--scenarios", default="fig10a,fig10b,fig10c,fig10d", help="comma-separated paper scenarios")
+    sw.add_argument("--seeds", default="0-9", help="seeds: 0-9, 0,3,7 or 0-2,10 (default 0-9)")
+    sw.add_argument(
+        "--set", action="append", default=[], metavar="KEY=V1,V2", help="sweep a setting over values (repeatable)"
+    )
+    sw.add_argument(
+        "--episodes", type=_bounded_int(1, 100_000_000, "a number of episodes"), help="episode budget of every trial"
+    )
+    sw.add_argument("--address", help="a running Ray cluster: auto or HOST:PORT (default: a local Ray for the sweep)")
+    sw.add_argument(
+        "--cpus-per-trial", type=_bounded_int(1, 1024, "a number of CPUs"), default=1, help="CPUs per trial (1)"
+    )
+    sw.add_argument(
+        "--retries", type=_bounded_int(0, 100, "a number of retries"), default=3, help="reruns of a dead worker (3)"
+    )
+    sw.add_argument(
+        "--checkpoint-every",
+        type=_positive_float,
+        default=60.0,
+        metavar="SECONDS",
+        help="checkpoint interval of every trial: what a retried trial loses at most (default 60)",
+    )
+    sw.add_argument("--quiet", action="store_true", help="no progress display")
+
+
 def build_parser() -> argparse.ArgumentParser:
 
     p = _Parser(prog="usvnav", description="Deep-RL path planning for unmanned surface vehicles.")
@@ -254,6 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     _plan_parser(sub)
     _bench_parser(sub)
+    _sweep_parser(sub)
 
     rp = sub.add_parser("reproduce", help="every paper scenario with the baselines, as DIR/REPORT.md")
     budget = rp.add_mutually_exclusive_group()
@@ -643,6 +675,27 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0 if summary else 1
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from usvnav.experiments.sweep import SweepConfig, parse_seeds, parse_set, sweep
+
+    config = SweepConfig(
+        scenarios=tuple(s.strip() for s in args.scenarios.split(",") if s.strip()),
+        seeds=parse_seeds(args.seeds),
+        grid=tuple(parse_set(t) for t in args.set),
+        episodes=args.episodes,
+        cpus_per_trial=args.cpus_per_trial,
+        retries=args.retries,
+        checkpoint_every_s=args.checkpoint_every,
+    )
+    try:
+        rows = sweep(config, args.out, args.address, progress=not args.quiet)
+    except ConnectionError as exc:
+        raise CliError(f"--address {args.address}: cannot reach a Ray cluster ({exc})") from None
+    print((args.out / "summary.md").read_text().rstrip())
+    print(f"{len(rows)} trials: {args.out}/results.csv, {args.out}/summary.md, {args.out}/profiles.png")
+    return 0
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from usvnav.experiments.reproduce import reproduce
 
@@ -717,6 +770,7 @@ def main(argv: list[str] | None = None) -> int:
         "plan": cmd_plan,
         "reproduce": cmd_reproduce,
         "bench": cmd_bench,
+        "sweep": cmd_sweep,
         "export": cmd_export,
         "demo": cmd_demo,
     }

@@ -231,3 +231,21 @@ def plot_bench(results: dict[str, Any], path: str | Path) -> None:
     fig.suptitle(f"usvnav bench {results['suite']} (n = {results['n']}, seed {results['seed']})")
     fig.tight_layout()
     _save(fig, path)
+
+
+def plot_performance_profiles(profiles: dict[str, np.ndarray], path: str | Path) -> None:
+    """Performance profiles (Agarwal et al. 2021): per group, the share of its seeds that solved within each
+    number of env steps (``inf``: never solved; the curve then stays below 1)."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    finite = np.concatenate([v[np.isfinite(v)] for v in profiles.values()] + [np.zeros(1)])
+    top = max(float(finite.max()), 1.0) * 1.05
+    grid = np.linspace(0.0, top, 400)
+    for name, steps in profiles.items():
+        share = (steps[None, :] <= grid[:, None]).mean(axis=1) if steps.size else np.zeros_like(grid)
+        ax.step(grid, share, where="post", label=f"{name} ({steps.size} seeds)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("env steps to solve")
+    ax.set_ylabel("share of seeds solved")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    _save(fig, path)

@@ -28,6 +28,7 @@ from usvnav.maps.geometry import CollisionRaster
 from usvnav.maps.grid import OccupancyGrid, Scenario
 from usvnav.maps.missions import build_pool
 from usvnav.maps.procedural import generated_map
+from usvnav.stats import wilson_interval
 
 SUITES = ("generated", "paper", "harbours")
 METHODS = ("rl", "rl-lookahead", "fmm", "astar", "apf")
@@ -214,16 +215,6 @@ def _row(sm, method, sc, success, collision, m, geodesic, seconds):  # type: ign
         "min_clearance_px": m.get("min_clearance_px", float("nan")),
         "seconds": seconds,
     }
-
-
-def wilson_interval(successes: int, n: int, level: float = 0.95) -> tuple[float, float]:
-    """The Wilson score interval of a success rate (scipy's): honest near 0 and 100%, where the normal one is not."""
-    from scipy.stats import binomtest
-
-    if n == 0:
-        return float("nan"), float("nan")
-    ci = binomtest(successes, n).proportion_ci(level, method="wilson")
-    return float(ci.low), float(ci.high)
 
 
 def _summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:

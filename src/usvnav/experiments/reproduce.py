@@ -11,19 +11,18 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from usvnav import runs
 from usvnav.envs import ENV_CONFIGS
-from usvnav.evaluate import finish_run
+from usvnav.experiments.runner import has_checkpoint, is_finished, train_or_resume
 from usvnav.experiments.scenarios import SCENARIOS, scenario_config
 from usvnav.io import atomic_write_bytes
 from usvnav.maps import load_map
 from usvnav.planners import fmm_plan, grid_plan, plan_json
 from usvnav.plots import plot_trajectories
-from usvnav.train import train
 
 
 @dataclass(frozen=True)
@@ -86,20 +85,16 @@ def run_scenario(name: str, root: Path, full: bool, seed: int, log: Any) -> dict
     """Train (or resume, or reuse) one scenario and return its eval JSON."""
     sc = SCENARIOS[name]
     run = root / "runs" / name
-    if (run / "eval.json").is_file() and (run / "summary.json").is_file():
-        log(f"{name}: done earlier, reused")
-        return dict(json.loads((run / "eval.json").read_text()))
     cfg = scenario_config(name, seed=seed, episodes=_budget(sc.kind, sc.mode, full))
-    t0 = time.perf_counter()
-    if (run / "checkpoint.safetensors").is_file():
+    if is_finished(run):
+        log(f"{name}: done earlier, reused")
+        return train_or_resume(cfg, run)
+    if has_checkpoint(run):
         log(f"{name}: resuming from its checkpoint")
-        train(replace(runs.load_config(run), episodes=cfg.episodes), run, progress=True, resume=True)
     else:
-        if run.exists():
-            shutil.rmtree(run)  # started but no checkpoint yet: nothing worth keeping
         log(f"{name}: training ({sc.description}, budget {cfg.episodes:,} episodes)")
-        train(cfg, run, progress=True)
-    result = finish_run(run)
+    t0 = time.perf_counter()
+    result = train_or_resume(cfg, run, progress=True)
     log(f"{name}: {'success' if result['success'] else 'no success'} after {time.perf_counter() - t0:.0f} s")
     return result
 

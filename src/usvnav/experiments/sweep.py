@@ -1,0 +1,367 @@
+"""``usvnav sweep``: scenarios x settings x seeds as Ray tasks, each trial an ordinary run directory.
+
+A sweep is the product of paper scenarios, values of settings (by name, as ``usvnav train`` flags set them) and
+seeds. Each trial trains and evaluates into ``SWEEP/trials/<scenario>/<settings>/seed<S>`` exactly as
+``usvnav train ... --scenario NAME --seed S`` would (the same config, so the same numbers bit for bit), through
+:func:`usvnav.experiments.runner.train_or_resume`: a finished trial is skipped when the sweep runs again, a trial
+whose worker died is retried by Ray and resumes from its last checkpoint. The trials run on a local Ray started
+for the sweep, or on a running cluster (``address``); on a cluster ``SWEEP`` must be on a file system every node
+sees. The driver writes ``SWEEP/sweep.json`` (the sweep and its trials), ``SWEEP/results.csv`` (a row per
+finished trial, rewritten atomically after each) and, at the end, ``SWEEP/summary.md`` with
+``SWEEP/profiles.png`` (see :func:`summarise`).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from usvnav import runs
+from usvnav.experiments.scenarios import SCENARIOS, scenario_config
+from usvnav.io import atomic_write_bytes, atomic_write_json
+from usvnav.stats import iqm, iqm_interval, wilson_interval
+
+SWEEP_FILE = "sweep.json"
+RESULTS = "results.csv"
+SUMMARY = "summary.md"
+COLUMNS = (
+    "scenario",
+    "settings",
+    "seed",
+    "solved",
+    "success",
+    "episodes",
+    "env_steps",
+    "env_steps_to_solve",
+    "wall_s",
+    "wall_s_to_solve",
+    "path_length_px",
+    "min_clearance_px",
+    "heading_change_sum_deg",
+    "attempts",
+    "run",
+)
+
+
+class SweepError(ValueError):
+    """A sweep that cannot start: bad specification, no Ray, a folder holding another sweep."""
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """What a sweep runs: every scenario x every combination of ``grid`` values x every seed."""
+
+    scenarios: tuple[str, ...]
+    seeds: tuple[int, ...]
+    grid: tuple[tuple[str, tuple[Any, ...]], ...] = ()
+    """Settings by name and the values each takes (the product is swept)."""
+    episodes: int | None = None
+    """Episode budget of every trial (None: the scenario's own default)."""
+    cpus_per_trial: int = 1
+    retries: int = 3
+    """Times Ray reruns a trial whose worker died (each resumes from the trial's checkpoint)."""
+    checkpoint_every_s: float = 60.0
+    """Checkpoint interval of every trial (what a retried trial loses at most)."""
+
+    def __post_init__(self) -> None:
+        if not self.scenarios or not self.seeds:
+            raise SweepError("a sweep needs at least one scenario and one seed")
+        unknown = [s for s in self.scenarios if s not in SCENARIOS]
+        if unknown:
+            raise SweepError(f"unknown scenario(s) {', '.join(unknown)}; known: {', '.join(SCENARIOS)}")
+        if self.cpus_per_trial < 1 or self.retries < 0 or not self.checkpoint_every_s > 0:
+            raise SweepError("--cpus-per-trial must be at least 1, --retries at least 0, checkpoints every > 0 s")
+
+    def trials(self) -> list[Trial]:
+        names = [k for k, _ in self.grid]
+        combos = list(itertools.product(*(values for _, values in self.grid)))
+        return [
+            Trial(sc, tuple(zip(names, combo)), seed, self.episodes)
+            for sc in self.scenarios
+            for combo in combos
+            for seed in self.seeds
+        ]
+
+
+@dataclass(frozen=True)
+class Trial:
+    scenario: str
+    settings: tuple[tuple[str, Any], ...]
+    seed: int
+    episodes: int | None = None
+
+    @property
+    def label(self) -> str:
+        """The settings as ``k=v;k=v`` (``default`` when none)."""
+        return ";".join(f"{k}={v}" for k, v in self.settings) or "default"
+
+    @property
+    def path(self) -> Path:
+        """Where the trial's run directory is, under ``SWEEP/trials``."""
+        return Path(self.scenario) / self.label.replace(";", ",").replace("/", "_") / f"seed{self.seed}"
+
+    def config(self) -> Any:
+        """The config ``usvnav train --scenario ... --seed ...`` with these settings would train."""
+        settings: dict[str, Any] = dict(self.settings)
+        if self.episodes is not None:
+            settings["episodes"] = self.episodes
+        return scenario_config(self.scenario, None, seed=self.seed, **settings)
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``0-9``, ``0,3,7`` or ``0-2,10`` -> the seeds, in order, each once."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            lo, _, hi = part.strip().partition("-")
+            out += range(int(lo), int(hi or lo) + 1)
+    except ValueError:
+        raise SweepError(f"--seeds {text!r}: give seeds as 0-9, 0,3,7 or 0-2,10") from None
+    if not out or min(out) < 0:
+        raise SweepError(f"--seeds {text!r}: give seeds as 0-9, 0,3,7 or 0-2,10 (non-negative)")
+    return tuple(dict.fromkeys(out))
+
+
+def parse_set(text: str) -> tuple[str, tuple[Any, ...]]:
+    """``KEY=V1,V2`` -> the setting and its values (numbers, true/false, or text)."""
+    key, sep, values = text.partition("=")
+    if not sep or not key.strip() or not values.strip():
+        raise SweepError(f"--set {text!r}: give KEY=VALUE[,VALUE...]")
+
+    def value(v: str) -> Any:
+        v = v.strip()
+        if v.lower() in ("true", "false"):
+            return v.lower() == "true"
+        for kind in (int, float):
+            try:
+                return kind(v)
+            except ValueError:
+                pass
+        return v
+
+    return key.strip().replace("-", "_"), tuple(value(v) for v in values.split(","))
+
+
+def run_trial(trial: Trial, root: str, threads: int = 1, checkpoint_every_s: float = 60.0) -> dict[str, Any]:
+    """Train (or resume, or reuse) one trial into its run directory and return its results row."""
+    from usvnav.experiments.runner import train_or_resume
+
+    _set_threads(threads)
+    run = Path(root) / "trials" / trial.path
+    count = _attempts_file(run)
+    count.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(count, f"{_attempts(run) + 1}\n".encode())
+    result = train_or_resume(trial.config(), run, checkpoint_every_s=checkpoint_every_s)
+    return result_row(trial, run, result)
+
+
+def _attempts_file(run: Path) -> Path:
+    """Beside the run directory (a run directory holds only the run's own files)."""
+    return run.with_name(run.name + ".attempts")
+
+
+def _attempts(run: Path) -> int:
+    """How many times a worker started the trial (more than 1: Ray reran it after its worker died)."""
+    f = _attempts_file(run)
+    return int(f.read_text()) if f.is_file() else 0
+
+
+def _set_threads(threads: int) -> None:
+    import numba
+    import torch
+
+    torch.set_num_threads(threads)
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
+
+
+def result_row(trial: Trial, run: Path, result: dict[str, Any]) -> dict[str, Any]:
+    summary = json.loads((run / runs.SUMMARY).read_text())
+    solve_wall = next((e["wall_s"] for e in summary["evals"] if e.get("solves")), None)
+    m = result.get("metrics", {})
+    return {
+        "scenario": trial.scenario,
+        "settings": trial.label,
+        "seed": trial.seed,
+        "solved": bool(summary["solved"]),
+        "success": bool(m.get("solved", result.get("success"))),
+        "episodes": summary["episodes"],
+        "env_steps": summary["env_steps"],
+        "env_steps_to_solve": summary["first_solved_env_steps"],
+        "wall_s": summary["wall_s"],
+        "wall_s_to_solve": solve_wall,
+        "path_length_px": m.get("path_length_px"),
+        "min_clearance_px": m.get("min_clearance_px"),
+        "heading_change_sum_deg": m.get("heading_change_sum_deg"),
+        "attempts": _attempts(run),
+        "run": str(Path("trials") / trial.path),
+    }
+
+
+def sweep(
+    config: SweepConfig,
+    out: Path,
+    address: str | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+) -> list[dict[str, Any]]:
+    """Run every trial of ``config`` not finished yet on Ray; returns all rows (``out/results.csv``)."""
+    try:
+        import ray
+    except ImportError:
+        raise SweepError("usvnav sweep needs Ray: pip install 'usvnav[sweep]'") from None
+    trials = config.trials()
+    for t in trials:  # every config must resolve before anything runs
+        try:
+            t.config()
+        except ValueError as exc:
+            raise SweepError(f"{t.scenario} with {t.label}: {exc}") from None
+    _claim(out, config)
+    from usvnav.experiments.runner import is_finished
+
+    rows: dict[tuple[str, str, int], dict[str, Any]] = {}
+    todo = []
+    for t in trials:  # a finished trial's row is read off its run directory, the record of what it did
+        run = out / "trials" / t.path
+        if is_finished(run):
+            rows[(t.scenario, t.label, t.seed)] = result_row(t, run, json.loads((run / runs.EVAL).read_text()))
+        else:
+            todo.append(t)
+    log(f"sweep: {len(trials)} trials, {len(trials) - len(todo)} finished earlier, {len(todo)} to run")
+    if todo:
+        started = not ray.is_initialized()
+        if started:
+            ray.init(
+                address=address,
+                num_cpus=None if address else os.cpu_count(),
+                include_dashboard=False,
+                log_to_driver=False,
+                configure_logging=False,
+            )
+        try:
+            task = ray.remote(num_cpus=config.cpus_per_trial, max_retries=config.retries)(run_trial)
+            args = (str(out), config.cpus_per_trial, config.checkpoint_every_s)
+            pending = {task.remote(t, *args): t for t in todo}
+            with _Progress(len(todo), progress) as bar:
+                while pending:
+                    done, _ = ray.wait(list(pending), num_returns=1)
+                    t = pending.pop(done[0])
+                    row = ray.get(done[0])
+                    rows[(t.scenario, t.label, t.seed)] = row
+                    write_results(out, _ordered(rows, trials))
+                    bar.advance(f"{t.scenario} {t.label} seed {t.seed}: {'solved' if row['solved'] else 'not solved'}")
+        finally:
+            if started:
+                ray.shutdown()
+    ordered = _ordered(rows, trials)
+    write_results(out, ordered)
+    summarise(ordered, out)
+    return ordered
+
+
+def _claim(out: Path, config: SweepConfig) -> None:
+    """Write ``sweep.json``; a folder that holds another sweep (or other files) is refused."""
+    spec = {"format": "usvnav-sweep-1", "config": asdict(config)}
+    spec_json = json.loads(json.dumps(spec))
+    path = out / SWEEP_FILE
+    if path.is_file():
+        if json.loads(path.read_text()) != spec_json:
+            raise SweepError(f"{out} holds another sweep ({path}); choose another --out")
+        return
+    if out.exists() and any(out.iterdir()):
+        raise SweepError(f"--out {out} holds other files; choose an empty or new folder")
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(path, spec_json, indent=1)
+
+
+def _ordered(rows: dict[tuple[str, str, int], dict[str, Any]], trials: list[Trial]) -> list[dict[str, Any]]:
+    return [rows[k] for k in ((t.scenario, t.label, t.seed) for t in trials) if k in rows]
+
+
+def write_results(out: Path, rows: Iterable[dict[str, Any]]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else r[k]) for k in COLUMNS})
+    atomic_write_bytes(out / RESULTS, buf.getvalue().encode())
+
+
+@dataclass
+class _Progress:
+    total: int
+    enabled: bool
+    _bar: Any = field(default=None, init=False)
+
+    def __enter__(self) -> _Progress:
+        if self.enabled:
+            from rich.progress import Progress
+
+            self._bar = Progress(transient=False)
+            self._bar.start()
+            self._task = self._bar.add_task("sweep", total=self.total)
+        return self
+
+    def advance(self, line: str) -> None:
+        if self._bar is not None:
+            self._bar.console.print(line)
+            self._bar.advance(self._task)
+
+    def __exit__(self, *exc: object) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+
+
+def summarise(rows: list[dict[str, Any]], out: Path) -> Path:
+    """``summary.md`` and ``profiles.png``: per scenario and settings, over seeds, the share solved and the
+    greedy success with Wilson 95% intervals, and the IQM of env steps and wall time to solve (over the seeds
+    that solved) with percentile-bootstrap 95% intervals; performance profiles of env steps to solve."""
+    from usvnav.plots import plot_performance_profiles
+
+    def flag(v: Any) -> bool:
+        return v is True or str(v).lower() == "true"
+
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["settings"]), []).append(r)
+    lines = [
+        "# usvnav sweep",
+        "",
+        "Per scenario and settings, over seeds. Solved: training met the scenario's solve rule; arrived: the greedy "
+        "rollout of the final policy solves the task. Intervals: Wilson 95% for shares, percentile bootstrap 95% "
+        "(scipy.stats.bootstrap, 4,000 resamples) for the interquartile mean (IQM) over the seeds that solved.",
+        "",
+        "| scenario | settings | seeds | solved | arrived | IQM env steps to solve | IQM wall s to solve |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    profiles: dict[str, np.ndarray] = {}
+    for (sc, label), rs in groups.items():
+        n = len(rs)
+        solved = [flag(r["solved"]) for r in rs]
+        arrived = [flag(r["success"]) for r in rs]
+        cells = []
+        for hits in (solved, arrived):
+            low, high = wilson_interval(sum(hits), n)
+            cells.append(f"{sum(hits)}/{n} ({low:.0%}-{high:.0%})")
+        for key, fmt in (("env_steps_to_solve", ",.0f"), ("wall_s_to_solve", ".2f")):
+            x = np.array([float(r[key]) for r in rs if r[key] not in (None, "")])
+            if x.size:
+                low, high = iqm_interval(x)
+                cells.append(f"{iqm(x):{fmt}} ({low:{fmt}}-{high:{fmt}})")
+            else:
+                cells.append("-")
+        lines.append(f"| {sc} | {label} | {n} | " + " | ".join(cells) + " |")
+        steps = np.array([float(r["env_steps_to_solve"]) if flag(r["solved"]) else np.inf for r in rs])
+        profiles[f"{sc} {label}" if label != "default" else sc] = steps
+    path = out / SUMMARY
+    atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
+    plot_performance_profiles(profiles, out / "profiles.png")
+    return path

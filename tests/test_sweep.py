@@ -1,0 +1,191 @@
+"""``usvnav sweep`` on Ray: the grid, bad input, a local Ray that gives the serial runs' numbers bit for bit and
+skips finished trials, and a real two-node cluster on localhost that loses a worker mid-trial."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usvnav.experiments.sweep import SweepConfig, SweepError, parse_seeds, parse_set, sweep
+from usvnav.stats import iqm, iqm_interval
+from usvnav.train import train
+
+ray = pytest.importorskip("ray")
+BIN = Path(sys.executable).parent
+
+
+def cli(*argv, **kw):
+    return subprocess.run([sys.executable, "-m", "usvnav.cli", *argv], capture_output=True, text=True, **kw)
+
+
+def read_rows(out: Path) -> list[dict[str, str]]:
+    with (out / "results.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+def serial_policy(tmp: Path, scenario: str, seed: int) -> bytes:
+    """What ``usvnav train --scenario S --seed N`` trains, in this process."""
+    from usvnav.experiments.scenarios import scenario_config
+
+    run = tmp / f"serial-{scenario}-{seed}"
+    train(scenario_config(scenario, seed=seed), run, progress=False)
+    return (run / "policy.safetensors").read_bytes()
+
+
+def test_seeds_and_settings_parse():
+    assert parse_seeds("0-3") == (0, 1, 2, 3) and parse_seeds("5,1,1,2-3") == (5, 1, 2, 3)
+    assert parse_set("lr=0.001,0.01") == ("lr", (0.001, 0.01))
+    assert parse_set("random-start=true,false") == ("random_start", (True, False))
+    assert parse_set("hidden=12") == ("hidden", (12,)) and parse_set("mode=fixed") == ("mode", ("fixed",))
+    for bad in ("", "a-b", "3-x", "-1"):
+        with pytest.raises(SweepError):
+            parse_seeds(bad)
+    for bad in ("lr", "=1", "lr="):
+        with pytest.raises(SweepError):
+            parse_set(bad)
+
+
+def test_a_sweep_is_scenarios_times_settings_times_seeds():
+    cfg = SweepConfig(("fig10a", "fig10d"), (0, 1, 2), (("lr", (1e-3, 2e-3)), ("n_step", (1, 3))))
+    trials = cfg.trials()
+    assert len(trials) == 2 * 4 * 3 and len({t.path for t in trials}) == 24
+    t = trials[5]
+    assert (t.scenario, t.seed, t.label) == ("fig10a", 2, "lr=0.001;n_step=3")
+    c = t.config()
+    assert c.seed == 2 and c.dqn.lr == 1e-3 and c.n_step == 3 and c.map == "simple"
+    with pytest.raises(SweepError, match="unknown scenario"):
+        SweepConfig(("fig99",), (0,))
+
+
+def test_iqm_and_its_interval():
+    x = np.array([1.0, 2.0, 3.0, 4.0, 100.0, 5.0, 6.0, 7.0])  # the middle half: 3, 4, 5, 6
+    assert iqm(x) == pytest.approx(4.5)
+    low, high = iqm_interval(x)
+    assert low <= 4.5 <= high and high < 100
+    assert iqm_interval(np.array([3.0, 3.0])) == (3.0, 3.0)
+
+
+def test_sweep_errors_are_one_line_and_exit_2(tmp_path):
+    code = "import sys; sys.modules['ray'] = None; from usvnav.cli import main; sys.exit(main(sys.argv[1:]))"
+    r = subprocess.run(
+        [sys.executable, "-c", code, "sweep", "--out", str(tmp_path / "s"), "--seeds", "0"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "pip install 'usvnav[sweep]'" in r.stderr and len(r.stderr.splitlines()) == 1
+    assert not (tmp_path / "s").exists()
+    cases = [
+        (["--scenarios", "fig99"], "unknown scenario"),
+        (["--seeds", "x"], "--seeds"),
+        (["--set", "lr"], "--set"),
+        (["--set", "no_such_setting=1"], "no_such_setting"),
+        (["--set", "lr=-1"], "lr"),
+    ]
+    for extra, expected in cases:
+        r = cli("sweep", "--out", str(tmp_path / "s"), "--seeds", "0", "--scenarios", "fig10a", *extra)
+        assert r.returncode == 2 and expected in r.stderr and "Traceback" not in r.stderr, (extra, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "s").exists()  # nothing written before the sweep is known to be valid
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "notes.txt").write_text("mine")
+    r = cli("sweep", "--out", str(tmp_path / "busy"), "--seeds", "0", "--scenarios", "fig10a")
+    assert r.returncode == 2 and "holds other files" in r.stderr
+    assert (tmp_path / "busy" / "notes.txt").read_text() == "mine"
+
+
+def test_a_local_sweep_gives_the_serial_runs_and_skips_what_finished(tmp_path):
+    out = tmp_path / "sweep"
+    cfg = SweepConfig(("fig10a", "fig10d"), (0,))
+    try:
+        rows = sweep(cfg, out, progress=False, log=lambda m: None)
+    finally:
+        ray.shutdown()
+    assert [(r["scenario"], r["seed"]) for r in rows] == [("fig10a", 0), ("fig10d", 0)]
+    on_disk = read_rows(out)
+    assert [(r["scenario"], r["seed"], r["solved"], r["attempts"]) for r in on_disk] == [
+        ("fig10a", "0", "True", "1"),
+        ("fig10d", "0", "True", "1"),
+    ]
+    trial = out / "trials" / "fig10d" / "default" / "seed0"
+    assert (trial / "policy.safetensors").read_bytes() == serial_policy(tmp_path, "fig10d", 0)
+    assert json.loads((trial / "eval.json").read_text())["success"]
+    summary = (out / "summary.md").read_text()
+    assert "| fig10d | default | 1 | 1/1 (21%-100%) | 1/1 (21%-100%) |" in summary
+    assert (out / "profiles.png").is_file()
+    mtime = (trial / "policy.safetensors").stat().st_mtime_ns
+    said = []
+    again = sweep(cfg, out, progress=False, log=said.append)  # nothing left to run: Ray is not even started
+    assert said == ["sweep: 2 trials, 2 finished earlier, 0 to run"] and not ray.is_initialized()
+    assert again == rows and (trial / "policy.safetensors").stat().st_mtime_ns == mtime
+    with pytest.raises(SweepError, match="another sweep"):
+        sweep(SweepConfig(("fig10a",), (1,)), out, progress=False)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def two_node_cluster(tmp_path):
+    """``ray start --head`` and a second node, 1 CPU each, on localhost; stopped afterwards."""
+    port = _free_port()
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    ray_bin = str(BIN / "ray")
+    head = [ray_bin, "start", "--head", "--port", str(port), "--num-cpus", "1", "--include-dashboard", "false"]
+    node = [ray_bin, "start", "--address", f"127.0.0.1:{port}", "--num-cpus", "1"]
+    try:
+        for argv in (head, node):
+            subprocess.run(argv, check=True, capture_output=True, env=env, timeout=120)
+        yield f"127.0.0.1:{port}"
+    finally:
+        subprocess.run([ray_bin, "stop", "--force"], capture_output=True, env=env, timeout=120)
+
+
+def _trial_pids() -> list[int]:
+    r = subprocess.run(["pgrep", "-f", "ray::run_trial"], capture_output=True, text=True)
+    return [int(p) for p in r.stdout.split()]
+
+
+def test_a_two_node_cluster_loses_a_worker_and_the_sweep_still_completes(tmp_path, two_node_cluster):
+    """Two trials of fig10c (about 5 s each), one per node; once both have written a checkpoint their workers are
+    killed (SIGKILL). Ray reruns them, they resume from their checkpoints, and every trial ends exactly once with
+    the weights the serial run of its seed trains."""
+    out = tmp_path / "sweep"
+    argv = [sys.executable, "-m", "usvnav.cli", "sweep", "--out", str(out), "--scenarios", "fig10c", "--seeds", "0-1",
+            "--address", two_node_cluster, "--checkpoint-every", "0.3", "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ckpts = [out / "trials" / "fig10c" / "default" / f"seed{s}" / "checkpoint.safetensors" for s in (0, 1)]
+    killed: list[int] = []
+    deadline = time.monotonic() + 120
+    while not killed and time.monotonic() < deadline and proc.poll() is None:
+        if all(c.is_file() for c in ckpts) and len(pids := _trial_pids()) == 2:
+            for pid in pids:
+                os.kill(pid, signal.SIGKILL)
+            killed = pids
+        time.sleep(0.05)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert killed, f"the trials ended before both had checkpoints: {stdout}{stderr}"
+    assert proc.returncode == 0, stderr
+    rows = read_rows(out)
+    assert sorted((r["scenario"], r["seed"], r["attempts"]) for r in rows) == [
+        ("fig10c", "0", "2"),
+        ("fig10c", "1", "2"),
+    ]
+    for pid in killed:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    for s in (0, 1):
+        trial = out / "trials" / "fig10c" / "default" / f"seed{s}"
+        assert (trial / "policy.safetensors").read_bytes() == serial_policy(tmp_path, "fig10c", s), s
