@@ -67,6 +67,30 @@ def test_a_sweep_is_scenarios_times_settings_times_seeds():
         SweepConfig(("fig99",), (0,))
 
 
+def test_a_sweep_file_is_the_flags_in_toml(tmp_path):
+    from usvnav.experiments.sweep import read_sweep_file
+
+    f = tmp_path / "sweep.toml"
+    f.write_text('scenarios = ["fig10c"]\nseeds = "0-2"\nepisodes = 500\n[set]\nlr = [0.0005, 0.001]\nn-step = [3]\n')
+    cfg = SweepConfig.from_mapping(read_sweep_file(f))
+    assert cfg == SweepConfig(("fig10c",), (0, 1, 2), (("lr", (0.0005, 0.001)), ("n_step", (3,))), episodes=500)
+    assert len(cfg.trials()) == 6 and cfg.trials()[0].config().episodes == 500
+    assert SweepConfig.from_mapping({}) == SweepConfig()  # the flags' defaults: Fig. 10(a)-(d), seeds 0-9
+    assert SweepConfig().seeds == tuple(range(10)) and SweepConfig().scenarios[-1] == "fig10d"
+    for bad, expected in (({"seed": [0]}, "unknown key"), ({"seeds": [-1]}, "seeds"), ({"set": {"lr": 1}}, "set"),
+                          ({"episodes": "many"}, "episodes")):  # fmt: skip
+        with pytest.raises(SweepError, match=expected):
+            SweepConfig.from_mapping(bad)
+    f.write_text('out = "from-file"\nscenario = ["fig10c"]\n')
+    r = cli("sweep", "--config", str(f))
+    assert r.returncode == 2 and "unknown key(s) scenario" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    f.write_text("scenarios = [\n")
+    r = cli("sweep", "--config", str(f), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "not TOML" in r.stderr
+    r = cli("sweep", "--scenarios", "fig10a")
+    assert r.returncode == 2 and "--out SWEEP is required" in r.stderr
+
+
 def test_iqm_and_its_interval():
     x = np.array([1.0, 2.0, 3.0, 4.0, 100.0, 5.0, 6.0, 7.0])  # the middle half: 3, 4, 5, 6
     assert iqm(x) == pytest.approx(4.5)
@@ -189,3 +213,13 @@ def test_a_two_node_cluster_loses_a_worker_and_the_sweep_still_completes(tmp_pat
     for s in (0, 1):
         trial = out / "trials" / "fig10c" / "default" / f"seed{s}"
         assert (trial / "policy.safetensors").read_bytes() == serial_policy(tmp_path, "fig10c", s), s
+
+
+def test_a_running_trial_is_one_line_read_off_its_metrics(tmp_path):
+    from usvnav.experiments.sweep import Trial, _running_line
+
+    t = Trial("fig10c", (("lr", 0.001),), 4)
+    assert _running_line(t, tmp_path) is None  # nothing written yet
+    rows = [f"{i},5,1.0,{int(i > 150)},0,0.01" for i in range(1, 201)]  # the last 100: 50 arrived
+    (tmp_path / "metrics.csv").write_text("episode,steps,return,success,collision,wall_s\n" + "\n".join(rows) + "\n")
+    assert _running_line(t, tmp_path) == "  fig10c lr=0.001 seed 4: 200 episodes, success 50%"

@@ -226,26 +226,20 @@ def _sweep_parser(sub: Any) -> None:
     sw = sub.add_parser(
         "sweep", help="scenarios x settings x seeds as Ray tasks, each trial a run (pip install 'usvnav[sweep]')"
     )
-    sw.add_argument("--out", type=Path, required=True, help="sweep folder (re-run it to finish an interrupted sweep)")
-    sw.add_argument("--scenarios", default="fig10a,fig10b,fig10c,fig10d", help="comma-separated paper scenarios")
-    sw.add_argument("--seeds", default="0-9", help="seeds: 0-9, 0,3,7 or 0-2,10 (default 0-9)")
-    sw.add_argument(
-        "--set", action="append", default=[], metavar="KEY=V1,V2", help="sweep a setting over values (repeatable)"
-    )
+    sw.add_argument("--config", type=Path, metavar="TOML", help="a sweep file (its keys as the flags; flags win)")
+    sw.add_argument("--out", type=Path, help="sweep folder (re-run it to finish an interrupted sweep)")
+    sw.add_argument("--scenarios", help="comma-separated paper scenarios (default fig10a,fig10b,fig10c,fig10d)")
+    sw.add_argument("--seeds", help="seeds: 0-9, 0,3,7 or 0-2,10 (default 0-9)")
+    sw.add_argument("--set", action="append", metavar="KEY=V1,V2", help="sweep a setting over values (repeatable)")
     sw.add_argument(
         "--episodes", type=_bounded_int(1, 100_000_000, "a number of episodes"), help="episode budget of every trial"
     )
     sw.add_argument("--address", help="a running Ray cluster: auto or HOST:PORT (default: a local Ray for the sweep)")
-    sw.add_argument(
-        "--cpus-per-trial", type=_bounded_int(1, 1024, "a number of CPUs"), default=1, help="CPUs per trial (1)"
-    )
-    sw.add_argument(
-        "--retries", type=_bounded_int(0, 100, "a number of retries"), default=3, help="reruns of a dead worker (3)"
-    )
+    sw.add_argument("--cpus-per-trial", type=_bounded_int(1, 1024, "a number of CPUs"), help="CPUs per trial (1)")
+    sw.add_argument("--retries", type=_bounded_int(0, 100, "a number of retries"), help="reruns of a dead worker (3)")
     sw.add_argument(
         "--checkpoint-every",
         type=_positive_float,
-        default=60.0,
         metavar="SECONDS",
         help="checkpoint interval of every trial: what a retried trial loses at most (default 60)",
     )
@@ -676,23 +670,27 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from usvnav.experiments.sweep import SweepConfig, parse_seeds, parse_set, sweep
+    from usvnav.experiments.sweep import SweepConfig, parse_set, read_sweep_file, sweep
 
-    config = SweepConfig(
-        scenarios=tuple(s.strip() for s in args.scenarios.split(",") if s.strip()),
-        seeds=parse_seeds(args.seeds),
-        grid=tuple(parse_set(t) for t in args.set),
-        episodes=args.episodes,
-        cpus_per_trial=args.cpus_per_trial,
-        retries=args.retries,
-        checkpoint_every_s=args.checkpoint_every,
-    )
+    spec = read_sweep_file(args.config) if args.config else {}
+    out = args.out or (Path(spec.pop("out")) if isinstance(spec.get("out"), str) else None)
+    address = args.address or spec.pop("address", None)
+    spec.pop("out", None)
+    if out is None:
+        raise CliError('--out SWEEP is required (or out = "..." in the --config file)')
+    for key in ("scenarios", "seeds", "episodes", "cpus_per_trial", "retries", "checkpoint_every"):
+        if getattr(args, key) is not None:
+            spec[key] = getattr(args, key)
+    if args.set:
+        spec["set"] = {**spec.get("set", {}), **dict(parse_set(t) for t in args.set)}
+        spec["set"] = {k: list(v) for k, v in spec["set"].items()}
+    config = SweepConfig.from_mapping(spec, f"--config {args.config}" if args.config else "sweep")
     try:
-        rows = sweep(config, args.out, args.address, progress=not args.quiet)
+        rows = sweep(config, out, address, progress=not args.quiet)
     except ConnectionError as exc:
-        raise CliError(f"--address {args.address}: cannot reach a Ray cluster ({exc})") from None
-    print((args.out / "summary.md").read_text().rstrip())
-    print(f"{len(rows)} trials: {args.out}/results.csv, {args.out}/summary.md, {args.out}/profiles.png")
+        raise CliError(f"--address {address}: cannot reach a Ray cluster ({exc})") from None
+    print((out / "summary.md").read_text().rstrip())
+    print(f"{len(rows)} trials: {out}/results.csv, {out}/summary.md, {out}/profiles.png")
     return 0
 
 

@@ -60,8 +60,8 @@ class SweepError(ValueError):
 class SweepConfig:
     """What a sweep runs: every scenario x every combination of ``grid`` values x every seed."""
 
-    scenarios: tuple[str, ...]
-    seeds: tuple[int, ...]
+    scenarios: tuple[str, ...] = ("fig10a", "fig10b", "fig10c", "fig10d")
+    seeds: tuple[int, ...] = tuple(range(10))
     grid: tuple[tuple[str, tuple[Any, ...]], ...] = ()
     """Settings by name and the values each takes (the product is swept)."""
     episodes: int | None = None
@@ -80,6 +80,41 @@ class SweepConfig:
             raise SweepError(f"unknown scenario(s) {', '.join(unknown)}; known: {', '.join(SCENARIOS)}")
         if self.cpus_per_trial < 1 or self.retries < 0 or not self.checkpoint_every_s > 0:
             raise SweepError("--cpus-per-trial must be at least 1, --retries at least 0, checkpoints every > 0 s")
+
+    @classmethod
+    def from_mapping(cls, spec: dict[str, Any], where: str = "sweep") -> SweepConfig:
+        """A sweep from plain values, as a TOML sweep file or the command line gives them: ``scenarios`` (list or
+        comma-separated), ``seeds`` (list, or text as :func:`parse_seeds` reads), ``set`` (setting -> list of
+        values), ``episodes``, ``cpus_per_trial``, ``retries``, ``checkpoint_every``; the rest default."""
+        known = {"scenarios", "seeds", "set", "episodes", "cpus_per_trial", "retries", "checkpoint_every"}
+        unknown = sorted(set(spec) - known)
+        if unknown:
+            raise SweepError(f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        kw: dict[str, Any] = {}
+        if "scenarios" in spec:
+            sc = spec["scenarios"]
+            kw["scenarios"] = tuple(v.strip() for v in (sc.split(",") if isinstance(sc, str) else sc) if v.strip())
+        if "seeds" in spec:
+            seeds = spec["seeds"]
+            if isinstance(seeds, str):
+                kw["seeds"] = parse_seeds(seeds)
+            elif isinstance(seeds, list) and all(isinstance(v, int) and v >= 0 for v in seeds):
+                kw["seeds"] = tuple(dict.fromkeys(seeds))
+            else:
+                raise SweepError(f"{where}: seeds must be non-negative integers or text such as 0-9")
+        if "set" in spec:
+            grid = spec["set"]
+            if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
+                raise SweepError(f"{where}: set must map each setting to a list of values")
+            kw["grid"] = tuple((k.replace("-", "_"), tuple(v)) for k, v in grid.items())
+        for key, name in (("episodes", "episodes"), ("cpus_per_trial", "cpus_per_trial"), ("retries", "retries")):
+            if key in spec:
+                if isinstance(spec[key], bool) or not isinstance(spec[key], int):
+                    raise SweepError(f"{where}: {key} must be an integer")
+                kw[name] = spec[key]
+        if "checkpoint_every" in spec:
+            kw["checkpoint_every_s"] = float(spec["checkpoint_every"])
+        return cls(**kw)
 
     def trials(self) -> list[Trial]:
         names = [k for k, _ in self.grid]
@@ -115,6 +150,18 @@ class Trial:
         if self.episodes is not None:
             settings["episodes"] = self.episodes
         return scenario_config(self.scenario, None, seed=self.seed, **settings)
+
+
+def read_sweep_file(path: Path) -> dict[str, Any]:
+    """A TOML sweep file: the keys of :meth:`SweepConfig.from_mapping`, plus ``out`` and ``address``."""
+    import tomllib
+
+    try:
+        return tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise SweepError(f"--config {path}: {exc.strerror or exc}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SweepError(f"--config {path}: not TOML ({exc})") from None
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -252,7 +299,10 @@ def sweep(
             pending = {task.remote(t, *args): t for t in todo}
             with _Progress(len(todo), progress) as bar:
                 while pending:
-                    done, _ = ray.wait(list(pending), num_returns=1)
+                    done, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
+                    if not done:
+                        bar.show_running([(t, out / "trials" / t.path) for t in pending.values()])
+                        continue
                     t = pending.pop(done[0])
                     row = ray.get(done[0])
                     rows[(t.scenario, t.label, t.seed)] = row
@@ -297,27 +347,60 @@ def write_results(out: Path, rows: Iterable[dict[str, Any]]) -> None:
 
 @dataclass
 class _Progress:
+    """An overall bar, a line per finished trial, and a live line per running trial (read off its metrics)."""
+
     total: int
     enabled: bool
-    _bar: Any = field(default=None, init=False)
+    _progress: Any = field(default=None, init=False)
+    _running: dict[Trial, Any] = field(default_factory=dict, init=False)
 
     def __enter__(self) -> _Progress:
         if self.enabled:
             from rich.progress import Progress
 
-            self._bar = Progress(transient=False)
-            self._bar.start()
-            self._task = self._bar.add_task("sweep", total=self.total)
+            self._progress = Progress(transient=False)
+            self._progress.start()
+            self._task = self._progress.add_task("sweep", total=self.total)
         return self
 
+    def show_running(self, trials: list[tuple[Trial, Path]]) -> None:
+        if self._progress is None:
+            return
+        for t, run in trials:
+            line = _running_line(t, run)
+            if line is None:
+                continue
+            if t not in self._running:
+                self._running[t] = self._progress.add_task(line, total=None)
+            self._progress.update(self._running[t], description=line)
+
     def advance(self, line: str) -> None:
-        if self._bar is not None:
-            self._bar.console.print(line)
-            self._bar.advance(self._task)
+        if self._progress is not None:
+            self._progress.console.print(line)
+            self._progress.advance(self._task)
+            for t in [t for t in self._running if line.startswith(f"{t.scenario} {t.label} seed {t.seed}:")]:
+                self._progress.remove_task(self._running.pop(t))
 
     def __exit__(self, *exc: object) -> None:
-        if self._bar is not None:
-            self._bar.stop()
+        if self._progress is not None:
+            self._progress.stop()
+
+
+def _running_line(trial: Trial, run: Path) -> str | None:
+    """``scenario settings seed S: N episodes, success P%`` (over the last 100 rows of its metrics), or None
+    before the trial has written any."""
+    try:
+        with (run / runs.METRICS).open("rb") as f:
+            f.seek(0, os.SEEK_END)
+            f.seek(max(0, f.tell() - 8192))
+            tail = f.read().decode(errors="replace").splitlines()[1:]
+    except OSError:
+        return None
+    rows = [r.split(",") for r in tail[-100:] if r and r[0].isdigit()]
+    if not rows:
+        return None
+    success = np.mean([r[3] == "1" for r in rows])
+    return f"  {trial.scenario} {trial.label} seed {trial.seed}: {int(rows[-1][0]):,} episodes, success {success:.0%}"
 
 
 def summarise(rows: list[dict[str, Any]], out: Path) -> Path:
