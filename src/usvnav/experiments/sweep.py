@@ -286,13 +286,15 @@ def sweep(
     if todo:
         started = not ray.is_initialized()
         if started:
-            ray.init(
+            context = ray.init(
                 address=address,
                 num_cpus=None if address else os.cpu_count(),
-                include_dashboard=False,
+                include_dashboard=False if address is None else None,
                 log_to_driver=False,
                 configure_logging=False,
             )
+            if getattr(context, "dashboard_url", None):  # a cluster's own dashboard
+                log(f"sweep: Ray dashboard at http://{context.dashboard_url}")
         try:
             task = ray.remote(num_cpus=config.cpus_per_trial, max_retries=config.retries)(run_trial)
             args = (str(out), config.cpus_per_trial, config.checkpoint_every_s)
