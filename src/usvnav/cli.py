@@ -286,7 +286,15 @@ def build_parser() -> argparse.ArgumentParser:
     budget.add_argument("--quick", action="store_true", help="capped budgets, about 10-12 minutes on 2 cores (default)")
     budget.add_argument("--full", action="store_true", help="the paper's episode budgets")
     rp.add_argument("--out", type=Path, required=True, help="report folder (an interrupted report resumes)")
-    rp.add_argument("--seed", type=_seed, default=0, help="training seed of every scenario (default 0)")
+    seeds = rp.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=_seed, default=0, help="training seed of every scenario (default 0)")
+    seeds.add_argument(
+        "--seeds",
+        type=_bounded_int(2, 1000, "a number of seeds"),
+        metavar="N",
+        help="every scenario on seeds 0..N-1, trained as a Ray sweep, each clause counted over them",
+    )
+    rp.add_argument("--address", help="with --seeds: a running Ray cluster (auto or HOST:PORT)")
 
     d = sub.add_parser("demo", help="train the default scenario (Fig. 10d) from scratch and write its figures")
     d.add_argument(
@@ -700,7 +708,14 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     def log(msg: str) -> None:
         print(f"[reproduce] {msg}", flush=True)
 
-    report = reproduce(args.out, full=args.full, seed=args.seed, log=log)
+    if args.seeds:
+        from usvnav.experiments.reproduce import reproduce_over_seeds
+
+        report = reproduce_over_seeds(args.out, args.seeds, full=args.full, address=args.address, log=log)
+    elif args.address:
+        raise CliError("--address needs --seeds N (one seed trains in this process)")
+    else:
+        report = reproduce(args.out, full=args.full, seed=args.seed, log=log)
     print(f"wrote {report}")
     return 0
 

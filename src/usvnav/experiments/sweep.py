@@ -66,6 +66,8 @@ class SweepConfig:
     """Settings by name and the values each takes (the product is swept)."""
     episodes: int | None = None
     """Episode budget of every trial (None: the scenario's own default)."""
+    budgets: tuple[tuple[str, int], ...] = ()
+    """Episode budgets of particular scenarios, over ``episodes`` (as ``usvnav reproduce --full`` gives them)."""
     cpus_per_trial: int = 1
     retries: int = 3
     """Times Ray reruns a trial whose worker died (each resumes from the trial's checkpoint)."""
@@ -119,8 +121,9 @@ class SweepConfig:
     def trials(self) -> list[Trial]:
         names = [k for k, _ in self.grid]
         combos = list(itertools.product(*(values for _, values in self.grid)))
+        budget = dict(self.budgets)
         return [
-            Trial(sc, tuple(zip(names, combo)), seed, self.episodes)
+            Trial(sc, tuple(zip(names, combo)), seed, budget.get(sc, self.episodes))
             for sc in self.scenarios
             for combo in combos
             for seed in self.seeds
