@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from usvnav.experiments.sweep import SweepConfig, SweepError, parse_seeds, parse_set, sweep
+from usvnav.experiments.sweep import SweepConfig, SweepError, parse_seeds, parse_set, sweep, trial_pid
 from usvnav.stats import iqm, iqm_interval
 from usvnav.train import train
 
@@ -177,11 +177,6 @@ def two_node_cluster(tmp_path):
         subprocess.run([ray_bin, "stop", "--force"], capture_output=True, env=env, timeout=120)
 
 
-def _trial_pids() -> list[int]:
-    r = subprocess.run(["pgrep", "-f", "ray::run_trial"], capture_output=True, text=True)
-    return [int(p) for p in r.stdout.split()]
-
-
 def test_a_two_node_cluster_loses_a_worker_and_the_sweep_still_completes(tmp_path, two_node_cluster):
     """Two trials of fig10c (about 5 s each), one per node; once both have written a checkpoint their workers are
     killed (SIGKILL). Ray reruns them, they resume from their checkpoints, and every trial ends exactly once with
@@ -190,11 +185,12 @@ def test_a_two_node_cluster_loses_a_worker_and_the_sweep_still_completes(tmp_pat
     argv = [sys.executable, "-m", "usvnav.cli", "sweep", "--out", str(out), "--scenarios", "fig10c", "--seeds", "0-1",
             "--address", two_node_cluster, "--checkpoint-every", "0.3", "--quiet"]  # fmt: skip
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    ckpts = [out / "trials" / "fig10c" / "default" / f"seed{s}" / "checkpoint.safetensors" for s in (0, 1)]
+    runs = [out / "trials" / "fig10c" / "default" / f"seed{s}" for s in (0, 1)]
     killed: list[int] = []
     deadline = time.monotonic() + 120
     while not killed and time.monotonic() < deadline and proc.poll() is None:
-        if all(c.is_file() for c in ckpts) and len(pids := _trial_pids()) == 2:
+        if all((r / "checkpoint.safetensors").is_file() for r in runs):
+            pids = [trial_pid(r) for r in runs]  # this cluster's workers, whatever else runs on the machine
             for pid in pids:
                 os.kill(pid, signal.SIGKILL)
             killed = pids

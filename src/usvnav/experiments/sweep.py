@@ -209,7 +209,7 @@ def run_trial(trial: Trial, root: str, threads: int = 1, checkpoint_every_s: flo
     run = Path(root) / "trials" / trial.path
     count = _attempts_file(run)
     count.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(count, f"{_attempts(run) + 1}\n".encode())
+    atomic_write_bytes(count, f"{_attempts(run) + 1}\n{os.getpid()}\n".encode())  # and which process runs it
     result = train_or_resume(trial.config(), run, checkpoint_every_s=checkpoint_every_s)
     return result_row(trial, run, result)
 
@@ -222,7 +222,13 @@ def _attempts_file(run: Path) -> Path:
 def _attempts(run: Path) -> int:
     """How many times a worker started the trial (more than 1: Ray reran it after its worker died)."""
     f = _attempts_file(run)
-    return int(f.read_text()) if f.is_file() else 0
+    return int(f.read_text().split()[0]) if f.is_file() else 0
+
+
+def trial_pid(run: Path) -> int | None:
+    """The process id of the worker that last started the trial (None before one has)."""
+    f = _attempts_file(run)
+    return int(f.read_text().split()[1]) if f.is_file() else None
 
 
 def _set_threads(threads: int) -> None:
