@@ -161,20 +161,55 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def _processes_under(marker: str) -> list[int]:
+    """The processes whose command line holds ``marker``, and all their descendants (Ray's workers and agents
+    rename themselves ``ray::...``, so they are found through their parents)."""
+    children: dict[int, list[int]] = {}
+    found = []
+    for entry in Path("/proc").iterdir():  # not ps: it cuts command lines to the terminal's width
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue  # gone meanwhile
+        children.setdefault(ppid, []).append(int(entry.name))
+        if marker in cmdline and int(entry.name) != os.getpid():
+            found.append(int(entry.name))
+    out, todo = set(), list(found)
+    while todo:
+        pid = todo.pop()
+        if pid not in out:
+            out.add(pid)
+            todo += children.get(pid, [])
+    return sorted(out)
+
+
 @pytest.fixture
-def two_node_cluster(tmp_path):
-    """``ray start --head`` and a second node, 1 CPU each, on localhost; stopped afterwards."""
+def two_node_cluster():
+    """``ray start --head`` and a second node, 1 CPU each, on localhost, in a temp dir of their own; afterwards
+    exactly their processes are killed (``ray stop`` would stop every Ray on the machine)."""
+    import tempfile
+
     port = _free_port()
+    temp = tempfile.mkdtemp(prefix="rt", dir="/tmp")  # short: Ray's socket paths must fit in 107 bytes
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     ray_bin = str(BIN / "ray")
-    head = [ray_bin, "start", "--head", "--port", str(port), "--num-cpus", "1", "--include-dashboard", "false"]
+    head = [ray_bin, "start", "--head", "--port", str(port), "--num-cpus", "1", "--include-dashboard", "false",
+            "--temp-dir", temp]  # fmt: skip
     node = [ray_bin, "start", "--address", f"127.0.0.1:{port}", "--num-cpus", "1"]
     try:
         for argv in (head, node):
             subprocess.run(argv, check=True, capture_output=True, env=env, timeout=120)
         yield f"127.0.0.1:{port}"
     finally:
-        subprocess.run([ray_bin, "stop", "--force"], capture_output=True, env=env, timeout=120)
+        for pid in _processes_under(temp):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        subprocess.run(["rm", "-rf", temp], check=False)
 
 
 def test_a_two_node_cluster_loses_a_worker_and_the_sweep_still_completes(tmp_path, two_node_cluster):
