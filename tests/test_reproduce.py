@@ -7,8 +7,8 @@ import pytest
 import usvnav.experiments.reproduce as rep
 
 
-@pytest.mark.slow
-def test_reproduce_subset_writes_report_and_resumes(tmp_path, monkeypatch):
+def _small_report(monkeypatch):
+    """Two scenarios on tiny budgets."""
     monkeypatch.setattr(rep, "QUICK_EPISODES", {"single": 300, "formation": 200})
     monkeypatch.setattr(
         rep,
@@ -18,6 +18,11 @@ def test_reproduce_subset_writes_report_and_resumes(tmp_path, monkeypatch):
             "Fig. 12: formation, fixed shape": ("formation", [rep.Claim("fig12d", "fails")]),
         },
     )
+
+
+@pytest.mark.slow
+def test_reproduce_subset_writes_report_and_resumes(tmp_path, monkeypatch):
+    _small_report(monkeypatch)
     logs: list[str] = []
     report = rep.reproduce(tmp_path, log=logs.append)
     text = report.read_text()
@@ -38,15 +43,7 @@ def test_reproduce_over_seeds_counts_every_clause_on_every_seed(tmp_path, monkey
     pytest.importorskip("ray")
     import json
 
-    monkeypatch.setattr(rep, "QUICK_EPISODES", {"single": 300, "formation": 200})
-    monkeypatch.setattr(
-        rep,
-        "FIGURES",
-        {
-            "Fig. 10: single USV": ("single", [rep.Claim("fig10d", "reaches the goal")]),
-            "Fig. 12: formation, fixed shape": ("formation", [rep.Claim("fig12d", "fails")]),
-        },
-    )
+    _small_report(monkeypatch)
     text = rep.reproduce_over_seeds(tmp_path, 2, log=lambda m: None).read_text()
     import ray
 

@@ -297,13 +297,7 @@ def reproduce_over_seeds(
             )
         lines.append("")
     trained = sum(s["wall_s"] for per_seed in summaries for s in per_seed.values())
-    lines.append(
-        f"Training wall time summed over the {len(names) * seeds} runs: {trained:.0f} s; this invocation "
-        f"(reusing finished runs): {time.perf_counter() - t0:.0f} s."
-    )
-    report = out / "REPORT.md"
-    atomic_write_bytes(report, ("\n".join(lines) + "\n").encode())
-    return report
+    return _write_report(out, lines, len(names) * seeds, trained, t0)
 
 
 def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) -> Path:
@@ -360,8 +354,12 @@ def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) ->
             )
         lines.append("")
     trained = sum(json.loads((out / "runs" / n / "summary.json").read_text())["wall_s"] for n in results)
+    return _write_report(out, lines, len(results), trained, t0)
+
+
+def _write_report(out: Path, lines: list[str], n_runs: int, trained_s: float, t0: float) -> Path:
     lines.append(
-        f"Training wall time summed over the {len(results)} runs: {trained:.0f} s; this invocation "
+        f"Training wall time summed over the {n_runs} runs: {trained_s:.0f} s; this invocation "
         f"(reusing finished runs): {time.perf_counter() - t0:.0f} s."
     )
     report = out / "REPORT.md"
