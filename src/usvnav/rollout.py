@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -105,24 +105,20 @@ def _lookahead_moves(
 ) -> NDArray[np.int64]:
     """The rollout algorithm's move for each env ``idx`` (see :func:`greedy_paths`); ``greedy``: their greedy
     moves."""
-    branch = getattr(core, "branch", None)
-    if branch is None:
-        raise TypeError(f"a lookahead needs a core that branches (the generalist's), not {core.kind!r}")
     k = core.n_actions
     rows, first = np.repeat(idx, k), np.tile(np.arange(k), idx.size)
-    sim = branch(rows)
+    sim: Any = core.branch(rows)  # scored on the generalist's geodesic distance to go
     alive = sim.mask[np.arange(rows.size), first] if core.shielded else np.ones(rows.size, bool)
     allowed = alive.copy()
     outcome, ended = np.zeros(rows.size), np.zeros(rows.size)
     out = sim.step(first)
     for h in range(horizon):
-        if h:
-            out = sim.step(agent.greedy(out.obs, sim.mask if sim.shielded else None))
         arrived, crashed = alive & out.success, alive & out.collision
         outcome[arrived], outcome[crashed], ended[arrived | crashed] = 1.0, -1.0, h
         alive &= ~(out.terminated | out.truncated)
-        if not alive.any():
+        if not alive.any() or h + 1 == horizon:
             break
+        out = sim.step(agent.greedy(out.obs, sim.mask if sim.shielded else None))
     score = np.where(outcome > 0, _BEST - ended, np.where(outcome < 0, ended - _BEST, -sim.to_go / sim.speed))
     score = np.where(allowed, score, -np.inf).reshape(idx.size, k)
     keep = score[np.arange(idx.size), greedy] >= score.max(axis=1)

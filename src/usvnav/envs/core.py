@@ -112,6 +112,11 @@ class BatchedCore:
     def _refresh_masks(self) -> None:
         """Recompute ``mask`` after the state arrays were replaced (shielded cores)."""
 
+    def branch(self, rows: NDArray[np.intp]) -> BatchedCore:
+        """A core whose envs are copies of this one's envs ``rows``, for simulating ahead (the lookahead of
+        :func:`usvnav.rollout.greedy_paths`); cores that cannot branch say so."""
+        raise NotImplementedError(f"a lookahead needs a core that branches (the generalist's), not {self.kind!r}")
+
     @classmethod
     def build(
         cls,

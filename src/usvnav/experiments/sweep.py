@@ -283,12 +283,12 @@ def sweep(
     _claim(out, config)
     from usvnav.experiments.runner import is_finished
 
-    rows: dict[tuple[str, str, int], dict[str, Any]] = {}
+    rows: dict[Trial, dict[str, Any]] = {}
     todo = []
     for t in trials:  # a finished trial's row is read off its run directory, the record of what it did
         run = out / "trials" / t.path
         if is_finished(run):
-            rows[(t.scenario, t.label, t.seed)] = result_row(t, run, json.loads((run / runs.EVAL).read_text()))
+            rows[t] = result_row(t, run, json.loads((run / runs.EVAL).read_text()))
         else:
             todo.append(t)
     log(f"sweep: {len(trials)} trials, {len(trials) - len(todo)} finished earlier, {len(todo)} to run")
@@ -316,9 +316,11 @@ def sweep(
                         continue
                     t = pending.pop(done[0])
                     row = ray.get(done[0])
-                    rows[(t.scenario, t.label, t.seed)] = row
+                    rows[t] = row
                     write_results(out, _ordered(rows, trials))
-                    bar.advance(f"{t.scenario} {t.label} seed {t.seed}: {'solved' if row['solved'] else 'not solved'}")
+                    bar.advance(
+                        t, f"{t.scenario} {t.label} seed {t.seed}: {'solved' if row['solved'] else 'not solved'}"
+                    )
         finally:
             if started:
                 ray.shutdown()
@@ -343,8 +345,8 @@ def _claim(out: Path, config: SweepConfig) -> None:
     atomic_write_json(path, spec_json, indent=1)
 
 
-def _ordered(rows: dict[tuple[str, str, int], dict[str, Any]], trials: list[Trial]) -> list[dict[str, Any]]:
-    return [rows[k] for k in ((t.scenario, t.label, t.seed) for t in trials) if k in rows]
+def _ordered(rows: dict[Trial, dict[str, Any]], trials: list[Trial]) -> list[dict[str, Any]]:
+    return [rows[t] for t in trials if t in rows]
 
 
 def write_results(out: Path, rows: Iterable[dict[str, Any]]) -> None:
@@ -385,12 +387,13 @@ class _Progress:
                 self._running[t] = self._progress.add_task(line, total=None)
             self._progress.update(self._running[t], description=line)
 
-    def advance(self, line: str) -> None:
+    def advance(self, trial: Trial, line: str) -> None:
+        """``trial`` finished: its live line gives way to ``line``."""
         if self._progress is not None:
             self._progress.console.print(line)
             self._progress.advance(self._task)
-            for t in [t for t in self._running if line.startswith(f"{t.scenario} {t.label} seed {t.seed}:")]:
-                self._progress.remove_task(self._running.pop(t))
+            if trial in self._running:
+                self._progress.remove_task(self._running.pop(trial))
 
     def __exit__(self, *exc: object) -> None:
         if self._progress is not None:
