@@ -89,6 +89,10 @@ def test_a_sweep_file_is_the_flags_in_toml(tmp_path):
     assert r.returncode == 2 and "not TOML" in r.stderr
     r = cli("sweep", "--scenarios", "fig10a")
     assert r.returncode == 2 and "--out SWEEP is required" in r.stderr
+    from usvnav.experiments.sweep import merge_settings
+
+    merged = merge_settings({"n-step": [1, 3], "lr": [0.001]}, ["n_step=5", "hidden-size=8"])
+    assert merged == {"n_step": [5], "lr": [0.001], "hidden_size": [8]}  # the flag replaced the file's n-step
 
 
 def test_iqm_and_its_interval():

@@ -678,7 +678,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from usvnav.experiments.sweep import SweepConfig, parse_set, read_sweep_file, sweep
+    from usvnav.experiments.sweep import SweepConfig, merge_settings, read_sweep_file, sweep
 
     spec = read_sweep_file(args.config) if args.config else {}
     out = args.out or (Path(spec.pop("out")) if isinstance(spec.get("out"), str) else None)
@@ -690,8 +690,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if getattr(args, key) is not None:
             spec[key] = getattr(args, key)
     if args.set:
-        spec["set"] = {**spec.get("set", {}), **dict(parse_set(t) for t in args.set)}
-        spec["set"] = {k: list(v) for k, v in spec["set"].items()}
+        spec["set"] = merge_settings(spec.get("set", {}), args.set)
     config = SweepConfig.from_mapping(spec, f"--config {args.config}" if args.config else "sweep")
     try:
         rows = sweep(config, out, address, progress=not args.quiet)

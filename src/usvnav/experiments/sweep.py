@@ -201,6 +201,13 @@ def parse_set(text: str) -> tuple[str, tuple[Any, ...]]:
     return key.strip().replace("-", "_"), tuple(value(v) for v in values.split(","))
 
 
+def merge_settings(from_file: dict[str, Any], flags: list[str]) -> dict[str, list[Any]]:
+    """A sweep file's ``[set]`` table with ``--set KEY=V1,V2`` flags over it, keys spelled one way (``n-step`` and
+    ``n_step`` are one setting: the flag's values replace the file's)."""
+    merged = {str(k).replace("-", "_"): v for k, v in from_file.items()}
+    return {**merged, **{k: list(v) for k, v in map(parse_set, flags)}}
+
+
 def run_trial(trial: Trial, root: str, threads: int = 1, checkpoint_every_s: float = 60.0) -> dict[str, Any]:
     """Train (or resume, or reuse) one trial into its run directory and return its results row."""
     from usvnav.experiments.runner import train_or_resume
