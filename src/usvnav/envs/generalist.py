@@ -181,16 +181,6 @@ def sensor_bearings(n_rays: int, fan: str) -> FloatArray:
     return np.deg2rad(np.array(deg, np.float64))
 
 
-def _grown(grid: OccupancyGrid, px: int) -> CollisionRaster:
-    """The collision raster of ``grid`` with every land cell grown by ``px`` cells each way (off the map is
-    land): a point clear of it is at least ``px`` from the original land."""
-    from scipy import ndimage
-
-    size = 2 * px + 1
-    occ = ndimage.binary_dilation(grid.occ, structure=np.ones((size, size), bool), border_value=1)
-    return CollisionRaster.build(OccupancyGrid(occ, f"{grid.name}-grown-{px}"), 0)
-
-
 def sailable(
     raster: CollisionRaster, x: FloatArray, y: FloatArray, phi: FloatArray, speed: FloatArray, depth: int
 ) -> NDArray[np.bool_]:
@@ -274,7 +264,7 @@ class GeneralistCore(BatchedCore):
             maps, config.goals_per_map, np.random.default_rng(pool_seed), config.goal_half, lo, hi
         )
         self.raster = CollisionRaster.build(self.atlas.grid, 0)
-        self.margin_raster = _grown(self.atlas.grid, config.clearance) if config.clearance else None
+        self.margin_raster = CollisionRaster.grown(self.atlas.grid, config.clearance) if config.clearance else None
         """Land grown by ``clearance`` px, for the shield's margin (None without one)."""
         self.obs_dim = config.obs_dim
         self._angles = sensor_bearings(config.n_rays, config.sensor_fan)

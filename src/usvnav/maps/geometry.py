@@ -35,6 +35,8 @@ EPS = 1e-9
 _PAD = 2
 _RASTERS: weakref.WeakKeyDictionary[OccupancyGrid, dict[int, CollisionRaster]] = weakref.WeakKeyDictionary()
 _PREFILTER_SAMPLES = 5
+_PARALLEL_RAYS = 4096
+"""Below this many rays :meth:`CollisionRaster.exact_ray_ranges` casts them on the calling thread."""
 _RAY_TABLES: weakref.WeakKeyDictionary[CollisionRaster, NDArray[np.uint8]] = weakref.WeakKeyDictionary()
 
 FloatArray = NDArray[np.float64]
@@ -89,6 +91,14 @@ class CollisionRaster:
         if safety_half not in per_grid:
             per_grid[safety_half] = CollisionRaster._build(grid, safety_half)
         return per_grid[safety_half]
+
+    @staticmethod
+    def grown(grid: OccupancyGrid, px: int) -> CollisionRaster:
+        """The collision raster of ``grid`` with every land cell grown by ``px`` cells each way (off the map is
+        land; no safety window): a point clear of it is at least ``px`` from the original land."""
+        size = 2 * px + 1
+        occ = ndimage.binary_dilation(grid.occ, structure=np.ones((size, size), bool), border_value=1)
+        return CollisionRaster.build(OccupancyGrid(occ, f"{grid.name}-grown-{px}"), 0)
 
     @staticmethod
     def _build(grid: OccupancyGrid, safety_half: int) -> CollisionRaster:
@@ -246,11 +256,12 @@ class CollisionRaster:
         """Range (px) along heading ``phi`` from each point to the first obstacle or off-map square it touches,
         capped at ``max_range``: exact under the collision semantics (``usvnav.maps.raycast``), one compiled pass
         over all rays. The formation's sensor keeps :meth:`ray_ranges`."""
-        from usvnav.maps.raycast import cast_rays
+        from usvnav.maps.raycast import cast_rays, cast_rays_serial
 
         x, y, phi = np.broadcast_arrays(*(np.asarray(v, np.float64) for v in (x, y, phi)))
         out = np.empty(x.size)
-        cast_rays(self._ray_table(), _PAD, x.ravel(), y.ravel(), phi.ravel(), float(max_range), EPS, out)
+        cast = cast_rays if x.size >= _PARALLEL_RAYS else cast_rays_serial
+        cast(self._ray_table(), _PAD, x.ravel(), y.ravel(), phi.ravel(), float(max_range), EPS, out)
         return out.reshape(x.shape)
 
     def exact_ray_fans(

@@ -185,6 +185,23 @@ def cast_rays(
 
 
 @njit(cache=True, nogil=True)
+def cast_rays_serial(
+    table: NDArray[np.uint8],
+    pad: int,
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    phi: NDArray[np.float64],
+    max_range: float,
+    eps: float,
+    out: NDArray[np.float64],
+) -> None:
+    """:func:`cast_rays` on the calling thread: for the few rays of one env step (a thread pool's start-up costs
+    more than they do, and more still with other processes on the cores)."""
+    for k in range(x.size):
+        out[k] = _cast(table, pad, x[k], y[k], math.cos(phi[k]), math.sin(phi[k]), max_range, eps)
+
+
+@njit(cache=True, nogil=True)
 def _keeps_clear(
     table: NDArray[np.uint8],
     pad: int,
