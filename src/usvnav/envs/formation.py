@@ -21,7 +21,16 @@ from numpy.typing import NDArray
 
 from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.envs.kinematics import advance, wrap_angle
-from usvnav.envs.shape import PAIRS, in_narrows, land_between, pair_distances, range_error, reform_report
+from usvnav.envs.shape import (
+    NARROWS_CAP,
+    PAIRS,
+    in_narrows,
+    land_between,
+    pair_distances,
+    passage_width,
+    range_error,
+    reform_report,
+)
 from usvnav.envs.viability import ViabilityTable
 from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
 from usvnav.maps.geodesic import geodesic_lookup
@@ -181,6 +190,27 @@ class FormationConfig:
     sequence of ``shield`` steps (each vessel on its own), the three next positions stay ``min_separation``
     apart, or the leader reaches the goal; acting and the TD target use only those (when none is, those safe
     for the most vessels). The MDP is unchanged; the shield removes the actions that lead into land for sure."""
+    shape_shield: Literal["off", "ranges", "rigid"] = "off"
+    """usvnav's addition, off in the paper's MDP: the shield (``shield`` >= 1) also keeps the shape. "ranges": among
+    the joint actions it allows, only those after which the summed range error of the three pairs (px outside D1,
+    D2, D3) is at most ``max(least allowed, now - shape_reform_px)``: in shape the formation stays in shape unless
+    no safe joint action does (then it deforms the least), out of shape it closes at least ``shape_reform_px`` a
+    step where it can. "rigid": the same, and in shape the spread of the three headings never grows where some
+    allowed joint action keeps it (equal headings: all three turn alike, which translates the triangle exactly), so
+    the shape drifts towards no edge of its ranges. Separations the reward would have to undo are never sailed; the
+    learner picks among the rest."""
+    shape_shield_narrows: bool = False
+    """With ``shape_shield``: keep the shape in the narrows too. False (default): where the leader is in the narrows
+    (open water across its track narrower than D3 max, :func:`usvnav.envs.shape.in_narrows`, the solve rule's
+    narrows) the shield lets the shape go, so the formation can shrink into a column where the triangle cannot
+    pass; once out, the re-forming pace applies."""
+    shape_reform_px: float = 5.0
+    """With ``shape_shield``: the least decrease (px per step) of the summed range error the shield asks of a
+    formation out of shape, where some allowed joint action achieves it."""
+    shield_margin: int = 0
+    """usvnav's addition: the shield's collision lookahead treats land grown by this many px as land (the real
+    collision test is unchanged), so the formation keeps that clearance wherever the shield has a choice (Fig.
+    14(b)'s larger safety margin)."""
     progress_metric: Literal["geodesic", "turning"] = "geodesic"
     """Distance-to-go of the ``progress`` reward term: "geodesic" (fast marching through water, px) or "turning"
     (fewest steps on the turning-limited pose lattice of :mod:`usvnav.envs.viability`, times ``speed``): the
@@ -236,6 +266,14 @@ class FormationConfig:
             isinstance(self.viability_cell, int | float) and 0.5 <= self.viability_cell <= 10
         ):
             raise ValueError(f"viability_cell must be a lattice cell of 0.5 to 10 px, got {self.viability_cell!r}")
+        if (self.shape_shield != "off" or self.shield_margin) and not self.shield:
+            raise ValueError("shape_shield and shield_margin extend the shield: set shield >= 1 too")
+        if not (math.isfinite(self.shape_reform_px) and 0.0 <= self.shape_reform_px <= 100.0):
+            raise ValueError(f"shape_reform_px must be a number of px in [0, 100], got {self.shape_reform_px!r}")
+        if isinstance(self.shield_margin, bool) or not isinstance(self.shield_margin, int):
+            raise ValueError(f"shield_margin must be a whole number of px, got {self.shield_margin!r}")
+        if not 0 <= self.shield_margin <= 20:
+            raise ValueError(f"shield_margin must be 0 to 20 px, got {self.shield_margin!r}")
         if self.viability and not self.shield:
             raise ValueError("viability extends the shield: set shield >= 1 too")
         if not (math.isfinite(self.solve_clearance_px) and 0.0 <= self.solve_clearance_px <= 100.0):
@@ -255,6 +293,13 @@ POSITION_RULES = ("f2_above_leader", "f2_above_f1", "leader_right_of_f1")
 """Eq. (15) as the README resolves it: follower 2 has greater y than the leader and than follower 1; the leader
 has greater x than follower 1 (the paper prints the three cases with inconsistent indices; this set is the
 resolution). See ``FormationConfig.position_frame`` for the same rules in the leader's frame."""
+
+
+def _heading_spread(phi: FloatArray) -> FloatArray:
+    """The largest pairwise difference (rad, wrapped) of the three headings in the last axis of ``phi``."""
+    d = [np.abs(wrap_angle(phi[..., i] - phi[..., j])) for i, j in PAIRS]
+    result: FloatArray = np.maximum(np.maximum(d[0], d[1]), d[2])
+    return result
 
 
 def broken_rules(
@@ -317,6 +362,10 @@ class FormationCore(BatchedCore):
             gy, gx = np.gradient(self._geodesic.astype(np.float64))
             self._downhill = np.arctan2(-gy, -gx)
         self.shielded = bool(self.config.shield)
+        self._shield_raster = (
+            CollisionRaster.grown(grid, self.config.shield_margin) if self.config.shield_margin else self.raster
+        )
+        """What the shield's lookahead tests moves against (land grown by ``shield_margin``)."""
         self.final_mask = self.mask.copy()
         self._viability: ViabilityTable | None = None
         self._turning: ViabilityTable | None = None
@@ -588,14 +637,15 @@ class FormationCore(BatchedCore):
         gx, gy, gh = self.scenario.goal[0], self.scenario.goal[1], self.scenario.goal_half
         vx, vy, vphi = x.ravel(), y.ravel(), phi.ravel()  # (3n,) vessel poses, leader first in each formation
         leader = np.arange(vx.size) % 3 == 0
+        raster = self._shield_raster
         # First step for every vessel: next positions, clear or not, the leader into the goal or not.
         qx1, qy1, ph1 = advance(vx[:, None], vy[:, None], vphi[:, None], dphi, cfg.speed)
         x0, y0 = np.repeat(vx, 3), np.repeat(vy, 3)
-        hit1 = self.raster.move_checks(x0, y0, qx1.ravel(), qy1.ravel())[0].reshape(-1, 3)
+        hit1 = raster.move_checks(x0, y0, qx1.ravel(), qy1.ravel())[0].reshape(-1, 3)
         goal1 = segment_hits_box(x0, y0, qx1.ravel(), qy1.ravel(), gx, gy, gh).reshape(-1, 3) & leader[:, None]
         clear1 = ~hit1
         safe = clear1.copy()  # (3n, first action); deeper levels below for vessels near land
-        near = np.flatnonzero(self.raster.clearance(vx, vy) <= cfg.shield * cfg.speed + 2.0)
+        near = np.flatnonzero(raster.clearance(vx, vy) <= cfg.shield * cfg.speed + 2.0)
         if cfg.shield > 1 and near.size:
             px, py, ph = qx1[near], qy1[near], ph1[near]  # (m, leaves)
             alive = clear1[near]
@@ -607,7 +657,7 @@ class FormationCore(BatchedCore):
                     v.reshape(near.size, -1)
                     for v in advance(px[..., None], py[..., None], ph[..., None], dphi, cfg.speed)
                 )
-                hit = self.raster.move_checks(sx.ravel(), sy.ravel(), px.ravel(), py.ravel())[0].reshape(px.shape)
+                hit = raster.move_checks(sx.ravel(), sy.ravel(), px.ravel(), py.ravel())[0].reshape(px.shape)
                 alive, done = np.repeat(alive, 3, axis=-1), np.repeat(done, 3, axis=-1)
                 alive &= done | ~hit
                 arrive = segment_hits_box(sx.ravel(), sy.ravel(), px.ravel(), py.ravel(), gx, gy, gh)
@@ -637,7 +687,44 @@ class FormationCore(BatchedCore):
         finishes = leader_goal[:, JOINT_TABLE[:, 0]] & clear3[:, vessels, JOINT_TABLE].all(axis=-1) & apart
         # Where no joint action is safe for all three, keep those that are safe for the most vessels.
         mask: BoolArray = (n_safe == n_safe.max(axis=1, keepdims=True)) | finishes
+        if cfg.shape_shield != "off":
+            shaped = self._keep_shape(mask, x, y, nx, ny)
+            if cfg.shape_shield == "rigid":
+                shaped = self._keep_headings(shaped, x, y, phi)
+            if not cfg.shape_shield_narrows:
+                # Port plus starboard is at least twice the clearance: only leaders closer than half of D3 max
+                # to land (+1 px: the clearance lookup may overestimate by < 1 px) can be in the narrows.
+                d3_max = float(self._hi[2])
+                near = np.flatnonzero(self.raster.clearance(x[:, 0], y[:, 0]) < d3_max / 2 + 1.0)
+                leader = x[near, 0], y[near, 0], phi[near, 0]
+                width = passage_width(self.raster, *leader, NARROWS_CAP * d3_max, exact=True)
+                narrows = near[width < d3_max]
+                shaped[narrows] = mask[narrows]
+            mask = shaped
         return mask
+
+    def _keep_shape(self, mask: BoolArray, x: FloatArray, y: FloatArray, nx: FloatArray, ny: FloatArray) -> BoolArray:
+        """``mask`` (n, 27) cut to the joint actions that keep or regain the shape (``shape_shield``): summed range
+        error after the action (``nx``, ``ny``: (n, 27, 3) next positions) at most ``max(least allowed, now -
+        shape_reform_px)``. Never empty where ``mask`` is not."""
+        now = np.abs(range_error(pair_distances(x, y), self._lo, self._hi)).sum(axis=1)  # (n,)
+        after = np.abs(range_error(pair_distances(nx, ny), self._lo, self._hi)).sum(axis=-1)  # (n, 27)
+        least = np.where(mask, after, np.inf).min(axis=1)
+        bound = np.maximum(least, now - self.config.shape_reform_px)
+        kept: BoolArray = mask & (after <= bound[:, None] + 1e-9)
+        return kept
+
+    def _keep_headings(self, mask: BoolArray, x: FloatArray, y: FloatArray, phi: FloatArray) -> BoolArray:
+        """``mask`` (n, 27) cut, for formations in shape, to the joint actions after which the spread of the three
+        headings (largest pairwise difference) is no larger than now, where one is allowed (``shape_shield`` =
+        "rigid"). Never empty where ``mask`` is not."""
+        in_shape = self.pairs_in_range(pair_distances(x, y)).all(axis=1)  # (n,)
+        now = _heading_spread(phi)  # (n,)
+        after = _heading_spread(phi[:, None, :] + VESSEL_ACTIONS_RAD[JOINT_TABLE][None])  # (n, 27)
+        keeps = mask & (after <= now[:, None] + 1e-9)
+        use: BoolArray = np.asarray(in_shape & keeps.any(axis=1), bool)
+        result: BoolArray = np.where(use[:, None], keeps, mask)
+        return result
 
     def geodesic_px(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Geodesic distance (px) from points to the goal area, read from the cell under each point."""

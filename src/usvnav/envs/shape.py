@@ -43,11 +43,15 @@ def range_error(d: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
     return result
 
 
-def passage_width(raster: CollisionRaster, x: FloatArray, y: FloatArray, phi: FloatArray, cap: float) -> FloatArray:
+def passage_width(
+    raster: CollisionRaster, x: FloatArray, y: FloatArray, phi: FloatArray, cap: float, exact: bool = False
+) -> FloatArray:
     """Width (px) of open water across a track: the range to land abeam to port plus to starboard, each capped at
-    ``cap``."""
-    port = raster.ray_ranges(x, y, phi + np.pi / 2, cap)
-    starboard = raster.ray_ranges(x, y, phi - np.pi / 2, cap)
+    ``cap``; by the range sensor's sphere tracing (at most 2 px short, the metrics' reading) or, ``exact``, by the
+    compiled exact caster (the shield's)."""
+    ranges = raster.exact_ray_ranges if exact else raster.ray_ranges
+    port = ranges(x, y, phi + np.pi / 2, cap)
+    starboard = ranges(x, y, phi - np.pi / 2, cap)
     result: FloatArray = port + starboard
     return result
 
