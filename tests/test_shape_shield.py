@@ -137,10 +137,28 @@ def test_the_shield_margin_keeps_its_px_from_land_where_it_can():
         assert mask[~f2_port].all()
 
 
-def test_shape_shield_and_margin_need_the_shield():
-    with pytest.raises(ValueError, match="extend the shield"):
-        FormationConfig(shape_shield="ranges")
-    with pytest.raises(ValueError, match="extend the shield"):
-        FormationConfig(shield_margin=2)
+def test_without_the_shield_the_shape_shield_and_margin_do_nothing():
+    # A scenario that sets them (fig14a) trained with --shield 0: no mask, every joint action allowed.
+    core = make_formation_core(4, map="simple", speed=30.0, shield=0, shape_shield="rigid", shield_margin=3)
+    assert not core.shielded and core.mask.all()
     with pytest.raises(ValueError, match="shield_margin"):
         FormationConfig(shield=1, shield_margin=-1)
+
+
+@pytest.mark.slow
+def test_the_flexible_formation_learns_to_arrive_in_shape_on_the_one_obstacle_map(tmp_path):
+    # The scenario's defaults (the rigid shape shield and the 3 px margin among them), seed 0: the greedy policy
+    # arrives collision-free in shape, never leaves its ranges outside the narrows and keeps 3 px from land.
+    import json
+
+    from cli_helpers import run_cli
+
+    run = tmp_path / "f"
+    r = run_cli("train", "formation", "--scenario", "fig14a", "--seed", "0", "--episodes", "20000", "--out", str(run))
+    assert r.returncode == 0, r.stderr
+    r = run_cli("eval", str(run))
+    assert r.returncode == 0, r.stderr
+    m = json.loads((run / "eval.json").read_text())["metrics"]
+    assert m["solved"] and m["reform"]["arrives_in_shape"] and m["reform"]["re_formed"]
+    assert m["reform"]["fraction_in_shape_outside_narrows"] >= 0.8
+    assert m["min_clearance_px"] >= 3.0

@@ -191,7 +191,8 @@ class FormationConfig:
     apart, or the leader reaches the goal; acting and the TD target use only those (when none is, those safe
     for the most vessels). The MDP is unchanged; the shield removes the actions that lead into land for sure."""
     shape_shield: Literal["off", "ranges", "rigid"] = "off"
-    """usvnav's addition, off in the paper's MDP: the shield (``shield`` >= 1) also keeps the shape. "ranges": among
+    """usvnav's addition, off in the paper's MDP: the shield also keeps the shape (with ``shield`` 0, no shield, it
+    does nothing). "ranges": among
     the joint actions it allows, only those after which the summed range error of the three pairs (px outside D1,
     D2, D3) is at most ``max(least allowed, now - shape_reform_px)``: in shape the formation stays in shape unless
     no safe joint action does (then it deforms the least), out of shape it closes at least ``shape_reform_px`` a
@@ -209,8 +210,8 @@ class FormationConfig:
     formation out of shape, where some allowed joint action achieves it."""
     shield_margin: int = 0
     """usvnav's addition: the shield's collision lookahead treats land grown by this many px as land (the real
-    collision test is unchanged), so the formation keeps that clearance wherever the shield has a choice (Fig.
-    14(b)'s larger safety margin)."""
+    collision test is unchanged; with ``shield`` 0 it does nothing), so the formation keeps that clearance wherever
+    the shield has a choice (Fig. 14(b)'s larger safety margin)."""
     progress_metric: Literal["geodesic", "turning"] = "geodesic"
     """Distance-to-go of the ``progress`` reward term: "geodesic" (fast marching through water, px) or "turning"
     (fewest steps on the turning-limited pose lattice of :mod:`usvnav.envs.viability`, times ``speed``): the
@@ -266,8 +267,6 @@ class FormationConfig:
             isinstance(self.viability_cell, int | float) and 0.5 <= self.viability_cell <= 10
         ):
             raise ValueError(f"viability_cell must be a lattice cell of 0.5 to 10 px, got {self.viability_cell!r}")
-        if (self.shape_shield != "off" or self.shield_margin) and not self.shield:
-            raise ValueError("shape_shield and shield_margin extend the shield: set shield >= 1 too")
         if not (math.isfinite(self.shape_reform_px) and 0.0 <= self.shape_reform_px <= 100.0):
             raise ValueError(f"shape_reform_px must be a number of px in [0, 100], got {self.shape_reform_px!r}")
         if isinstance(self.shield_margin, bool) or not isinstance(self.shield_margin, int):
