@@ -58,11 +58,17 @@ FLEXIBLE_SHAPE: dict[str, Any] = {
     "shape_nominal": -0.5,
     "arrival_in_shape": 10.0,
     "lr": 3e-3,
+    "shape_shield": "rigid",
 }
-"""What makes the flexible formation keep and regain its shape (docs/results/flexible_reform.md): the followers in
+"""What makes the flexible formation keep and regain its shape (docs/results/flexible_reform.md): the shield keeps
+the shape outside the narrows (in shape, only joint actions that stay in range and do not spread the headings,
+unless none is safe; out of shape, at least 5 px of range error closed a step where possible), the followers in
 the leader's frame in the observation, a graded pull towards the start triangle's pair distances (-0.5 per unit of
 summed error, each pair's error a fraction of its range's maximum), +10 for arriving in shape, and a learning rate
 of 0.003 (at 0.01 the greedy policy kept and lost the shape from one evaluation to the next)."""
+PAPER_MAP_MARGIN = 3
+"""px of land the shield keeps clear on the paper's maps, where Fig. 14 asks a larger safety margin than the fixed
+shape's (the harbour entrances leave no 3 px either side: Portsmouth's route passes 2 px from land)."""
 FLEXIBLE_AIDS: dict[str, Any] = {"progress": FLEXIBLE_PROGRESS, "shield": FLEXIBLE_SHIELD, **FLEXIBLE_SHAPE}
 """Every flexible scenario's additions to the paper's MDP and learner."""
 
@@ -75,6 +81,8 @@ def _formation(fig: int, letter: str, map_name: str, mode: str) -> NamedScenario
             settings["random_start"] = True
         if map_name == "dense":
             settings["viability"] = NARROW_VIABILITY
+        else:  # on dense the margin closed the gaps the formation must thread (every greedy rollout collided)
+            settings["shield_margin"] = PAPER_MAP_MARGIN
     return NamedScenario(
         f"fig{fig}{letter}", f"Fig. {fig}({letter})", "formation", f"formation, {mode} shape, map {map_name}", settings
     )
