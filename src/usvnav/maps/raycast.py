@@ -166,8 +166,7 @@ def _cast_group(
                     c3, s3 = c[k3], s[k3]
 
 
-@njit(cache=True, nogil=True, parallel=True)
-def cast_rays(
+def _cast_each(
     table: NDArray[np.uint8],
     pad: int,
     x: NDArray[np.float64],
@@ -184,21 +183,11 @@ def cast_rays(
         out[k] = _cast(table, pad, x[k], y[k], math.cos(phi[k]), math.sin(phi[k]), max_range, eps)
 
 
-@njit(cache=True, nogil=True)
-def cast_rays_serial(
-    table: NDArray[np.uint8],
-    pad: int,
-    x: NDArray[np.float64],
-    y: NDArray[np.float64],
-    phi: NDArray[np.float64],
-    max_range: float,
-    eps: float,
-    out: NDArray[np.float64],
-) -> None:
-    """:func:`cast_rays` on the calling thread: for the few rays of one env step (a thread pool's start-up costs
-    more than they do, and more still with other processes on the cores)."""
-    for k in range(x.size):
-        out[k] = _cast(table, pad, x[k], y[k], math.cos(phi[k]), math.sin(phi[k]), max_range, eps)
+cast_rays = njit(cache=True, nogil=True, parallel=True)(_cast_each)
+"""The rays over the cores (numba's thread pool)."""
+cast_rays_serial = njit(cache=True, nogil=True)(_cast_each)
+"""The same on the calling thread: for the few rays of one env step (a thread pool's start-up costs more than they
+do, and more still with other processes on the cores)."""
 
 
 @njit(cache=True, nogil=True)
