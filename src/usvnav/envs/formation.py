@@ -192,14 +192,13 @@ class FormationConfig:
     for the most vessels). The MDP is unchanged; the shield removes the actions that lead into land for sure."""
     shape_shield: Literal["off", "ranges", "rigid"] = "off"
     """usvnav's addition, off in the paper's MDP: the shield also keeps the shape (with ``shield`` 0, no shield, it
-    does nothing). "ranges": among
-    the joint actions it allows, only those after which the summed range error of the three pairs (px outside D1,
-    D2, D3) is at most ``max(least allowed, now - shape_reform_px)``: in shape the formation stays in shape unless
-    no safe joint action does (then it deforms the least), out of shape it closes at least ``shape_reform_px`` a
-    step where it can. "rigid": the same, and in shape the spread of the three headings never grows where some
-    allowed joint action keeps it (equal headings: all three turn alike, which translates the triangle exactly), so
-    the shape drifts towards no edge of its ranges. Separations the reward would have to undo are never sailed; the
-    learner picks among the rest."""
+    does nothing). "ranges": among the joint actions it allows, only those after which the summed range error of
+    the three pairs (px outside D1, D2, D3) is at most ``max(least allowed, now - shape_reform_px)``: in shape the
+    formation stays in shape unless no safe joint action does (then it deforms the least), out of shape it closes
+    at least ``shape_reform_px`` a step where it can. "rigid": the same, and in shape the spread of the three
+    headings never grows where some allowed joint action keeps it (equal headings: all three turn alike, which
+    translates the triangle exactly), so the shape drifts towards no edge of its ranges. Separations the reward
+    would have to undo are never sailed; the learner picks among the rest."""
     shape_shield_narrows: bool = False
     """With ``shape_shield``: keep the shape in the narrows too. False (default): where the leader is in the narrows
     (open water across its track narrower than D3 max, :func:`usvnav.envs.shape.in_narrows`, the solve rule's
@@ -687,37 +686,36 @@ class FormationCore(BatchedCore):
         # Where no joint action is safe for all three, keep those that are safe for the most vessels.
         mask: BoolArray = (n_safe == n_safe.max(axis=1, keepdims=True)) | finishes
         if cfg.shape_shield != "off":
-            shaped = self._keep_shape(mask, x, y, nx, ny)
+            error = np.abs(range_error(pair_distances(x, y), self._lo, self._hi)).sum(axis=1)  # (n,) px now
+            shaped = self._keep_shape(mask, error, nx, ny)
             if cfg.shape_shield == "rigid":
-                shaped = self._keep_headings(shaped, x, y, phi)
+                shaped = self._keep_headings(shaped, error == 0.0, phi)
             if not cfg.shape_shield_narrows:
                 # Port plus starboard is at least twice the clearance: only leaders closer than half of D3 max
                 # to land (+1 px: the clearance lookup may overestimate by < 1 px) can be in the narrows.
                 d3_max = float(self._hi[2])
-                near = np.flatnonzero(self.raster.clearance(x[:, 0], y[:, 0]) < d3_max / 2 + 1.0)
-                leader = x[near, 0], y[near, 0], phi[near, 0]
+                close = np.flatnonzero(self.raster.clearance(x[:, 0], y[:, 0]) < d3_max / 2 + 1.0)
+                leader = x[close, 0], y[close, 0], phi[close, 0]
                 width = passage_width(self.raster, *leader, NARROWS_CAP * d3_max, exact=True)
-                narrows = near[width < d3_max]
+                narrows = close[width < d3_max]
                 shaped[narrows] = mask[narrows]
             mask = shaped
         return mask
 
-    def _keep_shape(self, mask: BoolArray, x: FloatArray, y: FloatArray, nx: FloatArray, ny: FloatArray) -> BoolArray:
+    def _keep_shape(self, mask: BoolArray, error: FloatArray, nx: FloatArray, ny: FloatArray) -> BoolArray:
         """``mask`` (n, 27) cut to the joint actions that keep or regain the shape (``shape_shield``): summed range
-        error after the action (``nx``, ``ny``: (n, 27, 3) next positions) at most ``max(least allowed, now -
-        shape_reform_px)``. Never empty where ``mask`` is not."""
-        now = np.abs(range_error(pair_distances(x, y), self._lo, self._hi)).sum(axis=1)  # (n,)
+        error after the action (``nx``, ``ny``: (n, 27, 3) next positions) at most ``max(least allowed, error -
+        shape_reform_px)``, ``error`` (n,) the summed range error now. Never empty where ``mask`` is not."""
         after = np.abs(range_error(pair_distances(nx, ny), self._lo, self._hi)).sum(axis=-1)  # (n, 27)
         least = np.where(mask, after, np.inf).min(axis=1)
-        bound = np.maximum(least, now - self.config.shape_reform_px)
+        bound = np.maximum(least, error - self.config.shape_reform_px)
         kept: BoolArray = mask & (after <= bound[:, None] + 1e-9)
         return kept
 
-    def _keep_headings(self, mask: BoolArray, x: FloatArray, y: FloatArray, phi: FloatArray) -> BoolArray:
-        """``mask`` (n, 27) cut, for formations in shape, to the joint actions after which the spread of the three
-        headings (largest pairwise difference) is no larger than now, where one is allowed (``shape_shield`` =
-        "rigid"). Never empty where ``mask`` is not."""
-        in_shape = self.pairs_in_range(pair_distances(x, y)).all(axis=1)  # (n,)
+    def _keep_headings(self, mask: BoolArray, in_shape: BoolArray, phi: FloatArray) -> BoolArray:
+        """``mask`` (n, 27) cut, for the formations ``in_shape``, to the joint actions after which the spread of the
+        three headings (largest pairwise difference) is no larger than now, where one is allowed (``shape_shield``
+        = "rigid"). Never empty where ``mask`` is not."""
         now = _heading_spread(phi)  # (n,)
         after = _heading_spread(phi[:, None, :] + VESSEL_ACTIONS_RAD[JOINT_TABLE][None])  # (n, 27)
         keeps = mask & (after <= now[:, None] + 1e-9)
