@@ -28,6 +28,9 @@ _CORES: dict[str, type[BatchedCore]] = {
     "generalist": GeneralistCore,
 }
 
+ACTION_DIMS: dict[str, int] = {kind: core.action_dim for kind, core in _CORES.items()}
+"""Task name -> dimensions of its continuous action (0: discrete actions only)."""
+
 
 def make_core(
     config: EnvConfig,
@@ -61,6 +64,7 @@ def register_envs() -> None:
 register_envs()
 
 __all__ = [
+    "ACTION_DIMS",
     "ENV_CONFIGS",
     "FORMATION_ID",
     "SINGLE_ACTIONS_DEG",

@@ -47,6 +47,8 @@ class BatchedCore:
     """"single" or "formation": the name of the task in run configs and eval JSON."""
     vessel_names: ClassVar[tuple[str, ...]] = ()
     n_actions: ClassVar[int] = 0
+    action_dim: ClassVar[int] = 0
+    """Dimensions of the continuous action (:meth:`step_continuous`), one heading change per vessel; 0: none."""
     needs_scenario: ClassVar[bool] = True
     """Whether the core plays the map's one mission (False: the core draws its own missions)."""
     obs_dim = 0
@@ -98,6 +100,30 @@ class BatchedCore:
 
     def step(self, actions: NDArray[np.integer]) -> StepBatch:
         raise NotImplementedError
+
+    def turn_limits_rad(self) -> FloatArray:
+        """(``action_dim``,) the largest heading change of each vessel in one step (rad): a continuous action of 1
+        turns by it anticlockwise, -1 clockwise."""
+        raise NotImplementedError(f"the {self.kind} task has no continuous action")
+
+    def step_turns(self, dphi: FloatArray) -> StepBatch:
+        """Advance all N episodes by the heading changes ``dphi`` (rad, (N,) or (N, vessels), within the turn
+        limits): the physics of both :meth:`step` (a discrete action is a table's turn) and
+        :meth:`step_continuous`."""
+        raise NotImplementedError(f"the {self.kind} task has no continuous action")
+
+    def step_continuous(self, actions: NDArray[np.floating]) -> StepBatch:
+        """Advance all N episodes by continuous actions (N, ``action_dim``) in [-1, 1], each vessel's heading
+        change as a fraction of its turn limit (values beyond +-1 are clipped to it; NaN is refused)."""
+        u = np.asarray(actions, np.float64)
+        if u.shape != (self.num_envs, self.action_dim) or not self.action_dim:
+            raise ValueError(
+                f"expected continuous actions of shape ({self.num_envs}, {self.action_dim}), got {u.shape}"
+            )
+        if not np.isfinite(u).all():
+            raise ValueError("continuous actions must be finite numbers in [-1, 1]")
+        dphi = np.clip(u, -1.0, 1.0) * self.turn_limits_rad()
+        return self.step_turns(dphi[:, 0] if self.action_dim == 1 else dphi)
 
     def in_shape_fraction(self, path: FloatArray) -> float:
         """Fraction of the poses of a rollout ``path`` (T + 1, vessels, 3) in which the vessels keep their

@@ -329,6 +329,7 @@ class FormationCore(BatchedCore):
     vessel_names = VESSEL_NAMES
     obs_dim = FORMATION_OBS_DIM
     n_actions = N_JOINT
+    action_dim = 3
 
     def __init__(
         self,
@@ -550,13 +551,19 @@ class FormationCore(BatchedCore):
         return lo, np.ones(self.obs_dim, np.float32)
 
     # ------------------------------------------------------------------ step
+    def turn_limits_rad(self) -> FloatArray:
+        return np.full(3, math.radians(self.config.max_turn_deg))
+
     def step(self, actions: NDArray[np.integer]) -> StepBatch:
         """Advance all N formations by one joint action each (0..26)."""
-        a = self._check_actions(actions)
+        return self.step_turns(VESSEL_ACTIONS_RAD[JOINT_TABLE[self._check_actions(actions)]])
+
+    def step_turns(self, dphi: FloatArray) -> StepBatch:
+        """Advance all N formations by each vessel's heading change ``dphi`` (N, 3) (rad). The shield's mask is
+        over the 27 joint actions: a continuous learner's actions are not shielded."""
         cfg = self.config
         rc = cfg.rewards
         gx, gy = self.scenario.goal
-        dphi = VESSEL_ACTIONS_RAD[JOINT_TABLE[a]]  # (N, 3)
         x, y, phi = self.x, self.y, self.phi
         x1, y1, phi1 = advance(x, y, phi, dphi, cfg.speed)
         hit, _ = self.raster.move_checks(x.ravel(), y.ravel(), x1.ravel(), y1.ravel())

@@ -86,10 +86,17 @@ def make_formation_core(num_envs: int, autoreset: bool = True, **kwargs: Any) ->
     return core
 
 
-def _spaces(core: BatchedCore) -> tuple[spaces.Box, spaces.Discrete]:
-    """The core's observation box and discrete actions."""
+def _spaces(core: BatchedCore, continuous: bool = False) -> tuple[spaces.Box, spaces.Discrete | spaces.Box]:
+    """The core's observation box and its discrete actions, or (``continuous``) its box of heading changes in
+    [-1, 1] per vessel (fractions of the turn limit)."""
     lo, hi = core.observation_bounds()
-    return spaces.Box(lo, hi, dtype=np.float32), spaces.Discrete(core.n_actions)
+    if continuous:
+        if not core.action_dim:
+            raise ValueError(f"the {core.kind} task has no continuous action")
+        act: spaces.Discrete | spaces.Box = spaces.Box(-1.0, 1.0, (core.action_dim,), np.float32)
+    else:
+        act = spaces.Discrete(core.n_actions)
+    return spaces.Box(lo, hi, dtype=np.float32), act
 
 
 class _CoreEnv(gym.Env[NDArray[np.float32], np.int64]):
@@ -101,11 +108,12 @@ class _CoreEnv(gym.Env[NDArray[np.float32], np.int64]):
     def _make(num_envs: int, autoreset: bool, **kwargs: Any) -> BatchedCore:
         raise NotImplementedError
 
-    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+    def __init__(self, render_mode: str | None = None, continuous: bool = False, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.core = self._make(1, False, **kwargs)
-        self.observation_space, self.action_space = _spaces(self.core)  # type: ignore[assignment]
+        self.continuous = bool(continuous)
+        self.observation_space, self.action_space = _spaces(self.core, self.continuous)  # type: ignore[assignment]
         self.render_mode = render_mode
         self._trail: list[np.ndarray] = []
 
@@ -128,9 +136,15 @@ class _CoreEnv(gym.Env[NDArray[np.float32], np.int64]):
         return self.core.mask[0].copy()
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
-        if isinstance(action, bool | np.bool_) or not self.action_space.contains(action):
+        if self.continuous:
+            # Any finite vector of the box's shape; values beyond [-1, 1] are clipped to the turn limit.
+            if np.shape(action) != self.action_space.shape:
+                raise ValueError(f"{action!r} invalid: not an action of {self.action_space}")
+            out = self.core.step_continuous(np.asarray(action, np.float64).reshape(1, -1))
+        elif isinstance(action, bool | np.bool_) or not self.action_space.contains(action):
             raise ValueError(f"{action!r} ({type(action).__name__}) invalid: not an action of {self.action_space}")
-        out = self.core.step(np.asarray([action], np.int64).reshape(1))
+        else:
+            out = self.core.step(np.asarray([action], np.int64).reshape(1))
         self._trail.append(self._poses())
         info = {
             "success": bool(out.success[0]),
@@ -169,6 +183,8 @@ class SingleUSVEnv(_CoreEnv):
 
     ## Action Space
     ``Discrete(13)``: heading change ``-60 + 10 * a`` degrees (0 = -60 deg, 6 = straight on, 12 = +60 deg).
+    With ``continuous=True``: ``Box(-1, 1, (1,))``, the heading change as a fraction of 60 deg (values beyond
+    +-1 are clipped), for continuous-action learners such as SAC.
 
     ## Observation Space
     ``Box(3,)`` float32, the paper's 3-feature state normalised:
@@ -229,7 +245,8 @@ class FormationUSVEnv(_CoreEnv):
     ## Action Space
     ``Discrete(27)``: joint action ``9 * a_leader + 3 * a_follower1 + a_follower2``, each ``a`` in
     ``{0: -10 deg, 1: 0 deg, 2: +10 deg}`` (0 = all turn clockwise, 13 = all straight on, 26 = all
-    anticlockwise; the paper's Table 3 numbers them 1..27).
+    anticlockwise; the paper's Table 3 numbers them 1..27). With ``continuous=True``: ``Box(-1, 1, (3,))``, each
+    vessel's heading change as a fraction of 10 deg (not shielded).
 
     ## Observation Space
     ``Box(9,)`` float32: ``(x_i / W, y_i / H, phi_i / pi)`` for the leader, follower 1 and follower 2 (eq. 11).
@@ -286,10 +303,11 @@ class _CoreVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[n
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
     _make: Any = None
 
-    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
+    def __init__(self, num_envs: int = 1, continuous: bool = False, **kwargs: Any) -> None:
         self.core = type(self)._make(num_envs, True, **kwargs)
         self.num_envs = num_envs
-        self.single_observation_space, self.single_action_space = _spaces(self.core)
+        self.continuous = bool(continuous)
+        self.single_observation_space, self.single_action_space = _spaces(self.core, self.continuous)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
 
@@ -312,7 +330,8 @@ class _CoreVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[n
     def step(  # type: ignore[override]
         self, actions: NDArray[np.int64]
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
-        out = self.core.step(np.asarray(actions))  # the core refuses non-integer, out-of-range or misshapen ones
+        # the core refuses non-integer, out-of-range or misshapen indices, and misshapen or NaN continuous actions
+        out = self.core.step_continuous(np.asarray(actions)) if self.continuous else self.core.step(np.asarray(actions))
         info: dict[str, Any] = {
             "success": out.success,
             "collision": out.collision,

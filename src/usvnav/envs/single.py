@@ -50,6 +50,8 @@ class SingleUSVConfig:
     """Half-size of the safety square in px (10 = the paper's 21 x 21 px square)."""
     random_start: bool = False
     """Start each episode at a random safe water cell with a random heading instead of the scenario start."""
+    random_start_share: float = 1.0
+    """With ``random_start``, the share of episodes that start at random; the others start at the scenario start."""
 
     @property
     def obs_dim(self) -> int:
@@ -59,6 +61,9 @@ class SingleUSVConfig:
         step_length("speed", self.speed)
         positive_int("max_steps", self.max_steps, maximum=MAX_EPISODE_STEPS)
         positive_int("safety_half", self.safety_half, minimum=0, maximum=MAX_STEP_PX)
+        share = self.random_start_share
+        if isinstance(share, bool) or not isinstance(share, int | float) or not 0.0 <= share <= 1.0:
+            raise ValueError(f"random_start_share must be a number in [0, 1], got {share!r}")
 
 
 class SingleUSVCore(BatchedCore):
@@ -73,6 +78,7 @@ class SingleUSVCore(BatchedCore):
     vessel_names = ("usv",)
     obs_dim = OBS_DIM
     n_actions = int(SINGLE_ACTIONS_DEG.size)
+    action_dim = 1
 
     def __init__(
         self,
@@ -116,6 +122,9 @@ class SingleUSVCore(BatchedCore):
             self.x[idx] = ix + rng.random(n)
             self.y[idx] = iy + rng.random(n)
             self.phi[idx] = rng.uniform(-math.pi, math.pi, n)
+            if self.config.random_start_share < 1.0:  # the rest from the scenario start (no draw at share 1)
+                at_start = idx[rng.random(n) >= self.config.random_start_share]
+                self.x[at_start], self.y[at_start], self.phi[at_start] = self.scenario.start
         else:
             self.x[idx], self.y[idx], self.phi[idx] = self.scenario.start
         self.steps[idx] = 0
@@ -147,13 +156,17 @@ class SingleUSVCore(BatchedCore):
             out[near] = segment_hits_box(x0[near], y0[near], x1[near], y1[near], gx, gy, h)
         return out
 
+    def turn_limits_rad(self) -> FloatArray:
+        return np.array([math.radians(self.config.max_turn_deg)])
+
     def step(self, actions: NDArray[np.integer]) -> StepBatch:
         """Advance all N vessels by one action each (indices into :data:`SINGLE_ACTIONS_DEG`)."""
-        a = self._check_actions(actions)
+        return self.step_turns(SINGLE_ACTIONS_RAD[self._check_actions(actions)])
+
+    def step_turns(self, dphi: FloatArray) -> StepBatch:
         cfg = self.config
         rc = cfg.rewards
         gx, gy = self.scenario.goal
-        dphi = SINGLE_ACTIONS_RAD[a]
         x, y, phi = self.x, self.y, self.phi
         x1, y1, phi1 = advance(x, y, phi, dphi, cfg.speed)
         collision, unsafe = self.raster.move_checks(x, y, x1, y1)
