@@ -6,9 +6,9 @@ The layers, lowest first (a module may import its own layer and those below, nev
     maps                                            grids, files, generation, coastlines, geometry, geodesic,
                                                     ray casting, procedural maps, missions
     envs                                            kinematics, rewards, the batched cores, Gymnasium/PettingZoo
-    dqn                                             network, replay, agent
-    presets, config, rollout, metrics, runs,        where the task and the learner meet
-    checkpoint, train
+    dqn, sac                                        the learners: network, replay, agents
+    presets, config, learners, rollout, metrics,    where the task and the learner meet
+    runs, checkpoint, train
     evaluate, planners, plots, export               what reads trained runs and maps
     experiments                                     the paper's scenarios and the reproduction report
     flags, cli                                      the command line
@@ -29,8 +29,8 @@ LAYERS: list[set[str]] = [
     {"io", "validate", "stats"},
     {"maps"},
     {"envs"},
-    {"dqn"},
-    {"presets", "config", "rollout", "metrics", "runs", "checkpoint", "train"},
+    {"dqn", "sac"},
+    {"presets", "config", "learners", "rollout", "metrics", "runs", "checkpoint", "train"},
     {"evaluate", "planners", "plots", "export"},
     {"experiments"},
     {"flags", "cli"},

@@ -44,6 +44,9 @@ class LoopState:
     wall_before_s: float = 0.0
     """Wall time spent by earlier processes of this run (a resumed run's clock continues)."""
     best_rank: int = 0
+    best_steps: int | None = None
+    """The episode length of the kept network's greedy rollout (``TrainConfig.keep_best``: the shortest that
+    solved the task)."""
     """The best greedy outcome so far, whose network an unsolved run keeps: 2 solved the task, 1 arrived
     collision-free without solving it (a formation out of shape), 0 none."""
 

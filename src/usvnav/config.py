@@ -15,17 +15,18 @@ import math
 import typing
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, fields, replace
-from typing import Any
+from typing import Any, Literal
 
 from usvnav.dqn import DQNConfig
-from usvnav.envs import ENV_CONFIGS, EnvConfig, make_core
+from usvnav.envs import ACTION_DIMS, ENV_CONFIGS, EnvConfig, make_core
 from usvnav.envs.core import BatchedCore
 from usvnav.envs.formation import FormationConfig
 from usvnav.envs.generalist import GeneralistConfig
 from usvnav.envs.single import SingleUSVConfig
 from usvnav.maps import DEFAULT_MAP, MapError, OccupancyGrid, load_map
 from usvnav.presets import paper_preset_for, preset
-from usvnav.validate import from_mapping, positive_int
+from usvnav.sac import SACConfig
+from usvnav.validate import check_literals, from_mapping, positive_int
 
 MAX_ACTIONS = 27
 """Most actions of any task (the formation's joint action)."""
@@ -43,8 +44,13 @@ class TrainConfig:
 
     env: EnvConfig = field(default_factory=SingleUSVConfig)
     """The task: a single USV or a formation, with its speed, rewards, episode length and learning aids."""
+    algo: Literal["dqn", "sac"] = "dqn"
+    """The learner: "dqn" (the paper's, discrete heading changes) or "sac" (Soft Actor-Critic, a continuous
+    heading change per vessel within its turn limit)."""
     dqn: DQNConfig = field(default_factory=DQNConfig)
-    """Learner hyperparameters."""
+    """DQN hyperparameters (``algo`` "dqn")."""
+    sac: SACConfig = field(default_factory=SACConfig)
+    """SAC hyperparameters (``algo`` "sac")."""
     map: str = DEFAULT_MAP
     """Named map or path to a .png/.npy map."""
     start: tuple[float, float, float] | None = field(
@@ -78,6 +84,9 @@ class TrainConfig:
     """Env steps between greedy evaluations from the scenario start."""
     solved_evals: int = 3
     """Stop once this many consecutive greedy evaluations solve the task (0: use the whole budget)."""
+    keep_best: bool = False
+    """Train the whole budget (no stop at the solved streak) and keep the network whose greedy rollout solved the
+    task in the fewest steps (the shortest route at constant speed); the first solved streak is still reported."""
     n_step: int = 1
     """n-step returns: each transition's target sums n discounted rewards before bootstrapping (1: the paper)."""
     init_from: str | None = None
@@ -98,6 +107,14 @@ class TrainConfig:
             positive_int(name, getattr(self, name))
         for name in ("learning_starts", "solved_evals", "seed"):
             positive_int(name, getattr(self, name), minimum=0)
+        check_literals(self)
+        if self.algo == "sac" and not ACTION_DIMS[self.env.kind]:
+            raise ValueError(f"the {self.env.kind} task has no continuous action: use --algo dqn")
+        if self.algo == "sac" and isinstance(self.env, FormationConfig) and self.env.shield:
+            raise ValueError(
+                "shield: the shield allows or forbids the 27 discrete joint actions, and SAC's continuous "
+                "actions are not shielded; give --shield 0 (and no shape shield) with --algo sac"
+            )
         positive_int("torch_threads", self.torch_threads, maximum=1024)
         gb = self.memory_budget_gb
         if isinstance(gb, bool) or not isinstance(gb, int | float) or not (math.isfinite(gb) and gb > 0):
@@ -129,9 +146,19 @@ class TrainConfig:
         return self.env.kind
 
     @property
+    def batch_size(self) -> int:
+        """Transitions per gradient update of the run's learner."""
+        return self.sac.sac_batch_size if self.algo == "sac" else self.dqn.batch_size
+
+    @property
+    def uses_torch(self) -> bool:
+        """Whether the learner runs on torch (its threads and ``device`` apply)."""
+        return self.algo == "sac" or self.dqn.backend == "torch"
+
+    @property
     def replay_ratio(self) -> float:
         """Sample-gradients per env step."""
-        return self.dqn.batch_size * self.updates_per_step / self.num_envs
+        return self.batch_size * self.updates_per_step / self.num_envs
 
     @property
     def eval_envs(self) -> int:
@@ -155,8 +182,9 @@ class TrainConfig:
         (online, target, gradients, optimiser state, a batch's activations), the envs, and the maps' tables
         (``map_cells``: the run's map; the generalist counts its own generated maps and mission pools)."""
         env, obs_dim, n_actions = self.env, self.env.obs_dim, MAX_ACTIONS
-        sizes = [obs_dim, *self.dqn.hidden, n_actions]
-        params = sum((a + 1) * b for a, b in zip(sizes, sizes[1:]))
+        hidden = self.sac.sac_hidden if self.algo == "sac" else self.dqn.hidden
+        sizes = [obs_dim, *hidden, n_actions]
+        params = sum((a + 1) * b for a, b in zip(sizes, sizes[1:])) * (3 if self.algo == "sac" else 1)
         if isinstance(env, GeneralistConfig):
             maps = env.train_maps + env.ria_maps + env.eval_maps
             map_cells = maps * env.map_size**2
@@ -165,7 +193,7 @@ class TrainConfig:
             pools = map_cells * 8.0  # geodesic fields of the progress term
         return {
             "replay": (self.memory + self.num_envs * self.n_step) * (2.0 * obs_dim * 4 + 32 + 2 * n_actions),
-            "networks": params * 4.0 * 5 + self.dqn.batch_size * 4.0 * sum(sizes) * 6,
+            "networks": params * 4.0 * 5 + self.batch_size * 4.0 * sum(sizes) * 6,
             "envs": (self.num_envs + self.eval_envs) * (obs_dim * 4.0 * 8 + n_actions * 16 + 256),
             "maps": map_cells * RASTER_BYTES_PER_CELL + pools,
         }
@@ -322,14 +350,29 @@ def _replace_paths(obj: Any, values: Mapping[str, Any]) -> Any:
     return replace(obj, **direct) if direct else obj
 
 
-def usvnav_defaults(kind: str, speed: float, mode: str = "flexible") -> TrainConfig:
+SAC_STEPS = 300_000
+"""SAC's env-step budget by default (about 100 s on 2 cores for a single USV)."""
+SAC_RANDOM_START_SHARE = 1.0
+"""SAC's share of episodes from random water cells by default (``random_start_share``; 0.5 measured no better on
+Fig. 10(b), worse on 10(c), docs/results/sac.md)."""
+
+
+def usvnav_defaults(kind: str, speed: float, mode: str = "flexible", algo: str = "dqn") -> TrainConfig:
     """usvnav's defaults for a task: the paper's network for this speed (Tables 1, 2, 4), gamma, epsilon, batch
     and memory, with 32 vessels in lockstep, 4 updates per vector step (replay ratio 8), lr 0.01, the target
-    copied every 500 updates and the Double DQN target (``benchmarks/scenarios.py`` measures the effect)."""
+    copied every 500 updates and the Double DQN target (``benchmarks/scenarios.py`` measures the effect). SAC
+    (``algo`` "sac") makes one update of its batch of 256 per vector step (the same replay ratio, 8), trains from
+    exploring starts for :data:`SAC_STEPS` env steps, and keeps the network of the shortest greedy route."""
     dqn = DQNConfig(**{**preset(paper_preset_for(kind, speed, mode))["dqn"], "lr": 1e-2, "double_dqn": True})
     base = TrainConfig(env=ENV_CONFIGS[kind](), dqn=replace(dqn, target_update=500))
     if kind == "formation":  # 27 joint actions and 9 features: a larger memory and budget (Tables 2, 4)
         base = replace(base, memory=100_000, episodes=200_000)
+    if algo == "sac":  # exploring starts, the whole budget, and the shortest route seen (docs/results/sac.md)
+        env = base.env
+        if isinstance(env, SingleUSVConfig):
+            env = replace(env, random_start=True, random_start_share=SAC_RANDOM_START_SHARE)
+        base = replace(base, algo="sac", env=env, updates_per_step=1, keep_best=True, max_env_steps=SAC_STEPS,
+                       episodes=10 * SAC_STEPS)  # fmt: skip
     return base
 
 
@@ -370,5 +413,5 @@ def resolve_config(kind: str, preset_name: str | None = None, settings: Mapping[
         base = generalist_defaults()
     else:
         speed = given.get("speed", ENV_CONFIGS[kind]().speed)
-        base = usvnav_defaults(kind, float(speed), str(given.get("mode", "flexible")))
+        base = usvnav_defaults(kind, float(speed), str(given.get("mode", "flexible")), str(given.get("algo", "dqn")))
     return apply_settings(base, settings or {})

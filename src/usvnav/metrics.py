@@ -86,10 +86,23 @@ def narrows_metrics(
     }
 
 
-def joint_action_rows(actions: NDArray[np.int64]) -> list[dict[str, Any]]:
+def joint_action_rows(actions: NDArray[Any], turns_deg: NDArray[np.float64] | None = None) -> list[dict[str, Any]]:
     """The paper's Table 3: per step, the joint action (0-based, and the paper's 1-based number) and the three
-    heading changes in degrees."""
+    heading changes in degrees. A continuous joint action has no number (None) and its turns are ``turns_deg``
+    (steps, 3)."""
     rows = []
+    if np.ndim(actions) == 2:
+        assert turns_deg is not None
+        for t, per in enumerate(turns_deg):
+            rows.append(
+                {
+                    "step": t + 1,
+                    "joint_action": None,
+                    "paper_index": None,
+                    **{f"{n}_deg": float(v) for n, v in zip(VESSEL_NAMES, per)},
+                }
+            )
+        return rows
     for t, a in enumerate(actions):
         per = VESSEL_ACTIONS_DEG[JOINT_TABLE[int(a)]]
         rows.append(
@@ -103,8 +116,17 @@ def joint_action_rows(actions: NDArray[np.int64]) -> list[dict[str, Any]]:
     return rows
 
 
+def _turns_deg(ro: Rollout) -> NDArray[np.float64]:
+    """(steps, vessels) heading changes of a rollout (deg), read from its path."""
+    turns: NDArray[np.float64] = np.degrees(wrap_angle(np.diff(ro.path[:, :, 2], axis=0)))
+    return turns
+
+
 def _single_extra(core: BatchedCore, ro: Rollout, metrics: dict[str, Any]) -> None:
-    metrics["heading_changes_deg"] = [float(SINGLE_ACTIONS_DEG[a]) for a in ro.actions]
+    if np.ndim(ro.actions) == 2:  # a continuous action: the turns sailed
+        metrics["heading_changes_deg"] = [float(v) for v in _turns_deg(ro)[:, 0]]
+    else:
+        metrics["heading_changes_deg"] = [float(SINGLE_ACTIONS_DEG[a]) for a in ro.actions]
 
 
 def _formation_extra(core: BatchedCore, ro: Rollout, metrics: dict[str, Any]) -> None:
@@ -115,7 +137,7 @@ def _formation_extra(core: BatchedCore, ro: Rollout, metrics: dict[str, Any]) ->
     metrics["min_clearance_px"] = min(m["min_clearance_px"] for m in metrics["vessels"].values())
     metrics["min_clearance_m"] = metrics["min_clearance_px"] * grid.metres_per_px
     metrics.update(formation_metrics(ro.path, core))
-    metrics["joint_actions"] = joint_action_rows(ro.actions)
+    metrics["joint_actions"] = joint_action_rows(ro.actions, _turns_deg(ro))
 
 
 TASK_METRICS: dict[str, Callable[[BatchedCore, Rollout, dict[str, Any]], None]] = {

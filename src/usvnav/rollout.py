@@ -8,7 +8,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.dqn import DQNAgent
-from usvnav.envs.core import BatchedCore
+from usvnav.envs.core import BatchedCore, StepBatch
+
+
+def apply_actions(core: BatchedCore, agent: Any, actions: NDArray[Any]) -> StepBatch:
+    """Step ``core`` by an agent's batched actions: indices of a discrete learner, or the (N, action_dim) vectors of
+    a continuous one (``agent.continuous``)."""
+    if getattr(agent, "continuous", False):
+        return core.step_continuous(actions)
+    return core.step(actions)
 
 
 class Rollout(NamedTuple):
@@ -19,8 +27,8 @@ class Rollout(NamedTuple):
     steps: int
     path: NDArray[np.float64]
     """(steps + 1, vessels, 3) poses ``(x, y, phi)``, start first."""
-    actions: NDArray[np.int64]
-    """(steps,) action indices taken."""
+    actions: NDArray[Any]
+    """(steps,) action indices taken, or (steps, action_dim) continuous actions."""
 
 
 def greedy_rollout(core: BatchedCore, agent: DQNAgent) -> Rollout:
@@ -30,9 +38,9 @@ def greedy_rollout(core: BatchedCore, agent: DQNAgent) -> Rollout:
     out = None
     for _ in range(core.config.max_steps):
         a = agent.greedy(core.observe(), core.mask if core.shielded else None)
-        out = core.step(a)
+        out = apply_actions(core, agent, a)
         path.append(core.poses(0))
-        actions.append(int(a[0]))
+        actions.append(a[0])
         if out.terminated[0] or out.truncated[0]:
             break
     assert out is not None
@@ -87,7 +95,7 @@ def greedy_paths(core: BatchedCore, agent: DQNAgent, lookahead: int = 0) -> Miss
             idx = np.flatnonzero(running)
             a[idx] = _lookahead_moves(core, agent, idx, a[idx], lookahead)
         decide += time.perf_counter() - t0
-        out = core.step(a)
+        out = apply_actions(core, agent, a)
         obs = out.obs  # no auto-reset: the observation reached
         success |= running & out.success
         collision |= running & out.collision

@@ -18,7 +18,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.config import TrainConfig
-from usvnav.dqn import make_agent
 from usvnav.io import atomic_write_bytes, atomic_write_json
 
 CONFIG = "config.json"
@@ -156,7 +155,9 @@ def load_agent(run_dir: str | Path, cfg: TrainConfig, obs_dim: int, n_actions: i
     path = Path(run_dir) / POLICY
     if not path.is_file():
         raise RunError(f"{path} not found: the run has no trained policy yet")
-    agent = make_agent(obs_dim, n_actions, cfg.dqn, np.random.default_rng(0), "cpu")
+    from usvnav.learners import make_learner
+
+    agent = make_learner(cfg, obs_dim, n_actions, np.random.default_rng(0), "cpu")
     load_policy_into(agent, path, str(path))
     return agent
 
@@ -179,6 +180,7 @@ def save_policy(
     meta: dict[str, Any] = {
         "format": POLICY_FORMAT,
         "kind": cfg.kind,
+        "algo": cfg.algo,
         "preset": cfg.preset,
         "map": cfg.map,
         "speed": cfg.env.speed,

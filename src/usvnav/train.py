@@ -1,7 +1,8 @@
-"""The training loop: where the batched environment, the DQN agent and logging meet.
+"""The training loop: where the batched environment, the learner (DQN or SAC) and logging meet.
 
 :func:`train` is Algorithm 2 (collect, learn, evaluate) around a run directory. N vessels are stepped in lockstep
-by the batched core; one forward pass picks all N actions; ``updates_per_step`` gradient updates follow each
+by the batched core; one forward pass picks all N actions (DQN: epsilon-greedy among the allowed ones; SAC: drawn
+from its policy, uniform in [-1, 1] before ``learning_starts``); ``updates_per_step`` gradient updates follow each
 vector step, so the replay ratio (sample-gradients per env step) is ``batch_size * updates_per_step / num_envs``.
 What surrounds the algorithm lives beside it in small objects: :class:`EpisodeLog` (``metrics.csv`` and the
 episode accumulators), :class:`GreedyEvaluator` (the periodic greedy rollout, the solved streak and the best
@@ -27,10 +28,11 @@ from usvnav import checkpoint as ckpt
 from usvnav import runs
 from usvnav.checkpoint import LoopState
 from usvnav.config import TrainConfig
-from usvnav.dqn import DQNAgent, ReplayMemory, make_agent
+from usvnav.dqn import DQNAgent, ReplayMemory
 from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.io import atomic_write_json
-from usvnav.rollout import greedy_missions, greedy_rollout
+from usvnav.learners import make_learner
+from usvnav.rollout import apply_actions, greedy_missions, greedy_rollout
 
 
 @dataclass
@@ -101,7 +103,7 @@ def _train_locked(
         raise FileExistsError(f"run directory {out} already holds a run (config.json); choose another --out")
     if tensorboard:
         Reporter.check_tensorboard()
-    if cfg.dqn.backend == "torch":  # before the maps and pools are built: a wrong device fails in a moment
+    if cfg.uses_torch:  # before the maps and pools are built: a wrong device fails in a moment
         from usvnav.dqn.torch_agent import check_device
 
         check_device(cfg.device)
@@ -113,10 +115,14 @@ def _train_locked(
     last_ckpt = time.perf_counter()
     try:
         with StopSignals() as stop:
-            while not state.solved and state.episodes < cfg.episodes and state.env_steps < step_budget:
+            while (
+                not (state.solved and not cfg.keep_best)
+                and state.episodes < cfg.episodes
+                and (state.env_steps < step_budget)
+            ):
                 # ---- collect: one batched forward pass, one batched env step
-                actions = agent.act(obs, cfg.epsilon, s.rng_act, mask if masked else None)
-                step = core.step(actions)
+                actions = s.explore(obs, mask if masked else None)
+                step = apply_actions(core, agent, actions)
                 final_mask = step.final_mask if masked else None
                 memory.add_step(obs, actions, step.reward, step.final_obs, step.terminated, step.truncated, final_mask)
                 obs, mask = step.obs, step.mask
@@ -126,7 +132,7 @@ def _train_locked(
                 if state.env_steps >= cfg.learning_starts:
                     with np.errstate(all="ignore"):  # a diverging loss is reported here, not as warnings
                         for _ in range(cfg.updates_per_step):
-                            loss = agent.update(memory.sample(cfg.dqn.batch_size, s.rng_replay))
+                            loss = agent.update(memory.sample(cfg.batch_size, s.rng_replay))
                             if not math.isfinite(loss):
                                 raise s.diverged(f"the loss became {loss}")
                 # ---- evaluate greedily from the scenario start
@@ -170,21 +176,27 @@ class Session:
         grid = cfg.load_grid() if cfg.env.uses_map else None
         cfg.check_memory(grid.occ.size if grid is not None else 0)  # before the big arrays are allocated
         self.core: BatchedCore = cfg.make_core(grid, cfg.num_envs)
-        self.evaluator = GreedyEvaluator(cfg.make_core(grid, cfg.eval_envs, evaluation=True), cfg.solved_evals)
+        self.evaluator = GreedyEvaluator(
+            cfg.make_core(grid, cfg.eval_envs, evaluation=True), cfg.solved_evals, cfg.keep_best
+        )
         rng_agent, self.rng_act, self.rng_replay = (
             np.random.default_rng(s) for s in np.random.SeedSequence(cfg.seed).spawn(3)
         )
-        if cfg.dqn.backend == "torch":
+        if cfg.uses_torch:
             import torch
 
             torch.set_num_threads(cfg.torch_threads)
-        self.agent = make_agent(self.core.obs_dim, self.core.n_actions, cfg.dqn, rng_agent, cfg.device)
+        self.agent = make_learner(cfg, self.core.obs_dim, self.core.n_actions, rng_agent, cfg.device)
+        self.continuous = bool(getattr(self.agent, "continuous", False))
         if cfg.init_from is not None and not resume:
             runs.load_policy_into(self.agent, Path(cfg.init_from) / runs.POLICY, f"--init-from {cfg.init_from}")
             self.agent.sync_target()
-        n_masked = self.core.n_actions if self.core.shielded else 0
+        # A continuous learner stores its action vectors; only DQN bootstraps among a shield's allowed actions.
+        n_masked = self.core.n_actions if self.core.shielded and not self.continuous else 0
+        action_dim = self.core.action_dim if self.continuous else 0
+        gamma = cfg.sac.sac_gamma if cfg.algo == "sac" else cfg.dqn.gamma
         self.memory = ReplayMemory(
-            cfg.memory, self.core.obs_dim, n_masked, n_step=cfg.n_step, gamma=cfg.dqn.gamma, num_envs=cfg.num_envs
+            cfg.memory, self.core.obs_dim, n_masked, cfg.n_step, gamma, cfg.num_envs, action_dim=action_dim
         )
         if resume:
             loaded = ckpt.load_checkpoint(out, self.agent, self.memory, self.core, self._rngs())
@@ -202,6 +214,15 @@ class Session:
         self._t_start = time.perf_counter()
         self._wall_offset = self.state.wall_before_s
         self._steps_at_start = self.state.env_steps
+
+    def explore(self, obs: NDArray[np.float32], mask: NDArray[np.bool_] | None) -> NDArray[Any]:
+        """The N actions of a collection step: epsilon-greedy (DQN, among ``mask``'s), or drawn from the policy
+        (SAC; uniform in [-1, 1] until ``learning_starts`` env steps, as Stable-Baselines3 warms up)."""
+        if not self.continuous:
+            return self.agent.act(obs, self.cfg.epsilon, self.rng_act, mask)  # type: ignore[no-any-return]
+        if self.state.env_steps < self.cfg.learning_starts:
+            return self.rng_act.uniform(-1.0, 1.0, (len(obs), self.core.action_dim)).astype(np.float32)
+        return self.agent.act(obs, self.rng_act)  # type: ignore[no-any-return]
 
     def _rngs(self) -> dict[str, np.random.Generator]:
         return {"act": self.rng_act, "replay": self.rng_replay}
@@ -288,9 +309,10 @@ class EpisodeLog:
 class GreedyEvaluator:
     """The periodic greedy rollout from the scenario start: the solved streak and the best policy so far."""
 
-    def __init__(self, core: BatchedCore, solved_evals: int) -> None:
+    def __init__(self, core: BatchedCore, solved_evals: int, keep_best: bool = False) -> None:
         self.core = core
         self.solved_evals = solved_evals
+        self.keep_best = keep_best
         self.best_policy: dict[str, NDArray[np.float32]] | None = None
         """The online network of the last evaluation of the best outcome so far (``LoopState.best_rank``; see
         :meth:`kept_policy`)."""
@@ -302,7 +324,9 @@ class GreedyEvaluator:
         mission set (the generalist) keeps its final network: its evaluations' success rates differ by noise
         (256 missions: about +-1.1 points), and keeping the last one above the bar would select that noise over
         more training (the first generalist trained this way kept a network 5 M steps older with 2.4% longer
-        paths)."""
+        paths). With ``keep_best``, the network of the shortest solving rollout."""
+        if self.keep_best and self.best_policy is not None and state.best_rank == 2:
+            return self.best_policy  # the shortest solving rollout's network (``TrainConfig.keep_best``)
         if state.solved or self.best_policy is None or not self.core.needs_scenario:
             return agent.online.state_dict()
         return self.best_policy
@@ -323,8 +347,9 @@ class GreedyEvaluator:
             entry.update(steps=outcome["mean_steps"], solves=ok)
         state.evals.append(entry)
         rank = 2 if ok else int(bool(entry["success"]) and self.core.needs_scenario)
-        if rank and rank >= state.best_rank:
-            self.best_policy, state.best_rank = agent.online.state_dict(), rank
+        shorter = state.best_steps is None or entry["steps"] < state.best_steps
+        if rank and (rank > state.best_rank or (rank == state.best_rank and (shorter or not self.keep_best))):
+            self.best_policy, state.best_rank, state.best_steps = agent.online.state_dict(), rank, int(entry["steps"])
         if ok and state.first_solved is None:
             state.first_solved = state.env_steps
         state.streak = state.streak + 1 if ok else 0

@@ -13,7 +13,8 @@ class Batch(NamedTuple):
     episode is not terminal and its TD target still bootstraps."""
 
     obs: NDArray[np.float32]
-    action: NDArray[np.int64]
+    action: NDArray[np.int64] | NDArray[np.float32]
+    """(B,) action indices, or (B, action_dim) continuous actions."""
     reward: NDArray[np.float32]
     next_obs: NDArray[np.float32]
     terminated: NDArray[np.float32]
@@ -24,7 +25,8 @@ class Batch(NamedTuple):
 
 
 class ReplayMemory:
-    """Fixed-capacity FIFO memory of ``(s, a, r, s', terminated)``; uniform sampling with replacement."""
+    """Fixed-capacity FIFO memory of ``(s, a, r, s', terminated)``; uniform sampling with replacement. Actions are
+    indices (``action_dim`` 0, DQN) or vectors of ``action_dim`` floats (continuous learners, SAC)."""
 
     def __init__(
         self,
@@ -34,13 +36,17 @@ class ReplayMemory:
         n_step: int = 1,
         gamma: float = 0.9,
         num_envs: int = 1,
+        action_dim: int = 0,
     ) -> None:
         if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
             raise ValueError(f"replay capacity must be a positive integer, got {capacity}")
         self.capacity = capacity
         self.obs = np.zeros((capacity, obs_dim), np.float32)
         self.next_obs = np.zeros((capacity, obs_dim), np.float32)
-        self.action = np.zeros(capacity, np.int64)
+        if isinstance(action_dim, bool) or not isinstance(action_dim, int) or action_dim < 0:
+            raise ValueError(f"action_dim must be a non-negative integer, got {action_dim!r}")
+        act_shape, act_dtype = ((action_dim,), np.float32) if action_dim else ((), np.int64)
+        self.action = np.zeros((capacity, *act_shape), act_dtype)
         self.reward = np.zeros(capacity, np.float32)
         self.terminated = np.zeros(capacity, np.float32)
         self.next_mask = np.ones((capacity, n_masked_actions), bool) if n_masked_actions else None
@@ -51,7 +57,7 @@ class ReplayMemory:
         self.discount = np.zeros(capacity, np.float32) if n_step > 1 else None
         # n-step front end: per env, the last (up to n) transitions still collecting rewards, oldest first.
         self._p_obs = np.zeros((num_envs, n_step, obs_dim), np.float32)
-        self._p_act = np.zeros((num_envs, n_step), np.int64)
+        self._p_act = np.zeros((num_envs, n_step, *act_shape), act_dtype)
         self._p_ret = np.zeros((num_envs, n_step), np.float64)
         self._p_age = np.zeros((num_envs, n_step), np.int64)
         self._p_count = np.zeros(num_envs, np.int64)
@@ -61,7 +67,7 @@ class ReplayMemory:
     def add(
         self,
         obs: NDArray[np.float32],
-        action: NDArray[np.integer],
+        action: NDArray[np.integer] | NDArray[np.floating],
         reward: NDArray[np.floating],
         next_obs: NDArray[np.float32],
         terminated: NDArray[np.bool_],
@@ -107,7 +113,7 @@ class ReplayMemory:
     def add_step(
         self,
         obs: NDArray[np.float32],
-        action: NDArray[np.integer],
+        action: NDArray[np.integer] | NDArray[np.floating],
         reward: NDArray[np.floating],
         next_obs: NDArray[np.float32],
         terminated: NDArray[np.bool_],
@@ -122,7 +128,7 @@ class ReplayMemory:
         if self.n_step == 1:
             self.add(obs, action, reward, next_obs, terminated, next_mask)
             return
-        n_env, n = self._p_act.shape
+        n_env, n = self._p_act.shape[:2]
         rows = np.arange(n_env)
         slot = self._p_count
         self._p_obs[rows, slot], self._p_act[rows, slot] = obs, action

@@ -34,6 +34,32 @@ def check_device(device: str) -> torch.device:
     return dev
 
 
+def optimiser_tensors(optim: torch.optim.Optimizer, prefix: str) -> dict[str, NDArray[Any]]:
+    """An optimiser's per-parameter state as numpy arrays named ``PREFIX<param index>.<name>``."""
+    out: dict[str, NDArray[Any]] = {}
+    for i, s in optim.state_dict()["state"].items():
+        for name, value in s.items():
+            out[f"{prefix}{i}.{name}"] = torch.as_tensor(value).detach().cpu().numpy().copy().reshape(np.shape(value))
+    return out
+
+
+def load_optimiser_tensors(
+    optim: torch.optim.Optimizer, tensors: dict[str, NDArray[Any]], prefix: str, device: torch.device
+) -> None:
+    """Restore :func:`optimiser_tensors` into an optimiser over the same parameters."""
+    sd = optim.state_dict()
+    params = [i for group in sd["param_groups"] for i in group["params"]]
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    for i in params:
+        head = f"{prefix}{i}."
+        keys = [k for k in tensors if k.startswith(head)]
+        if keys:
+            state[i] = {k[len(head) :]: torch.as_tensor(np.asarray(tensors[k])).to(device) for k in keys}
+            if "step" in state[i]:
+                state[i]["step"] = state[i]["step"].to("cpu", torch.float32).reshape(())
+    optim.load_state_dict({"state": state, "param_groups": sd["param_groups"]})
+
+
 class QNet(nn.Module):
     """``obs -> Linear -> ReLU -> Linear -> ReLU ->`` Q (or, dueling, ``V + A - mean(A)``)."""
 
@@ -52,11 +78,11 @@ class QNet(nn.Module):
         return self.value(h) + a - a.mean(dim=1, keepdim=True)
 
 
-class _Online:
+class NetworkView:
     """The online network seen as the numpy agent's: ``state_dict()`` of numpy arrays, ``load_state_dict``,
     ``sizes``."""
 
-    def __init__(self, net: QNet, sizes: tuple[int, ...], device: torch.device) -> None:
+    def __init__(self, net: nn.Module, sizes: tuple[int, ...], device: torch.device) -> None:
         self.net, self.sizes, self.device = net, sizes, device
 
     def state_dict(self, prefix: str = "") -> dict[str, F32]:
@@ -98,7 +124,7 @@ class TorchDQNAgent:
             self.optim: torch.optim.Optimizer = torch.optim.Adam(params, lr=config.lr, eps=1.5e-4)
         else:
             self.optim = torch.optim.RMSprop(params, lr=config.lr, alpha=config.rms_alpha, eps=config.rms_eps)
-        self.online = _Online(self.net, (self.obs_dim, *config.hidden, self.n_actions), self.device)
+        self.online = NetworkView(self.net, (self.obs_dim, *config.hidden, self.n_actions), self.device)
         self.updates = 0
 
     # --------------------------------------------------------------- acting
@@ -162,10 +188,7 @@ class TorchDQNAgent:
         out: dict[str, NDArray[Any]] = {}
         out.update(self.online.state_dict("online."))
         out.update({f"target.{k}": v.detach().cpu().numpy().copy() for k, v in self.target.state_dict().items()})
-        state = self.optim.state_dict()["state"]
-        for i, s in state.items():
-            for name, value in s.items():
-                out[f"optim.{i}.{name}"] = torch.as_tensor(value).detach().cpu().numpy().copy().reshape(np.shape(value))
+        out.update(optimiser_tensors(self.optim, "optim."))
         out["optim.updates"] = np.array([self.updates], np.int64)
         return out
 
@@ -174,14 +197,5 @@ class TorchDQNAgent:
         self.target.load_state_dict(
             {k: torch.as_tensor(np.asarray(tensors[f"target.{k}"])) for k in self.target.state_dict()}
         )
-        sd = self.optim.state_dict()
-        params = [i for group in sd["param_groups"] for i in group["params"]]
-        state: dict[int, dict[str, torch.Tensor]] = {}
-        for i in params:
-            keys = [k for k in tensors if k.startswith(f"optim.{i}.")]
-            if keys:
-                state[i] = {k.split(".", 2)[2]: torch.as_tensor(np.asarray(tensors[k])).to(self.device) for k in keys}
-                if "step" in state[i]:
-                    state[i]["step"] = state[i]["step"].to("cpu", torch.float32).reshape(())
-        self.optim.load_state_dict({"state": state, "param_groups": sd["param_groups"]})
+        load_optimiser_tensors(self.optim, tensors, "optim.", self.device)
         self.updates = int(np.asarray(tensors["optim.updates"])[0])
