@@ -202,3 +202,24 @@ def test_eval_and_export_of_a_harbour_run(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "a.txt").read_text().startswith("QGC WPL 110\n")
+
+
+def test_the_mission_carries_each_waypoint_course_and_the_speed_command(tmp_path):
+    import math
+
+    from pymavlink import mavwp
+
+    from usvnav.export import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT
+
+    (tmp_path / "m.waypoints").write_text(
+        qgc_wpl([[50.0, -1.0], [50.001, -1.0], [50.001, -0.999]], [0.0, math.pi / 2, 0.0], speed_mps=2.5)
+    )
+    loader = mavwp.MAVWPLoader()
+    assert loader.load(str(tmp_path / "m.waypoints")) == 4
+    wps = [loader.wp(i) for i in range(4)]
+    assert [w.command for w in wps] == [MAV_CMD_NAV_WAYPOINT, MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT,
+                                        MAV_CMD_NAV_WAYPOINT]  # fmt: skip
+    assert (wps[1].param1, wps[1].param2) == (1, 2.5)  # ground speed, m/s
+    assert [wps[2].param4, wps[3].param4] == [0.0, 90.0]  # north, then east: courses clockwise from north
+    assert [(round(w.x, 6), round(w.y, 6)) for w in (wps[0], wps[2], wps[3])] == [(50.0, -1.0), (50.001, -1.0),
+                                                                                 (50.001, -0.999)]  # fmt: skip

@@ -114,6 +114,29 @@ def test_export_csv_of_a_map_without_a_georeference_has_no_empty_or_false_column
 
     result = {"vessels": [{"name": "usv", "path": [[1.0, 2.0, 0.5], [3.0, 4.0, 0.25]]}]}
     rows = path_csv(result, 1.0).splitlines()
-    assert rows[0] == "vessel,point,x_px,y_px,phi_rad" and rows[2] == "usv,1,3.000,4.000,0.250000"
+    assert rows[0] == "vessel,point,x_px,y_px,phi_rad,step,cmd_heading_deg,cmd_course_deg,cmd_turn_deg"
+    assert rows[2] == "usv,1,3.000,4.000,0.250000,1,,,"
     scaled = path_csv(result, 2.0).splitlines()  # a scale but no georeference: metres, no lat/lon
-    assert scaled[0].endswith("x_m,y_m") and scaled[1].endswith(",2.00,4.00")
+    assert scaled[0].startswith("vessel,point,x_px,y_px,phi_rad,x_m,y_m,step") and ",2.00,4.00," in scaled[1]
+
+
+def test_export_csv_gives_the_autopilot_the_heading_of_every_step_with_its_time():
+    import csv
+    import io
+    import math
+
+    from usvnav.export import path_csv
+
+    # East 10 px, then north 10 px (a 90 deg turn to port), then 45 deg to starboard; 5 m/px at 2 m/s.
+    path = [
+        [0.0, 0.0, 0.0],
+        [10.0, 0.0, 0.0],
+        [10.0, 10.0, math.pi / 2],
+        [10 + 5 * 2**0.5, 10 + 5 * 2**0.5, math.pi / 4],
+    ]
+    rows = list(csv.DictReader(io.StringIO(path_csv({"vessels": [{"name": "usv", "path": path}]}, 5.0, 2.0))))
+    assert [r["cmd_heading_deg"] for r in rows] == ["0.000", "90.000", "45.000", ""]
+    assert [r["cmd_course_deg"] for r in rows] == ["90.000", "0.000", "45.000", ""]  # clockwise from north
+    assert [r["cmd_turn_deg"] for r in rows] == ["0.000", "90.000", "-45.000", ""]
+    assert [r["time_s"] for r in rows] == ["0.00", "25.00", "50.00", "75.00"]  # 50 m legs at 2 m/s
+    assert {r["cmd_speed_mps"] for r in rows[:-1]} == {"2"} and rows[-1]["step"] == "3"

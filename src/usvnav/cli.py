@@ -275,7 +275,10 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("run", type=Path, help="run directory (from usvnav train)")
     ex.add_argument("--geojson", type=Path, help="write the route as GeoJSON (lon/lat; georeferenced maps)")
     ex.add_argument("--waypoints", type=Path, help="ArduPilot / QGroundControl mission (QGC WPL 110)")
-    ex.add_argument("--csv", type=Path, help="write the route as CSV (px, and lat/lon and metres where georeferenced)")
+    ex.add_argument("--csv", type=Path, help="write the route as CSV (px, and lat/lon and metres where georeferenced)"
+                    " with the heading command of every step")  # fmt: skip
+    ex.add_argument("--speed-mps", type=_positive_float, metavar="M/S",
+                    help="the vessel's speed: times in the CSV, a speed command in the mission")  # fmt: skip
 
     _plan_parser(sub)
     _bench_parser(sub)
@@ -377,7 +380,9 @@ def cmd_export(args: argparse.Namespace) -> int:
     if not (args.geojson or args.waypoints or args.csv):
         raise CliError("nothing to export: give --geojson, --waypoints and/or --csv")
     result, grid = evaluate_run(args.run)
-    for path in export(result, grid.metres_per_px, args.geojson, args.waypoints, args.csv):
+    if args.speed_mps is not None and grid.metres_per_px == 1.0 and grid.georef is None:
+        raise CliError(f"--speed-mps needs a map with a scale in metres; {result['map']!r} has none")
+    for path in export(result, grid.metres_per_px, args.geojson, args.waypoints, args.csv, args.speed_mps):
         print(f"wrote {path}")
     return 0
 

@@ -3,7 +3,13 @@
 Works from the eval JSON (``usvnav eval``) of a run on a georeferenced map: every path point gets latitude and
 longitude through the map's sidecar transform and CRS (``pyproj``). The mission file is the ``QGC WPL 110`` text
 format that ArduRover boats and QGroundControl read: line 0 is the home position (the start), then one
-``MAV_CMD_NAV_WAYPOINT`` (16) per path point, frame 3 (global, relative altitude), altitude 0.
+``MAV_CMD_NAV_WAYPOINT`` (16) per path point, frame 3 (global, relative altitude), altitude 0, its yaw (param 4)
+the course sailed into it; with a speed, a ``MAV_CMD_DO_CHANGE_SPEED`` (178) after home.
+
+For a heading autopilot the CSV carries, per path point, the command of the step that leaves it: the heading to
+steer (``cmd_heading_deg``, the map frame's counter-clockwise from east, and ``cmd_course_deg``, clockwise from
+the map's grid north) and the turn to it, with the time the point is reached (``time_s`` at a given speed; the
+step number always).
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from usvnav.io import atomic_write_bytes
 from usvnav.maps.grid import MapError, OccupancyGrid
 
 MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_DO_CHANGE_SPEED = 178
 MAV_FRAME_GLOBAL = 0
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 
@@ -67,51 +74,70 @@ def geojson(result: dict[str, Any]) -> dict[str, Any]:
     return {"type": "FeatureCollection", "features": features}
 
 
-def qgc_wpl(lat_lon: list[list[float]]) -> str:
-    """``QGC WPL 110`` mission text: home (the start) then a waypoint per point."""
+def course_deg(heading_rad: float) -> float:
+    """A map-frame heading (rad, counter-clockwise from east) as a course (deg, clockwise from grid north)."""
+    return float((90.0 - np.degrees(heading_rad)) % 360.0)
+
+
+def _item(i: int, frame: int, command: int, params: list[float], lat: float, lon: float) -> str:
+    p = [f"{v:g}" for v in params]
+    return "\t".join(
+        [str(i), str(int(i == 0)), str(frame), str(command), *p, f"{lat:.8f}", f"{lon:.8f}", "0.000000", "1"]
+    )
+
+
+def qgc_wpl(lat_lon: list[list[float]], headings: list[float] | None = None, speed_mps: float | None = None) -> str:
+    """``QGC WPL 110`` mission text: home (the start), a speed command if ``speed_mps`` is given, then a waypoint
+    per point with the course sailed into it as its yaw when ``headings`` (rad, map frame, one per point) are."""
     lines = ["QGC WPL 110"]
-    for i, (lat, lon) in enumerate(lat_lon):
-        frame = MAV_FRAME_GLOBAL if i == 0 else MAV_FRAME_GLOBAL_RELATIVE_ALT
-        current = 1 if i == 0 else 0
-        lines.append(
-            "\t".join(
-                [
-                    str(i),
-                    str(current),
-                    str(frame),
-                    str(MAV_CMD_NAV_WAYPOINT),
-                    "0",
-                    "0",
-                    "0",
-                    "0",
-                    f"{lat:.8f}",
-                    f"{lon:.8f}",
-                    "0.000000",
-                    "1",
-                ]
-            )
-        )
+    items: list[tuple[int, int, list[float], float, float]] = []
+    for k, (lat, lon) in enumerate(lat_lon):
+        yaw = course_deg(headings[k]) if headings is not None and k > 0 else 0.0
+        frame = MAV_FRAME_GLOBAL if k == 0 else MAV_FRAME_GLOBAL_RELATIVE_ALT
+        items.append((frame, MAV_CMD_NAV_WAYPOINT, [0, 0, 0, yaw], lat, lon))
+        if k == 0 and speed_mps is not None:  # ground speed (type 1), throttle unchanged (-1)
+            items.append((MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_DO_CHANGE_SPEED, [1, speed_mps, -1, 0], 0.0, 0.0))
+    for i, (frame, command, params, lat, lon) in enumerate(items):
+        lines.append(_item(i, frame, command, params, lat, lon))
     return "\n".join(lines) + "\n"
 
 
-def path_csv(result: dict[str, Any], metres_per_px: float) -> str:
+def path_csv(result: dict[str, Any], metres_per_px: float, speed_mps: float | None = None) -> str:
     """The route as CSV: px and heading always; metres where the map has a scale (``metres_per_px`` other than
     1, or a georeference), latitude and longitude where it is georeferenced (no column of NaN or of px called
-    metres)."""
+    metres); then the autopilot's command of the step leaving each point (empty at the last): the heading to
+    steer, as map heading and grid course, and the turn to it; and the time each point is reached, in steps and,
+    at a constant ``speed_mps``, in seconds."""
     georef = all("lat_lon" in v for v in result["vessels"])
     metres = georef or metres_per_px != 1.0
+    timed = speed_mps is not None
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(
-        ["vessel", "point", "x_px", "y_px", "phi_rad", *(["x_m", "y_m"] if metres else []), *(["lat", "lon"] * georef)]
-    )
+        ["vessel", "point", "x_px", "y_px", "phi_rad", *(["x_m", "y_m"] if metres else []), *(["lat", "lon"] * georef),
+         "step", *(["time_s"] if timed else []), "cmd_heading_deg", "cmd_course_deg", "cmd_turn_deg",
+         *(["cmd_speed_mps"] if timed else [])]
+    )  # fmt: skip
     for v in result["vessels"]:
-        for i, (x, y, phi) in enumerate(v["path"]):
+        path = np.asarray(v["path"], np.float64)
+        dist = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path[:, :2], axis=0).T))]) * metres_per_px
+        for i, (x, y, phi) in enumerate(path):
             row = [v["name"], i, f"{x:.3f}", f"{y:.3f}", f"{phi:.6f}"]
             if metres:
                 row += [f"{x * metres_per_px:.2f}", f"{y * metres_per_px:.2f}"]
             if georef:
                 row += [f"{c:.8f}" for c in v["lat_lon"][i]]
+            row.append(i)
+            if timed:
+                assert speed_mps is not None
+                row.append(f"{dist[i] / speed_mps:.2f}")
+            if i + 1 < len(path):
+                nxt = path[i + 1, 2]
+                turn = np.degrees(np.remainder(nxt - phi + np.pi, 2 * np.pi) - np.pi)
+                row += [f"{np.degrees(nxt):.3f}", f"{course_deg(nxt):.3f}", f"{turn:.3f}"]
+                row += [f"{speed_mps:g}"] if timed else []
+            else:
+                row += ["", "", ""] + ([""] if timed else [])
             w.writerow(row)
     return buf.getvalue()
 
@@ -122,8 +148,10 @@ def export(
     geojson_path: Path | None = None,
     waypoints_path: Path | None = None,
     csv_path: Path | None = None,
+    speed_mps: float | None = None,
 ) -> list[Path]:
-    """Write the requested files; a formation's mission is one file per vessel (``NAME-<vessel>.waypoints``)."""
+    """Write the requested files; a formation's mission is one file per vessel (``NAME-<vessel>.waypoints``).
+    ``speed_mps``: the vessel's speed, for the times in the CSV and the mission's speed command."""
     written = []
     if geojson_path is not None:
         atomic_write_bytes(geojson_path, (json.dumps(geojson(result), indent=1) + "\n").encode())
@@ -137,9 +165,10 @@ def export(
                 if len(vessels) == 1
                 else waypoints_path.with_name(f"{waypoints_path.stem}-{v['name']}{waypoints_path.suffix}")
             )
-            atomic_write_bytes(path, qgc_wpl(v["lat_lon"]).encode())
+            headings = [float(p[2]) for p in v["path"]]
+            atomic_write_bytes(path, qgc_wpl(v["lat_lon"], headings, speed_mps).encode())
             written.append(path)
     if csv_path is not None:
-        atomic_write_bytes(csv_path, path_csv(result, metres_per_px).encode())
+        atomic_write_bytes(csv_path, path_csv(result, metres_per_px, speed_mps).encode())
         written.append(csv_path)
     return written
