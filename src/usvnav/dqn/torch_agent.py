@@ -34,6 +34,20 @@ def check_device(device: str) -> torch.device:
     return dev
 
 
+def batch_tensors(
+    batch: Batch, device: torch.device, gamma: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, float | torch.Tensor]:
+    """A replay sample on ``device``: observations, actions, rewards, next observations, ``1 - terminated``, and the
+    bootstrap discount (``gamma``, or the n-step memory's per-transition ``gamma^k``)."""
+    obs = torch.as_tensor(batch.obs, device=device)
+    action = torch.as_tensor(batch.action, device=device)
+    reward = torch.as_tensor(batch.reward, device=device)
+    next_obs = torch.as_tensor(batch.next_obs, device=device)
+    not_done = 1.0 - torch.as_tensor(batch.terminated, device=device)
+    discount = gamma if batch.discount is None else torch.as_tensor(batch.discount, device=device)
+    return obs, action, reward, next_obs, not_done, discount
+
+
 def optimiser_tensors(optim: torch.optim.Optimizer, prefix: str) -> dict[str, NDArray[Any]]:
     """An optimiser's per-parameter state as numpy arrays named ``PREFIX<param index>.<name>``."""
     out: dict[str, NDArray[Any]] = {}
@@ -150,12 +164,7 @@ class TorchDQNAgent:
     def update(self, batch: Batch) -> float:
         """One gradient step on a batch (Double DQN target if configured); syncs the target every C updates."""
         cfg, dev = self.config, self.device
-        obs = torch.as_tensor(batch.obs, device=dev)
-        next_obs = torch.as_tensor(batch.next_obs, device=dev)
-        action = torch.as_tensor(batch.action, device=dev)
-        reward = torch.as_tensor(batch.reward, device=dev)
-        not_done = 1.0 - torch.as_tensor(batch.terminated, device=dev)
-        gamma = cfg.gamma if batch.discount is None else torch.as_tensor(batch.discount, device=dev)
+        obs, action, reward, next_obs, not_done, gamma = batch_tensors(batch, dev, cfg.gamma)
         with torch.no_grad():
             next_t = self.target(next_obs)
             pick = self.net(next_obs) if cfg.double_dqn else next_t

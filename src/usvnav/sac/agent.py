@@ -24,7 +24,13 @@ from numpy.typing import NDArray
 from torch import nn
 
 from usvnav.dqn.replay import Batch
-from usvnav.dqn.torch_agent import NetworkView, check_device, load_optimiser_tensors, optimiser_tensors
+from usvnav.dqn.torch_agent import (
+    NetworkView,
+    batch_tensors,
+    check_device,
+    load_optimiser_tensors,
+    optimiser_tensors,
+)
 from usvnav.validate import positive_int
 
 F32 = NDArray[np.float32]
@@ -216,13 +222,8 @@ class SACAgent:
     def update(self, batch: Batch) -> float:
         """One gradient step of the critics, the actor and the temperature on a batch; then the Polyak update
         of the target critics. Returns the critics' loss."""
-        cfg, dev = self.config, self.device
-        obs = torch.as_tensor(batch.obs, device=dev)
-        action = torch.as_tensor(batch.action, device=dev)
-        reward = torch.as_tensor(batch.reward, device=dev)
-        next_obs = torch.as_tensor(batch.next_obs, device=dev)
-        not_done = 1.0 - torch.as_tensor(batch.terminated, device=dev)
-        gamma = cfg.sac_gamma if batch.discount is None else torch.as_tensor(batch.discount, device=dev)
+        cfg = self.config
+        obs, action, reward, next_obs, not_done, gamma = batch_tensors(batch, self.device, cfg.sac_gamma)
         alpha = self.log_alpha.detach().exp()
         n = obs.shape[0]
         with torch.no_grad():
