@@ -37,9 +37,9 @@ F32 = NDArray[np.float32]
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 """Bounds of the actor's log standard deviation (of the Gaussian before the tanh)."""
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
-_ADAM: dict[str, Any] = {"fused": True}
-"""Adam as one fused kernel over all of an optimiser's parameters (CPU and CUDA): a third of the per-parameter
-loop's cost at these sizes."""
+_ADAM: dict[str, Any] = {"fused": True} if tuple(int(v) for v in torch.__version__.split(".")[:2]) >= (2, 4) else {}
+"""Adam as one fused kernel over all of an optimiser's parameters (CPU and CUDA since torch 2.4; the
+per-parameter loop before): a third of the loop's cost at these sizes."""
 
 
 @dataclass(frozen=True)
