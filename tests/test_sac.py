@@ -13,10 +13,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from usvnav.dqn.replay import Batch, ReplayMemory
+from usvnav.dqn.torch_agent import batch_tensors
 from usvnav.envs.kinematics import wrap_angle
 from usvnav.envs.single import SINGLE_ACTIONS_DEG, SingleUSVConfig, SingleUSVCore
 from usvnav.maps import load_map
 from usvnav.sac import SACAgent, SACConfig, squashed_log_prob
+from usvnav.sac.gradients import FlatAdam, alpha_gradient, flatten_parameters, reference_losses, sac_gradients
 
 
 def _agent(obs_dim: int = 3, action_dim: int = 1, seed: int = 0, **kw: object) -> SACAgent:
@@ -101,15 +103,19 @@ def test_sync_target_copies_the_critics():
 @pytest.mark.parametrize(("entropy", "rises"), [(-3.0, True), (1.0, False)])
 def test_temperature_rises_below_the_target_entropy_and_falls_above(entropy, rises):
     # target entropy -1 (minus the action's dimension): a policy whose entropy -log pi is below it needs more
-    # exploration, so d loss / d log_alpha < 0 and a gradient step raises alpha; above it, the reverse.
+    # exploration, so d loss / d log_alpha < 0 and a gradient step raises alpha; above it, the reverse. The
+    # gradient by hand equals autograd's of the loss -mean(log_alpha (log pi + target)).
     agent = _agent()
     assert agent.target_entropy == -1.0
     logp = torch.full((32,), -entropy)
-    agent.log_alpha.grad = None
-    agent.alpha_loss(logp).backward()
-    grad = float(agent.log_alpha.grad)
+    grad = float(alpha_gradient(logp, agent.target_entropy))
     assert (grad < 0) == rises and grad == pytest.approx(-(-entropy + agent.target_entropy))
+    log_alpha = torch.zeros(1, requires_grad=True)
+    (-(log_alpha * (logp + agent.target_entropy)).mean()).backward()
+    assert grad == pytest.approx(float(log_alpha.grad))
     before = agent.alpha
+    agent.optim.grad.zero_()
+    agent._grads[2].fill_(grad)
     agent.optim.step()
     assert (agent.alpha > before) == rises
 
@@ -120,23 +126,83 @@ def test_the_temperature_stays_put_without_autotuning():
     assert agent.alpha == pytest.approx(0.3)
 
 
+def _autograd_gradients(agent: SACAgent, tensors, noise) -> list[torch.Tensor]:  # type: ignore[no-untyped-def]
+    params = [*agent.actor.parameters(), *agent.critic.parameters(), agent.log_alpha]
+    for p in params:
+        p.grad = None
+    losses = reference_losses(agent.actor, agent.critic, agent.critic_target, agent.log_alpha,
+                              agent.target_entropy, tensors, noise)  # fmt: skip
+    sum(losses).backward()
+    return [p.grad.clone() for p in params]
+
+
+@pytest.mark.parametrize("action_dim", [1, 3])
+def test_hand_derived_gradients_equal_autograds(action_dim):
+    # The update's gradients (actor through the frozen smaller critic and the squashed Gaussian's log-probability,
+    # both critics against the target, the temperature) against autograd on the textbook losses, after a few
+    # updates (so the critics differ from their targets and the ReLUs are mixed), with terminal transitions and
+    # the n-step memory's per-transition discount.
+    rng = np.random.default_rng(3)
+    agent = _agent(obs_dim=5, action_dim=action_dim)
+    for _ in range(5):
+        agent.update(_batch(rng, 256, 5, action_dim))
+    batch = _batch(rng, 256, 5, action_dim)
+    tensors = (
+        *batch_tensors(batch, agent.device, 0.9)[:5],
+        torch.as_tensor(rng.uniform(0.5, 0.9, 256), dtype=torch.float32),
+    )
+    noise = (torch.randn(256, action_dim), torch.randn(256, action_dim))
+    alpha = agent.log_alpha.detach().exp()
+    loss = sac_gradients(agent.actor, agent.critic, agent.critic_target, alpha, agent.target_entropy, tensors, noise,
+                         agent._grads)  # fmt: skip
+    ours = [g.clone() for g in (*agent._grads[0], *agent._grads[1], agent._grads[2])]
+    reference = _autograd_gradients(agent, tensors, noise)
+    torch.testing.assert_close(loss, reference_losses(agent.actor, agent.critic, agent.critic_target,
+                               agent.log_alpha, agent.target_entropy, tensors, noise)[0].detach())  # fmt: skip
+    assert len(ours) == len(reference) == 13
+    for mine, ref in zip(ours, reference, strict=True):
+        assert ref.abs().max() > 0  # every parameter gets a gradient
+        torch.testing.assert_close(mine, ref, rtol=1e-4, atol=1e-6 * float(ref.abs().max()))
+
+
+def test_flat_adam_is_torch_adam():
+    # Adam on the flat buffer against torch.optim.Adam on the same parameters and gradients, 20 steps.
+    gen = torch.Generator().manual_seed(0)
+    params = [torch.nn.Parameter(torch.randn(4, 3, generator=gen)), torch.nn.Parameter(torch.randn(5, generator=gen))]
+    twins = [torch.nn.Parameter(p.detach().clone()) for p in params]
+    flat, grad, views = flatten_parameters(params)
+    ours, theirs = FlatAdam(flat, grad, 1e-2), torch.optim.Adam(twins, lr=1e-2)
+    for _ in range(20):
+        for v, t in zip(views, twins, strict=True):
+            g = torch.randn(v.shape, generator=gen)
+            v.copy_(g)
+            t.grad = g.clone()
+        ours.step()
+        theirs.step()
+    for p, t in zip(params, twins, strict=True):
+        torch.testing.assert_close(p.detach(), t.detach(), rtol=1e-6, atol=1e-7)
+
+
 def test_critic_and_actor_losses_move_their_own_networks_only():
-    # One summed backward pass: the actor's loss must not reach the critics' weights (they read frozen critics),
-    # the critics' loss must not reach the actor (their targets are constants). Check by zeroing each term.
+    # One gradient buffer: the actor's loss must not reach the critics' weights (they read frozen critics), the
+    # critics' loss must not reach the actor (their targets are constants). Check by zeroing each term's weight.
     rng = np.random.default_rng(2)
-    batch = _batch(rng)
-    a = _agent()
-    obs, act = torch.as_tensor(batch.obs), torch.as_tensor(batch.action)
-    pi, logp = a.actor.sample(obs)
-    actor_loss = (0.2 * logp - a.critic(obs, pi, frozen=True).min(dim=0).values).mean()
-    actor_loss.backward()
-    assert all(p.grad is None for p in a.critic.parameters())
-    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in a.actor.parameters())
-    a.optim.zero_grad(set_to_none=True)
-    with torch.no_grad():
-        na, _ = a.actor.sample(torch.as_tensor(batch.next_obs))
-    (a.critic(obs, act) - a.critic_target(obs, na).min(dim=0).values).pow(2).mean().backward()
-    assert all(p.grad is None for p in a.actor.parameters())
+    agent = _agent()
+    batch = _batch(rng, 128)
+    tensors = batch_tensors(batch, agent.device, 0.9)
+    noise = (torch.randn(128, 1), torch.randn(128, 1))
+    params = [*agent.actor.parameters(), *agent.critic.parameters(), agent.log_alpha]
+    n_actor = len(list(agent.actor.parameters()))
+    for keep in ("critic", "actor"):
+        for p in params:
+            p.grad = None
+        c, a, al = reference_losses(agent.actor, agent.critic, agent.critic_target, agent.log_alpha,
+                                    agent.target_entropy, tensors, noise)  # fmt: skip
+        (c if keep == "critic" else a).backward()
+        moved = [p.grad is not None and bool(p.grad.abs().sum() > 0) for p in params]
+        assert moved[:n_actor] == [keep == "actor"] * n_actor
+        assert moved[n_actor:-1] == [keep == "critic"] * (len(params) - n_actor - 1)
+        assert not moved[-1]
 
 
 # ----------------------------------------------------------------------------- action limits

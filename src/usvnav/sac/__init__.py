@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
-from usvnav.sac.agent import SACAgent, SACConfig, squashed_log_prob
+from usvnav.sac.agent import SACAgent, SACConfig
+from usvnav.sac.networks import squashed_log_prob
 
 __all__ = ["SACAgent", "SACConfig", "squashed_log_prob"]

@@ -5,11 +5,11 @@ Continuous actions are vectors in [-1, 1]^d (the cores scale them to each vessel
 :meth:`usvnav.envs.core.BatchedCore.step_continuous`). Knows arrays and spaces only, never maps.
 
 Why it is fast on a CPU at these sizes: the two critics are one module whose layers hold both critics' weights
-(``(2, in, out)``, one batched matmul per layer for both), one optimiser step updates them, the target update is a
-single fused ``_foreach_lerp_`` over all parameters, the actor's loss reads the critics without building their
-gradients, and nothing synchronises on a Python float per update except the loss the caller asks for. Exploration
-noise is drawn from the caller's numpy generator (as the DQN agents draw epsilon), so a run is reproducible from
-its seed.
+(``(2, in, out)``, one batched matmul per layer for both); every parameter lives in one flat buffer, so Adam is a
+few in-place operations on it and the target update one ``lerp_``; the gradients are derived by hand
+(:mod:`usvnav.sac.gradients`, checked against autograd in the tests), a third of autograd's operations; nothing
+synchronises on a Python float per update except the loss the caller asks for. Exploration noise is drawn from
+the caller's numpy generator (as the DQN agents draw epsilon), so a run is reproducible from its seed.
 """
 
 from __future__ import annotations
@@ -24,22 +24,12 @@ from numpy.typing import NDArray
 from torch import nn
 
 from usvnav.dqn.replay import Batch
-from usvnav.dqn.torch_agent import (
-    NetworkView,
-    batch_tensors,
-    check_device,
-    load_optimiser_tensors,
-    optimiser_tensors,
-)
+from usvnav.dqn.torch_agent import NetworkView, batch_tensors, check_device
+from usvnav.sac.gradients import FlatAdam, flatten_parameters, sac_gradients
+from usvnav.sac.networks import Actor, TwinCritic
 from usvnav.validate import positive_int
 
 F32 = NDArray[np.float32]
-LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
-"""Bounds of the actor's log standard deviation (of the Gaussian before the tanh)."""
-_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
-_ADAM: dict[str, Any] = {"fused": True} if tuple(int(v) for v in torch.__version__.split(".")[:2]) >= (2, 4) else {}
-"""Adam as one fused kernel over all of an optimiser's parameters (CPU and CUDA since torch 2.4; the
-per-parameter loop before): a third of the loop's cost at these sizes."""
 
 
 @dataclass(frozen=True)
@@ -83,78 +73,6 @@ class SACConfig:
             raise ValueError(f"target_entropy must be a finite number or None, got {t!r}")
 
 
-def squashed_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
-    """log density of ``a = tanh(u)``, ``u ~ N(mean, exp(log_std)^2)`` (independent per dimension), summed over the
-    last axis: ``log N(u) - sum log(1 - tanh(u)^2)``, the Jacobian term in the overflow-free form
-    ``2 (log 2 - u - softplus(-2 u))``."""
-    gauss = -0.5 * ((u - mean) / log_std.exp()) ** 2 - log_std - 0.5 * math.log(2.0 * math.pi)
-    jacobian = 2.0 * (math.log(2.0) - u - nn.functional.softplus(-2.0 * u))
-    return (gauss - jacobian).sum(dim=-1)
-
-
-class Actor(nn.Module):
-    """``obs -> Linear -> ReLU -> Linear -> ReLU -> (mean, log_std)`` of the Gaussian before the tanh."""
-
-    def __init__(self, obs_dim: int, hidden: tuple[int, int], action_dim: int) -> None:
-        super().__init__()
-        self.trunk = nn.Sequential(nn.Linear(obs_dim, hidden[0]), nn.ReLU(), nn.Linear(hidden[0], hidden[1]), nn.ReLU())
-        self.head = nn.Linear(hidden[1], 2 * action_dim)
-        self.action_dim = action_dim
-
-    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        mean, log_std = self.head(self.trunk(obs)).split(self.action_dim, dim=-1)
-        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
-
-    def sample(self, obs: torch.Tensor, noise: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Reparameterised actions ``tanh(mean + std * noise)`` (standard normal noise drawn here if None) and
-        their log-probabilities (:func:`squashed_log_prob`, with ``(u - mean) / std`` = the noise itself)."""
-        mean, log_std = self(obs)
-        if noise is None:
-            noise = torch.randn_like(mean)
-        u = torch.addcmul(mean, log_std.exp(), noise)
-        jacobian = (math.log(2.0) - u) - nn.functional.softplus(-2.0 * u)
-        logp = (-0.5 * noise.square() - _HALF_LOG_2PI) - log_std - 2.0 * jacobian
-        return torch.tanh(u), logp.sum(dim=-1)
-
-
-class EnsembleLinear(nn.Module):
-    """``k`` independent linear layers applied to ``(k, B, in)`` in one batched matmul (weights ``(k, in, out)``),
-    each initialised as ``nn.Linear``."""
-
-    def __init__(self, k: int, n_in: int, n_out: int) -> None:
-        super().__init__()
-        bound = 1.0 / math.sqrt(n_in)
-        self.weight = nn.Parameter(torch.empty(k, n_in, n_out).uniform_(-bound, bound))
-        self.bias = nn.Parameter(torch.empty(k, 1, n_out).uniform_(-bound, bound))
-
-    def forward(self, x: torch.Tensor, frozen: bool = False) -> torch.Tensor:
-        """``frozen``: the weights enter as constants (gradients reach ``x`` only)."""
-        if frozen:
-            return torch.baddbmm(self.bias.detach(), x, self.weight.detach())
-        return torch.baddbmm(self.bias, x, self.weight)
-
-
-class TwinCritic(nn.Module):
-    """Two Q-networks ``(obs, action) -> Q`` with two hidden ReLU layers each, evaluated together: (2, B)."""
-
-    def __init__(self, obs_dim: int, action_dim: int, hidden: tuple[int, int]) -> None:
-        super().__init__()
-        self.layers = nn.ModuleList(
-            [
-                EnsembleLinear(2, obs_dim + action_dim, hidden[0]),
-                EnsembleLinear(2, *hidden),
-                EnsembleLinear(2, hidden[1], 1),
-            ]
-        )
-
-    def forward(self, obs: torch.Tensor, action: torch.Tensor, frozen: bool = False) -> torch.Tensor:
-        """(2, B) values; ``frozen``: no gradient reaches the critics' weights (the actor's loss)."""
-        h = torch.cat([obs, action], dim=-1).expand(2, -1, -1)
-        h = torch.relu(self.layers[0](h, frozen))
-        h = torch.relu(self.layers[1](h, frozen))
-        return self.layers[2](h, frozen).squeeze(-1)
-
-
 class SACAgent:
     """The actor, the twin critics and their targets, the temperature, their Adam optimisers; batched acting.
 
@@ -181,15 +99,19 @@ class SACAgent:
         self.critic_target = TwinCritic(self.obs_dim, self.action_dim, config.sac_hidden).to(self.device)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
-        self.log_alpha = torch.tensor([math.log(config.init_alpha)], device=self.device, requires_grad=True)
+        self.log_alpha = nn.Parameter(torch.tensor([math.log(config.init_alpha)], device=self.device))
         self.target_entropy = float(-self.action_dim if config.target_entropy is None else config.target_entropy)
-        # One Adam over every parameter: the three losses are summed into one backward pass (their parameter sets
-        # are disjoint: the actor's loss reads frozen critics, the critics' targets are constants), so one fused
-        # optimiser step serves the actor, the critics and the temperature.
+        # One flat buffer for the actor, the critics and the temperature (their losses' parameter sets are
+        # disjoint, :mod:`usvnav.sac.gradients`), one for their gradients, one Adam over both; the targets in a
+        # second buffer, so Polyak averaging is one lerp_ of the critics' slice.
         params = [*self.actor.parameters(), *self.critic.parameters(), self.log_alpha]
-        self.optim = torch.optim.Adam(params, lr=config.sac_lr, **_ADAM)
-        self._critic_params: list[torch.Tensor] = list(self.critic.parameters())
-        self._target_params: list[torch.Tensor] = list(self.critic_target.parameters())
+        flat, grad, views = flatten_parameters(params)
+        self._grads = (views[:6], views[6:12], views[12] if config.autotune_alpha else None)
+        self.optim = FlatAdam(flat, grad, config.sac_lr)
+        n_actor = sum(p.numel() for p in self.actor.parameters())
+        n_critic = sum(p.numel() for p in self.critic.parameters())
+        self._critic_flat = flat[n_actor : n_actor + n_critic]
+        self._target_flat = flatten_parameters(list(self.critic_target.parameters()))[0]
         self.online = NetworkView(self.actor, (self.obs_dim, *config.sac_hidden, 2 * self.action_dim), self.device)
         # the stochastic actor's noise comes from a torch generator seeded from the agent's numpy generator
         self._noise = torch.Generator(device=self.device).manual_seed(int(rng.integers(0, 2**62)))
@@ -223,32 +145,18 @@ class SACAgent:
         """One gradient step of the critics, the actor and the temperature on a batch; then the Polyak update
         of the target critics. Returns the critics' loss."""
         cfg = self.config
-        obs, action, reward, next_obs, not_done, gamma = batch_tensors(batch, self.device, cfg.sac_gamma)
+        tensors = batch_tensors(batch, self.device, cfg.sac_gamma)
+        n = tensors[0].shape[0]
+        noise = (self._randn(n), self._randn(n))  # the next actions', then the current actions'
+        entropy = self.target_entropy if cfg.autotune_alpha else None
         alpha = self.log_alpha.detach().exp()
-        n = obs.shape[0]
-        with torch.no_grad():
-            next_action, next_logp = self.actor.sample(next_obs, self._randn(n))
-            next_q = self.critic_target(next_obs, next_action).min(dim=0).values - alpha * next_logp
-            y = reward + gamma * not_done * next_q
-        pi, logp = self.actor.sample(obs, self._randn(n))
-        q = self.critic(obs, action)  # (2, B)
-        critic_loss = 0.5 * ((q - y) ** 2).mean(dim=1).sum()
-        actor_loss = (alpha * logp - self.critic(obs, pi, frozen=True).min(dim=0).values).mean()
-        loss = critic_loss + actor_loss
-        if cfg.autotune_alpha:
-            loss = loss + self.alpha_loss(logp.detach())
-        self.optim.zero_grad(set_to_none=True)
-        loss.backward()
+        critic_loss = sac_gradients(
+            self.actor, self.critic, self.critic_target, alpha, entropy, tensors, noise, self._grads
+        )
         self.optim.step()
-        with torch.no_grad():
-            torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)
+        self._target_flat.lerp_(self._critic_flat, cfg.tau)
         self.updates += 1
-        return float(critic_loss.detach())
-
-    def alpha_loss(self, logp: torch.Tensor) -> torch.Tensor:
-        """The temperature's loss ``-log_alpha (log pi + target_entropy)``: its gradient raises the temperature
-        while the policy's entropy ``-log pi`` is below the target, and lowers it above."""
-        return -(self.log_alpha * (logp + self.target_entropy)).mean()
+        return float(critic_loss)
 
     def _randn(self, n: int) -> torch.Tensor:
         return torch.randn((n, self.action_dim), generator=self._noise, device=self.device)
@@ -266,7 +174,7 @@ class SACAgent:
         for name, net in (("critic", self.critic), ("critic_target", self.critic_target)):
             out.update({f"{name}.{k}": v.detach().cpu().numpy().copy() for k, v in net.state_dict().items()})
         out["log_alpha"] = self.log_alpha.detach().cpu().numpy().copy()
-        out.update(optimiser_tensors(self.optim, "optim."))
+        out.update(self.optim.tensors("optim."))
         out["noise_state"] = self._noise.get_state().numpy().copy()
         out["optim.updates"] = np.array([self.updates], np.int64)
         return out
@@ -277,6 +185,6 @@ class SACAgent:
             net.load_state_dict({k: torch.as_tensor(np.asarray(tensors[f"{name}.{k}"])) for k in net.state_dict()})
         with torch.no_grad():
             self.log_alpha.copy_(torch.as_tensor(np.asarray(tensors["log_alpha"])))
-        load_optimiser_tensors(self.optim, tensors, "optim.", self.device)
+        self.optim.load_tensors(tensors, "optim.")
         self._noise.set_state(torch.as_tensor(np.asarray(tensors["noise_state"])))
         self.updates = int(np.asarray(tensors["optim.updates"])[0])
