@@ -110,11 +110,6 @@ class TrainConfig:
         check_literals(self)
         if self.algo == "sac" and not ACTION_DIMS[self.env.kind]:
             raise ValueError(f"the {self.env.kind} task has no continuous action: use --algo dqn")
-        if self.algo == "sac" and isinstance(self.env, FormationConfig) and self.env.shield:
-            raise ValueError(
-                "shield: the shield allows or forbids the 27 discrete joint actions, and SAC's continuous "
-                "actions are not shielded; give --shield 0 (and no shape shield) with --algo sac"
-            )
         positive_int("torch_threads", self.torch_threads, maximum=1024)
         gb = self.memory_budget_gb
         if isinstance(gb, bool) or not isinstance(gb, int | float) or not (math.isfinite(gb) and gb > 0):
@@ -357,6 +352,13 @@ SAC_RANDOM_START_SHARE = 1.0
 Fig. 10(b), worse on 10(c), docs/results/sac.md)."""
 
 
+SAC_FIXED_SHAPE: dict[str, Any] = {"shield": 1, "shape_shield": "rigid", "shape_shield_narrows": True}
+"""What keeps a fixed triangle under continuous joint actions: three sampled turns are never equal, so the rigid
+shape shield passes on the same turn for all three (their mean, :meth:`usvnav.envs.formation.FormationCore.
+shield_turns`) and the triangle translates exactly, with a one-step collision check; the discrete learner keeps
+the shape by the paper's action penalty alone."""
+
+
 def usvnav_defaults(kind: str, speed: float, mode: str = "flexible", algo: str = "dqn") -> TrainConfig:
     """usvnav's defaults for a task: the paper's network for this speed (Tables 1, 2, 4), gamma, epsilon, batch
     and memory, with 32 vessels in lockstep, 4 updates per vector step (replay ratio 8), lr 0.01, the target
@@ -371,6 +373,8 @@ def usvnav_defaults(kind: str, speed: float, mode: str = "flexible", algo: str =
         env = base.env
         if isinstance(env, SingleUSVConfig):
             env = replace(env, random_start=True, random_start_share=SAC_RANDOM_START_SHARE)
+        elif isinstance(env, FormationConfig) and mode == "fixed":
+            env = replace(env, **SAC_FIXED_SHAPE)
         base = replace(base, algo="sac", env=env, updates_per_step=1, keep_best=True, max_env_steps=SAC_STEPS,
                        episodes=10 * SAC_STEPS)  # fmt: skip
     return base

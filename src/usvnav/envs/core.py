@@ -106,15 +106,17 @@ class BatchedCore:
         turns by it anticlockwise, -1 clockwise."""
         raise NotImplementedError(f"the {self.kind} task has no continuous action")
 
-    def step_turns(self, dphi: FloatArray) -> StepBatch:
+    def step_turns(self, dphi: FloatArray, masks: bool = True) -> StepBatch:
         """Advance all N episodes by the heading changes ``dphi`` (rad, (N,) or (N, vessels), within the turn
         limits): the physics of both :meth:`step` (a discrete action is a table's turn) and
-        :meth:`step_continuous`."""
+        :meth:`step_continuous`. ``masks``: a shielded core computes the discrete actions' masks of the new
+        states (else it leaves every action allowed: a continuous learner never reads them)."""
         raise NotImplementedError(f"the {self.kind} task has no continuous action")
 
     def step_continuous(self, actions: NDArray[np.floating]) -> StepBatch:
         """Advance all N episodes by continuous actions (N, ``action_dim``) in [-1, 1], each vessel's heading
-        change as a fraction of its turn limit (values beyond +-1 are clipped to it; NaN is refused)."""
+        change as a fraction of its turn limit (values beyond +-1 are clipped to it; NaN is refused), as
+        :meth:`shield_turns` lets them."""
         u = np.asarray(actions, np.float64)
         if u.shape != (self.num_envs, self.action_dim) or not self.action_dim:
             raise ValueError(
@@ -123,7 +125,13 @@ class BatchedCore:
         if not np.isfinite(u).all():
             raise ValueError("continuous actions must be finite numbers in [-1, 1]")
         dphi = np.clip(u, -1.0, 1.0) * self.turn_limits_rad()
-        return self.step_turns(dphi[:, 0] if self.action_dim == 1 else dphi)
+        dphi = self.shield_turns(dphi)
+        return self.step_turns(dphi[:, 0] if self.action_dim == 1 else dphi, masks=False)
+
+    def shield_turns(self, dphi: FloatArray) -> FloatArray:
+        """The heading changes (rad, (N, ``action_dim``)) a shield lets a continuous learner make instead of
+        ``dphi``: these cores have none, so ``dphi``."""
+        return dphi
 
     def in_shape_fraction(self, path: FloatArray) -> float:
         """Fraction of the poses of a rollout ``path`` (T + 1, vessels, 3) in which the vessels keep their

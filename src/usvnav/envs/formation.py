@@ -558,9 +558,9 @@ class FormationCore(BatchedCore):
         """Advance all N formations by one joint action each (0..26)."""
         return self.step_turns(VESSEL_ACTIONS_RAD[JOINT_TABLE[self._check_actions(actions)]])
 
-    def step_turns(self, dphi: FloatArray) -> StepBatch:
-        """Advance all N formations by each vessel's heading change ``dphi`` (N, 3) (rad). The shield's mask is
-        over the 27 joint actions: a continuous learner's actions are not shielded."""
+    def step_turns(self, dphi: FloatArray, masks: bool = True) -> StepBatch:
+        """Advance all N formations by each vessel's heading change ``dphi`` (N, 3) (rad), as given (a continuous
+        learner's turns pass the shield in :meth:`step_continuous`)."""
         cfg = self.config
         rc = cfg.rewards
         gx, gy = self.scenario.goal
@@ -595,7 +595,7 @@ class FormationCore(BatchedCore):
         reward = np.asarray(sum(terms.values()), np.float64)
         self.x, self.y, self.phi = x1, y1, phi1
         if self.shielded:
-            self.final_mask = self.shield_mask(x1, y1, phi1)
+            self.final_mask = self.shield_mask(x1, y1, phi1) if masks else np.ones_like(self.mask)
             self.mask = self.final_mask.copy()  # rows of auto-reset envs are replaced in reset_envs
         return self._end_step(reward, success, collision, terms)
 
@@ -629,25 +629,54 @@ class FormationCore(BatchedCore):
         return result
 
     def shield_mask(self, x: FloatArray, y: FloatArray, phi: FloatArray) -> BoolArray:
-        """(n, 27) joint actions the shield allows from poses ``x, y, phi`` of shape (n, 3) (see ``shield``).
+        """(n, 27) joint actions the shield allows from poses ``x, y, phi`` of shape (n, 3) (see ``shield``)."""
+        first = np.broadcast_to(VESSEL_ACTIONS_RAD, (x.shape[0], 3, 3))
+        return self._shield_columns(x, y, phi, first, JOINT_TABLE)
 
-        Each vessel's tree of heading sequences is grown one level (3 turns) at a time, so a prefix is tested
-        once: 3 + 9 + 27 segments per vessel for a 3-step lookahead, and only for vessels with land within
-        reach of the lookahead (``shield * speed``). A leader branch that enters the goal area is safe from there
-        on (the episode ends).
+    def shield_turns(self, dphi: FloatArray) -> FloatArray:
+        """The heading changes (N, 3) the shield lets a continuous learner make from the current poses: its own
+        ``dphi`` (N, 3) where the shield's rules (``shield``, ``shape_shield``) allow them as they would allow a
+        joint action; else the allowed one nearest to them among the same turn for all three (their mean: what a
+        fixed formation keeps) and the 27 joint actions of the lattice. The rules never leave all of those out,
+        so the nearest exists. The learner's own action is what it learns from (the shield is part of the
+        environment to it). Without a shield, ``dphi``."""
+        if not self.shielded:
+            return dphi
+        n = dphi.shape[0]
+        common = np.broadcast_to(dphi.mean(axis=1)[:, None, None], (n, 3, 1))
+        first = np.concatenate([np.broadcast_to(VESSEL_ACTIONS_RAD, (n, 3, 3)), dphi[:, :, None], common], axis=2)
+        table = np.vstack([JOINT_TABLE, [[3, 3, 3], [4, 4, 4]]])
+        mask = self._shield_columns(self.x, self.y, self.phi, first, table)
+        joint = first[:, np.arange(3), table]  # (n, 29, 3) each column's turns
+        gap = np.where(mask, np.square(joint - dphi[:, None, :]).sum(axis=-1), np.inf)
+        nearest = joint[np.arange(n), gap.argmin(axis=1)]
+        result: FloatArray = np.where(mask[:, N_JOINT, None], dphi, nearest)
+        return result
+
+    def _shield_columns(
+        self, x: FloatArray, y: FloatArray, phi: FloatArray, first: FloatArray, table: NDArray[np.intp]
+    ) -> BoolArray:
+        """(n, J) which of J joint first steps the shield allows from poses ``x, y, phi`` (n, 3): ``first`` (n, 3,
+        k) holds each vessel's k candidate first turns (rad), ``table`` (J, 3) the candidate of each vessel in
+        each joint step; steps after the first are the lattice's three turns.
+
+        Each vessel's tree of heading sequences is grown one level at a time, so a prefix is tested once:
+        k + 3k + 9k segments per vessel for a 3-step lookahead, and only for vessels with land within reach of
+        the lookahead (``shield * speed``). A leader branch that enters the goal area is safe from there on (the
+        episode ends).
         """
         cfg = self.config
-        n = x.shape[0]
+        n, k = x.shape[0], first.shape[2]
         dphi = VESSEL_ACTIONS_RAD
         gx, gy, gh = self.scenario.goal[0], self.scenario.goal[1], self.scenario.goal_half
         vx, vy, vphi = x.ravel(), y.ravel(), phi.ravel()  # (3n,) vessel poses, leader first in each formation
         leader = np.arange(vx.size) % 3 == 0
         raster = self._shield_raster
         # First step for every vessel: next positions, clear or not, the leader into the goal or not.
-        qx1, qy1, ph1 = advance(vx[:, None], vy[:, None], vphi[:, None], dphi, cfg.speed)
-        x0, y0 = np.repeat(vx, 3), np.repeat(vy, 3)
-        hit1 = raster.move_checks(x0, y0, qx1.ravel(), qy1.ravel())[0].reshape(-1, 3)
-        goal1 = segment_hits_box(x0, y0, qx1.ravel(), qy1.ravel(), gx, gy, gh).reshape(-1, 3) & leader[:, None]
+        qx1, qy1, ph1 = advance(vx[:, None], vy[:, None], vphi[:, None], first.reshape(-1, k), cfg.speed)
+        x0, y0 = np.repeat(vx, k), np.repeat(vy, k)
+        hit1 = raster.move_checks(x0, y0, qx1.ravel(), qy1.ravel())[0].reshape(-1, k)
+        goal1 = segment_hits_box(x0, y0, qx1.ravel(), qy1.ravel(), gx, gy, gh).reshape(-1, k) & leader[:, None]
         clear1 = ~hit1
         safe = clear1.copy()  # (3n, first action); deeper levels below for vessels near land
         near = np.flatnonzero(raster.clearance(vx, vy) <= cfg.shield * cfg.speed + 2.0)
@@ -667,36 +696,36 @@ class FormationCore(BatchedCore):
                 alive &= done | ~hit
                 arrive = segment_hits_box(sx.ravel(), sy.ravel(), px.ravel(), py.ravel(), gx, gy, gh)
                 done |= alive & arrive.reshape(px.shape) & near_leader
-            safe[near] = alive.reshape(near.size, 3, -1).any(axis=-1)
-        safe3, clear3 = safe.reshape(n, 3, 3), clear1.reshape(n, 3, 3)  # (n, vessel, first action)
-        leader_goal = goal1.reshape(n, 3, 3)[:, 0] & clear3[:, 0]  # (n, first action of the leader)
+            safe[near] = alive.reshape(near.size, k, -1).any(axis=-1)
+        safe3, clear3 = safe.reshape(n, 3, k), clear1.reshape(n, 3, k)  # (n, vessel, first action)
+        leader_goal = goal1.reshape(n, 3, k)[:, 0] & clear3[:, 0]  # (n, first action of the leader)
         vessels = np.arange(3)
-        qx, qy = qx1.reshape(n, 3, 3), qy1.reshape(n, 3, 3)
-        nx, ny = qx[:, vessels, JOINT_TABLE], qy[:, vessels, JOINT_TABLE]  # (n, 27, 3) next positions
-        apart = np.ones((n, N_JOINT), bool)
+        qx, qy = qx1.reshape(n, 3, k), qy1.reshape(n, 3, k)
+        nx, ny = qx[:, vessels, table], qy[:, vessels, table]  # (n, J, 3) next positions
+        apart = np.ones((n, len(table)), bool)
         for i, j in PAIRS:
             apart &= np.hypot(nx[..., i] - nx[..., j], ny[..., i] - ny[..., j]) >= cfg.min_separation
-        joint_safe = safe3[:, vessels, JOINT_TABLE]  # (n, 27, vessel)
+        joint_safe = safe3[:, vessels, table]  # (n, J, vessel)
         if self._viability is not None:
             # The leader must keep the goal area within reach of its turning radius, and each follower must have
             # clear water for as long as the leader still needs (capped at the horizon), both on the lattice.
             # From a state that satisfies this, a joint action that keeps it exists (on the lattice): the leader
             # gains a step, each follower loses at most one.
-            ph = ph1.reshape(n, 3, 3)
+            ph = ph1.reshape(n, 3, k)
             reachable, need = self._viability.leader_needs(qx[:, 0], qy[:, 0], ph[:, 0])  # (n, leader action)
             afloat = self._viability.survival(qx[:, 1:], qy[:, 1:], ph[:, 1:])  # (n, follower, its action)
-            joint_safe[..., 0] &= reachable[:, JOINT_TABLE[:, 0]]
+            joint_safe[..., 0] &= reachable[:, table[:, 0]]
             for f in (1, 2):
-                joint_safe[..., f] &= afloat[:, f - 1, JOINT_TABLE[:, f]] >= need[:, JOINT_TABLE[:, 0]]
-        n_safe = joint_safe.sum(axis=-1) + 3 * apart  # (n, 27): 6 = every vessel safe and apart
-        finishes = leader_goal[:, JOINT_TABLE[:, 0]] & clear3[:, vessels, JOINT_TABLE].all(axis=-1) & apart
+                joint_safe[..., f] &= afloat[:, f - 1, table[:, f]] >= need[:, table[:, 0]]
+        n_safe = joint_safe.sum(axis=-1) + 3 * apart  # (n, J): 6 = every vessel safe and apart
+        finishes = leader_goal[:, table[:, 0]] & clear3[:, vessels, table].all(axis=-1) & apart
         # Where no joint action is safe for all three, keep those that are safe for the most vessels.
         mask: BoolArray = (n_safe == n_safe.max(axis=1, keepdims=True)) | finishes
         if cfg.shape_shield != "off":
             error = np.abs(range_error(pair_distances(x, y), self._lo, self._hi)).sum(axis=1)  # (n,) px now
             shaped = self._keep_shape(mask, error, nx, ny)
             if cfg.shape_shield == "rigid":
-                shaped = self._keep_headings(shaped, error == 0.0, phi)
+                shaped = self._keep_headings(shaped, error == 0.0, phi, first[:, vessels, table])
             if not cfg.shape_shield_narrows:
                 # Port plus starboard is at least twice the clearance: only leaders closer than half of D3 max
                 # to land (+1 px: the clearance lookup may overestimate by < 1 px) can be in the narrows.
@@ -719,12 +748,12 @@ class FormationCore(BatchedCore):
         kept: BoolArray = mask & (after <= bound[:, None] + 1e-9)
         return kept
 
-    def _keep_headings(self, mask: BoolArray, in_shape: BoolArray, phi: FloatArray) -> BoolArray:
-        """``mask`` (n, 27) cut, for the formations ``in_shape``, to the joint actions after which the spread of the
-        three headings (largest pairwise difference) is no larger than now, where one is allowed (``shape_shield``
-        = "rigid"). Never empty where ``mask`` is not."""
+    def _keep_headings(self, mask: BoolArray, in_shape: BoolArray, phi: FloatArray, turns: FloatArray) -> BoolArray:
+        """``mask`` (n, J) cut, for the formations ``in_shape``, to the joint actions (their turns: ``turns`` (n, J,
+        3)) after which the spread of the three headings (largest pairwise difference) is no larger than now,
+        where one is allowed (``shape_shield`` = "rigid"). Never empty where ``mask`` is not."""
         now = _heading_spread(phi)  # (n,)
-        after = _heading_spread(phi[:, None, :] + VESSEL_ACTIONS_RAD[JOINT_TABLE][None])  # (n, 27)
+        after = _heading_spread(phi[:, None, :] + turns)  # (n, J)
         keeps = mask & (after <= now[:, None] + 1e-9)
         use: BoolArray = np.asarray(in_shape & keeps.any(axis=1), bool)
         result: BoolArray = np.where(use[:, None], keeps, mask)

@@ -246,7 +246,8 @@ class FormationUSVEnv(_CoreEnv):
     ``Discrete(27)``: joint action ``9 * a_leader + 3 * a_follower1 + a_follower2``, each ``a`` in
     ``{0: -10 deg, 1: 0 deg, 2: +10 deg}`` (0 = all turn clockwise, 13 = all straight on, 26 = all
     anticlockwise; the paper's Table 3 numbers them 1..27). With ``continuous=True``: ``Box(-1, 1, (3,))``, each
-    vessel's heading change as a fraction of 10 deg (not shielded).
+    vessel's heading change as a fraction of 10 deg; with a shield, turns it forbids are replaced by the nearest it
+    allows (``FormationCore.shield_turns``).
 
     ## Observation Space
     ``Box(9,)`` float32: ``(x_i / W, y_i / H, phi_i / pi)`` for the leader, follower 1 and follower 2 (eq. 11).

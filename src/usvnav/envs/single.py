@@ -163,7 +163,7 @@ class SingleUSVCore(BatchedCore):
         """Advance all N vessels by one action each (indices into :data:`SINGLE_ACTIONS_DEG`)."""
         return self.step_turns(SINGLE_ACTIONS_RAD[self._check_actions(actions)])
 
-    def step_turns(self, dphi: FloatArray) -> StepBatch:
+    def step_turns(self, dphi: FloatArray, masks: bool = True) -> StepBatch:
         cfg = self.config
         rc = cfg.rewards
         gx, gy = self.scenario.goal
