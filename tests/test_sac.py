@@ -130,7 +130,7 @@ def _autograd_gradients(agent: SACAgent, tensors, noise) -> list[torch.Tensor]: 
     params = [*agent.actor.parameters(), *agent.critic.parameters(), agent.log_alpha]
     for p in params:
         p.grad = None
-    losses = reference_losses(agent.actor, agent.critic, agent.critic_target, agent.log_alpha,
+    losses = reference_losses(agent.networks, agent.log_alpha,
                               agent.target_entropy, tensors, noise)  # fmt: skip
     sum(losses).backward()
     return [p.grad.clone() for p in params]
@@ -153,12 +153,11 @@ def test_hand_derived_gradients_equal_autograds(action_dim):
     )
     noise = (torch.randn(256, action_dim), torch.randn(256, action_dim))
     alpha = agent.log_alpha.detach().exp()
-    loss = sac_gradients(agent.actor, agent.critic, agent.critic_target, alpha, agent.target_entropy, tensors, noise,
-                         agent._grads)  # fmt: skip
+    loss = sac_gradients(agent.networks, alpha, agent.target_entropy, tensors, noise, agent._grads)
     ours = [g.clone() for g in (*agent._grads[0], *agent._grads[1], agent._grads[2])]
     reference = _autograd_gradients(agent, tensors, noise)
-    torch.testing.assert_close(loss, reference_losses(agent.actor, agent.critic, agent.critic_target,
-                               agent.log_alpha, agent.target_entropy, tensors, noise)[0].detach())  # fmt: skip
+    want = reference_losses(agent.networks, agent.log_alpha, agent.target_entropy, tensors, noise)[0]
+    torch.testing.assert_close(loss, want.detach())
     assert len(ours) == len(reference) == 13
     for mine, ref in zip(ours, reference, strict=True):
         assert ref.abs().max() > 0  # every parameter gets a gradient
@@ -196,7 +195,7 @@ def test_critic_and_actor_losses_move_their_own_networks_only():
     for keep in ("critic", "actor"):
         for p in params:
             p.grad = None
-        c, a, al = reference_losses(agent.actor, agent.critic, agent.critic_target, agent.log_alpha,
+        c, a, al = reference_losses(agent.networks, agent.log_alpha,
                                     agent.target_entropy, tensors, noise)  # fmt: skip
         (c if keep == "critic" else a).backward()
         moved = [p.grad is not None and bool(p.grad.abs().sum() > 0) for p in params]

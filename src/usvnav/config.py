@@ -364,7 +364,8 @@ def usvnav_defaults(kind: str, speed: float, mode: str = "flexible", algo: str =
     and memory, with 32 vessels in lockstep, 4 updates per vector step (replay ratio 8), lr 0.01, the target
     copied every 500 updates and the Double DQN target (``benchmarks/scenarios.py`` measures the effect). SAC
     (``algo`` "sac") makes one update of its batch of 256 per vector step (the same replay ratio, 8), trains from
-    exploring starts for :data:`SAC_STEPS` env steps, and keeps the network of the shortest greedy route."""
+    exploring starts for :data:`SAC_STEPS` env steps, and keeps the network of the shortest greedy route (the
+    fixed formation with :data:`SAC_FIXED_SHAPE`)."""
     dqn = DQNConfig(**{**preset(paper_preset_for(kind, speed, mode))["dqn"], "lr": 1e-2, "double_dqn": True})
     base = TrainConfig(env=ENV_CONFIGS[kind](), dqn=replace(dqn, target_update=500))
     if kind == "formation":  # 27 joint actions and 9 features: a larger memory and budget (Tables 2, 4)
@@ -373,8 +374,8 @@ def usvnav_defaults(kind: str, speed: float, mode: str = "flexible", algo: str =
         env = base.env
         if isinstance(env, SingleUSVConfig):
             env = replace(env, random_start=True, random_start_share=SAC_RANDOM_START_SHARE)
-        elif isinstance(env, FormationConfig) and mode == "fixed":
-            env = replace(env, **SAC_FIXED_SHAPE)
+        elif isinstance(env, FormationConfig):
+            env = replace(env, random_start=True, **(SAC_FIXED_SHAPE if mode == "fixed" else {}))
         base = replace(base, algo="sac", env=env, updates_per_step=1, keep_best=True, max_env_steps=SAC_STEPS,
                        episodes=10 * SAC_STEPS)  # fmt: skip
     return base

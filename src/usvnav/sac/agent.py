@@ -25,7 +25,7 @@ from torch import nn
 
 from usvnav.dqn.replay import Batch
 from usvnav.dqn.torch_agent import NetworkView, batch_tensors, check_device
-from usvnav.sac.gradients import FlatAdam, flatten_parameters, sac_gradients
+from usvnav.sac.gradients import FlatAdam, SACNetworks, flatten_parameters, sac_gradients
 from usvnav.sac.networks import Actor, TwinCritic
 from usvnav.validate import positive_int
 
@@ -99,6 +99,7 @@ class SACAgent:
         self.critic_target = TwinCritic(self.obs_dim, self.action_dim, config.sac_hidden).to(self.device)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
+        self.networks = SACNetworks(self.actor, self.critic, self.critic_target)
         self.log_alpha = nn.Parameter(torch.tensor([math.log(config.init_alpha)], device=self.device))
         self.target_entropy = float(-self.action_dim if config.target_entropy is None else config.target_entropy)
         # One flat buffer for the actor, the critics and the temperature (their losses' parameter sets are
@@ -150,9 +151,7 @@ class SACAgent:
         noise = (self._randn(n), self._randn(n))  # the next actions', then the current actions'
         entropy = self.target_entropy if cfg.autotune_alpha else None
         alpha = self.log_alpha.detach().exp()
-        critic_loss = sac_gradients(
-            self.actor, self.critic, self.critic_target, alpha, entropy, tensors, noise, self._grads
-        )
+        critic_loss = sac_gradients(self.networks, alpha, entropy, tensors, noise, self._grads)
         self.optim.step()
         self._target_flat.lerp_(self._critic_flat, cfg.tau)
         self.updates += 1

@@ -22,7 +22,7 @@ Their parameter sets are disjoint, so one gradient buffer holds all three.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -173,13 +173,21 @@ def alpha_gradient(logp: torch.Tensor, target_entropy: float) -> torch.Tensor:
     return -(logp.mean() + target_entropy)
 
 
+class SACNetworks(NamedTuple):
+    actor: Actor
+    critic: TwinCritic
+    critic_target: TwinCritic
+
+
+BatchTensors = tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, float | torch.Tensor]
+""":func:`usvnav.dqn.torch_agent.batch_tensors`' tuple: obs, action, reward, next obs, 1 - terminated, discount."""
+
+
 def sac_gradients(
-    actor: Actor,
-    critic: TwinCritic,
-    critic_target: TwinCritic,
+    nets: SACNetworks,
     alpha: torch.Tensor,
     target_entropy: float | None,
-    batch: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, float | torch.Tensor],
+    batch: BatchTensors,
     noise: tuple[torch.Tensor, torch.Tensor],
     grads: tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor | None],
 ) -> torch.Tensor:
@@ -187,6 +195,7 @@ def sac_gradients(
     critics' six, the log-temperature's or None when it is not tuned); return the critics' loss. ``batch`` is
     :func:`usvnav.dqn.torch_agent.batch_tensors`' tuple (``gamma`` already the discount), ``noise`` the standard
     normal draws of the next and of the current actions, ``target_entropy`` None when the temperature is fixed."""
+    actor, critic, critic_target = nets
     obs, action, reward, next_obs, not_done, gamma = batch
     n = obs.shape[0]
     with torch.no_grad():
@@ -210,16 +219,15 @@ def sac_gradients(
 
 
 def reference_losses(
-    actor: Actor,
-    critic: TwinCritic,
-    critic_target: TwinCritic,
+    nets: SACNetworks,
     log_alpha: torch.Tensor,
     target_entropy: float | None,
-    batch: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, float | torch.Tensor],
+    batch: BatchTensors,
     noise: tuple[torch.Tensor, torch.Tensor],
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The three losses with autograd (critics', actor's, temperature's; the reference :func:`sac_gradients` is
     checked against): the textbook formulation with ``Actor.sample`` and ``TwinCritic.forward``."""
+    actor, critic, critic_target = nets
     obs, action, reward, next_obs, not_done, gamma = batch
     alpha = log_alpha.detach().exp()
     with torch.no_grad():
