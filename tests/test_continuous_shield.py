@@ -127,3 +127,31 @@ def test_sacs_fixed_formation_translates_its_triangle_exactly():
         np.testing.assert_allclose(d[live], d0[live], atol=1e-9)
         checked += live.sum()
     assert checked >= 48
+
+
+def test_sac_trains_the_shielded_flexible_formation_resumes_bit_identically_and_evaluates(tmp_path):
+    # The shield between SAC and the core inside the training loop: a short run, stopped and resumed, ends with
+    # the same checkpoint as one run through; `usvnav eval` then rolls the policy out under the same shield.
+    import json
+
+    from safetensors.numpy import load_file
+
+    from cli_helpers import run_cli
+    from usvnav.experiments.scenarios import scenario_config
+    from usvnav.train import train
+
+    cfg = scenario_config("fig14a", algo="sac", learning_starts=300, eval_every=1_000, solved_evals=0)
+    assert cfg.env.shield == 3 and cfg.env.shape_shield == "rigid"
+    train(cfg, tmp_path / "a", progress=False, max_env_steps=1_920)
+    train(cfg, tmp_path / "b", progress=False, max_env_steps=960)
+    train(cfg, tmp_path / "b", progress=False, max_env_steps=1_920, resume=True)
+    a = load_file(str(tmp_path / "a" / "checkpoint.safetensors"))
+    b = load_file(str(tmp_path / "b" / "checkpoint.safetensors"))
+    assert a.keys() == b.keys() and a["replay.action"].shape[1] == 3
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    r = run_cli("eval", str(tmp_path / "a"))
+    assert r.returncode in (0, 1), r.stderr  # 1: the rollout does not solve (2000 env steps teach little)
+    result = json.loads((tmp_path / "a" / "eval.json").read_text())
+    assert (r.returncode == 0) == result["metrics"]["solved"]
+    assert 0 < result["metrics"]["max_turn_deg"] <= 10.0 + 1e-9
