@@ -1,15 +1,19 @@
-"""usvnav SAC beside usvnav DQN on the paper's single-USV scenarios (Fig. 10 a-d), over seeds.
+"""usvnav SAC beside usvnav DQN on the paper's scenarios (Fig. 10 a-d; the formation's Fig. 12 and 14), over seeds.
 
-Each scenario x seed x learner is trained from scratch with that learner's defaults (``usvnav train single
---scenario S --seed N --algo dqn|sac``; runs already finished in ``--runs`` are reused, interrupted ones resume)
-and evaluated greedily from the scenario start. Reported per scenario: arrivals, the path length against the
-fast-marching geodesic (the FMM baseline's, 2 px margin, as ``usvnav reproduce`` reports it), the heading-change
-sum, and the training time: for DQN until it stopped solved, for SAC (a fixed budget) until its first greedy
-route within ``--ratio`` x the geodesic and until its whole budget.
+Each scenario x seed x learner is trained from scratch with that learner's defaults (``usvnav train single|formation
+--scenario S --seed N --algo dqn|sac``; runs already finished in ``--runs`` as ``S-ALGO-seedN`` are reused,
+interrupted ones resume) and evaluated greedily from the scenario start. Reported per scenario: arrivals, the
+(leader's) path length against the fast-marching geodesic (the FMM baseline's, 2 px margin, as ``usvnav reproduce``
+reports it), the heading-change sum, and the training time: for DQN until it stopped solved, for SAC (a fixed
+budget) until its first greedy route within ``--ratio`` x the geodesic (single USV) or its first greedy rollout that
+solves the task (formation: in shape by the shape rules) and until its whole budget. Formation scenarios add the
+shape criteria of the flexible issue: the task solved by the shape rule, steps in shape outside the narrows,
+arrival in shape, every deformation re-formed within 5 steps.
 
 Usage::
 
     python benchmarks/sac_vs_dqn.py --runs runs/sac-vs-dqn --seeds 0,1,2 [--scenarios fig10a,fig10b] [--md F]
+    python benchmarks/sac_vs_dqn.py --runs runs/sac-vs-dqn --scenarios fig12a,fig12b,fig14a,fig14b,fig14c
 """
 
 from __future__ import annotations
@@ -44,8 +48,16 @@ def run_one(runs_dir: Path, scenario: str, seed: int, algo: str) -> dict[str, An
 
 def row(r: dict[str, Any], geodesic: float, ratio: float) -> dict[str, Any]:
     m, s = r["eval"]["metrics"], r["summary"]
-    within = [e for e in s["evals"] if e["success"] and e["steps"] * r["speed"] <= ratio * geodesic + 1e-6]
+    if "reform" in m:  # the formation: the first evaluation that solves by the shape rules
+        within = [e for e in s["evals"] if e.get("solves")]
+    else:
+        within = [e for e in s["evals"] if e["success"] and e["steps"] * r["speed"] <= ratio * geodesic + 1e-6]
+    shape = m.get("reform") or {}
     return {
+        "solves": bool(m.get("solved")),
+        "in_shape_outside": shape.get("fraction_in_shape_outside_narrows"),
+        "arrives_in_shape": shape.get("arrives_in_shape"),
+        "re_formed": shape.get("re_formed"),
         "arrived": bool(r["eval"]["success"]) and not r["eval"]["collision"],
         "ratio": m["path_length_px"] / geodesic,
         "turns": m["heading_change_sum_deg"],
@@ -72,28 +84,49 @@ def main() -> None:
     ap.add_argument("--md", type=Path, help="write the table here (Markdown)")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
+    single_head = (
+        "| scenario | learner | arrived | path / geodesic | heading-change sum deg | min clearance px | training s "
+        "(solved, or first route within the bound) | training s (all) |\n|---|---|---:|---:|---:|---:|---:|---:|"
+    )
+    formation_head = (
+        "| scenario | learner | arrived | solves (shape rules) | in shape outside narrows | arrives in shape | "
+        "re-formed | leader path / geodesic | heading-change sum deg | min clearance px | training s (solved, or "
+        "first solving rollout) | training s (all) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    )
     lines = [
         f"seeds {seeds}; median (min-max) over seeds; path / geodesic of the FMM baseline; SAC timed to its first "
-        f"greedy route within {args.ratio:g} x the geodesic",
+        f"greedy route within {args.ratio:g} x the geodesic (formation: its first greedy rollout that solves)",
         "",
-        "| scenario | learner | arrived | path / geodesic | heading-change sum deg | min clearance px | training s "
-        "(solved, or first route within the bound) | training s (all) |",
-        "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
+    head = None
     for scenario in args.scenarios.split(","):
-        from usvnav.experiments.scenarios import scenario_config
+        from usvnav.experiments.scenarios import scenario, scenario_config
 
+        formation = scenario(scenario).kind == "formation"
+        if head != (formation_head if formation else single_head):
+            head = formation_head if formation else single_head
+            lines += ["", head]
         geodesic = _geodesic(scenario_config(scenario).map)
         for algo in ("dqn", "sac"):
             rows = [row(run_one(args.runs, scenario, seed, algo), geodesic, args.ratio) for seed in seeds]
             timed = [r["solved_wall"] if algo == "dqn" else r["within_wall"] for r in rows]
             print(json.dumps({"scenario": scenario, "algo": algo, "rows": rows}), flush=True)
-            lines.append(
-                f"| {scenario} | {algo} | {sum(r['arrived'] for r in rows)}/{len(rows)} | "
-                f"{_med([r['ratio'] for r in rows])} | {_med([r['turns'] for r in rows])} | "
-                f"{_med([r['clearance'] for r in rows])} | {_med(timed)} ({sum(t is not None for t in timed)}/"
-                f"{len(rows)}) | {_med([r['wall'] for r in rows])} |"
-            )
+            cells = [scenario, algo, f"{sum(r['arrived'] for r in rows)}/{len(rows)}"]
+            if formation:
+                cells += [
+                    f"{sum(r['solves'] for r in rows)}/{len(rows)}",
+                    _med([r["in_shape_outside"] for r in rows]),
+                    f"{sum(bool(r['arrives_in_shape']) and r['arrived'] for r in rows)}/{len(rows)}",
+                    f"{sum(bool(r['re_formed']) and r['arrived'] for r in rows)}/{len(rows)}",
+                ]
+            cells += [
+                _med([r["ratio"] for r in rows]),
+                _med([r["turns"] for r in rows]),
+                _med([r["clearance"] for r in rows]),
+                f"{_med(timed)} ({sum(t is not None for t in timed)}/{len(rows)})",
+                _med([r["wall"] for r in rows]),
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
     text = "\n".join(lines) + "\n"
     print("\n" + text)
     if args.md:

@@ -577,3 +577,15 @@ def test_turning_aware_steps_to_go():
     core.reset_envs(np.arange(1), start=(200.0, 300.0, 0.0))
     out = core.step(np.array([13]))
     assert float(out.terms["progress"][0]) == pytest.approx(0.005 * 30.0 * 1.0)  # one step closer
+
+
+@pytest.mark.parametrize("share", [0.0, 0.5, 1.0])
+def test_random_start_share_starts_the_rest_at_the_scenario_start(share):
+    core = make_formation_core(200, map="intermediate", speed=30.0, random_start=True, random_start_share=share)
+    core.reset(seed=1)
+    x, y, phi = core.triangle(core.scenario.start)
+    at_start = (core.x == x).all(axis=1) & (core.y == y).all(axis=1) & (core.phi == phi).all(axis=1)
+    if share in (0.0, 1.0):
+        assert at_start.all() == (share == 0.0) and at_start.any() == (share == 0.0)
+    else:
+        assert 0.35 < at_start.mean() < 0.65

@@ -230,6 +230,8 @@ class FormationConfig:
     """Exploring starts: each episode puts the leader on a random water cell 10 px clear of land and connected to
     the goal, the followers at their usual offsets (their cells also in that pool), all three heading down the
     geodesic towards the goal area +- 30 deg (evaluation always starts from the scenario start)."""
+    random_start_share: float = 1.0
+    """With ``random_start``, the share of episodes that start at random; the others start at the scenario start."""
     min_in_shape: float = 0.9
     """A fixed-shape rollout solves the task only with all pair distances in range on this fraction of its
     poses."""
@@ -276,7 +278,7 @@ class FormationConfig:
             raise ValueError("viability extends the shield: set shield >= 1 too")
         if not (math.isfinite(self.solve_clearance_px) and 0.0 <= self.solve_clearance_px <= 100.0):
             raise ValueError(f"solve_clearance_px must be a number of px in [0, 100], got {self.solve_clearance_px!r}")
-        for name in ("min_in_shape", "min_in_shape_outside_narrows"):
+        for name in ("min_in_shape", "min_in_shape_outside_narrows", "random_start_share"):
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, int | float) and 0.0 <= value <= 1.0):
                 raise ValueError(f"{name} must be in [0, 1], got {value!r}")
@@ -463,6 +465,9 @@ class FormationCore(BatchedCore):
             self.x[idx] = leaders[:, :1] + x
             self.y[idx] = leaders[:, 1:2] + y
             self.phi[idx] = leaders[:, 2:]
+            if self.config.random_start_share < 1.0:  # the rest from the scenario start (no draw at share 1)
+                at_start = idx[self._random(idx).random(idx.size) >= self.config.random_start_share]
+                self.x[at_start], self.y[at_start], self.phi[at_start] = self.triangle(self.scenario.start)
         else:
             x, y, phi = self.triangle(self.scenario.start)
             self.x[idx], self.y[idx], self.phi[idx] = x, y, phi
