@@ -34,11 +34,11 @@ def _geodesic(map_name: str) -> float:
     return float(fmm_plan(grid, grid.scenario).geodesic_px)
 
 
-def run_one(runs_dir: Path, scenario: str, seed: int, algo: str) -> dict[str, Any]:
+def run_one(runs_dir: Path, scenario: str, seed: int, algo: str, threads: int = 1) -> dict[str, Any]:
     from usvnav.experiments.runner import train_or_resume
     from usvnav.experiments.scenarios import scenario_config
 
-    cfg = scenario_config(scenario, algo=algo, seed=seed)
+    cfg = scenario_config(scenario, algo=algo, seed=seed, torch_threads=threads)
     run = runs_dir / f"{scenario}-{algo}-seed{seed}"
     result = train_or_resume(cfg, run)
     summary = json.loads((run / "summary.json").read_text())
@@ -82,6 +82,7 @@ def main() -> None:
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--ratio", type=float, default=1.15, help="path length bound (x geodesic) of SAC's timing")
     ap.add_argument("--md", type=Path, help="write the table here (Markdown)")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads per run (1: two runs share 2 cores)")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     single_head = (
@@ -100,15 +101,15 @@ def main() -> None:
     ]
     head = None
     for scenario in args.scenarios.split(","):
-        from usvnav.experiments.scenarios import scenario, scenario_config
+        from usvnav.experiments.scenarios import SCENARIOS, scenario_config
 
-        formation = scenario(scenario).kind == "formation"
+        formation = SCENARIOS[scenario].kind == "formation"
         if head != (formation_head if formation else single_head):
             head = formation_head if formation else single_head
             lines += ["", head]
         geodesic = _geodesic(scenario_config(scenario).map)
         for algo in ("dqn", "sac"):
-            rows = [row(run_one(args.runs, scenario, seed, algo), geodesic, args.ratio) for seed in seeds]
+            rows = [row(run_one(args.runs, scenario, seed, algo, args.threads), geodesic, args.ratio) for seed in seeds]
             timed = [r["solved_wall"] if algo == "dqn" else r["within_wall"] for r in rows]
             print(json.dumps({"scenario": scenario, "algo": algo, "rows": rows}), flush=True)
             cells = [scenario, algo, f"{sum(r['arrived'] for r in rows)}/{len(rows)}"]
