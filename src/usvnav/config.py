@@ -345,8 +345,11 @@ def _replace_paths(obj: Any, values: Mapping[str, Any]) -> Any:
     return replace(obj, **direct) if direct else obj
 
 
-SAC_STEPS = 300_000
-"""SAC's env-step budget by default (about 100 s on 2 cores for a single USV)."""
+SAC_STEPS: dict[str, int] = {"single": 600_000, "formation": 300_000}
+"""SAC's env-step budget by default, per task: about 100 s for a single USV and 80-160 s for a formation, one
+core each. At 300,000 env steps two of three Fig. 10(c) seeds never had a greedy rollout that arrived, at 600,000
+both did (docs/results/sac.md); on the formation 1,000,000 left Fig. 14(c) seed 0 colliding as at 300,000
+(docs/results/sac_formation.md)."""
 SAC_RANDOM_START_SHARE = 1.0
 """SAC's share of episodes from random water cells by default (``random_start_share``; 0.5 measured no better on
 Fig. 10(b), worse on 10(c), docs/results/sac.md)."""
@@ -376,8 +379,9 @@ def usvnav_defaults(kind: str, speed: float, mode: str = "flexible", algo: str =
             env = replace(env, random_start=True, random_start_share=SAC_RANDOM_START_SHARE)
         elif isinstance(env, FormationConfig):
             env = replace(env, random_start=True, **(SAC_FIXED_SHAPE if mode == "fixed" else {}))
-        base = replace(base, algo="sac", env=env, updates_per_step=1, keep_best=True, max_env_steps=SAC_STEPS,
-                       episodes=10 * SAC_STEPS)  # fmt: skip
+        steps = SAC_STEPS[kind]
+        base = replace(base, algo="sac", env=env, updates_per_step=1, keep_best=True, max_env_steps=steps,
+                       episodes=10 * steps)  # fmt: skip
     return base
 
 
