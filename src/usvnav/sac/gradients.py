@@ -143,7 +143,8 @@ class _CriticPass:
         self.x = torch.cat([obs, action], dim=-1).expand(2, -1, -1)
         self.h1 = torch.relu(torch.baddbmm(b1, self.x, w1))
         self.h2 = torch.relu(torch.baddbmm(b2, self.h1, w2))
-        self.q = torch.baddbmm(b3, self.h2, w3).squeeze(-1)
+        # the one-output layer as a product and a sum: a batched matmul with one column is several times slower
+        self.q = torch.sum(self.h2 * w3.transpose(1, 2), dim=-1) + b3.squeeze(-1)
 
     def backward(
         self, critic: TwinCritic, d_q: torch.Tensor, n: int, obs_dim: int, grads: list[torch.Tensor]
@@ -155,9 +156,9 @@ class _CriticPass:
         g1w, g1b, g2w, g2b, g3w, g3b = grads
         d_q = d_q.unsqueeze(-1)  # (2, B, 1)
         first = slice(None, n)
-        torch.bmm(self.h2[:, first].transpose(1, 2), d_q[:, first], out=g3w)
+        torch.sum(self.h2[:, first] * d_q[:, first], dim=1, out=g3w.squeeze(-1))
         torch.sum(d_q[:, first], dim=1, keepdim=True, out=g3b)
-        d_z2 = _relu_backward(torch.bmm(d_q, w3.transpose(1, 2)), self.h2)
+        d_z2 = _relu_backward(d_q * w3.transpose(1, 2), self.h2)
         torch.bmm(self.h1[:, first].transpose(1, 2), d_z2[:, first], out=g2w)
         torch.sum(d_z2[:, first], dim=1, keepdim=True, out=g2b)
         d_z1 = _relu_backward(torch.bmm(d_z2, w2.transpose(1, 2)), self.h1)
