@@ -727,21 +727,31 @@ class FormationCore(BatchedCore):
         # Where no joint action is safe for all three, keep those that are safe for the most vessels.
         mask: BoolArray = (n_safe == n_safe.max(axis=1, keepdims=True)) | finishes
         if cfg.shape_shield != "off":
-            error = np.abs(range_error(pair_distances(x, y), self._lo, self._hi)).sum(axis=1)  # (n,) px now
-            shaped = self._keep_shape(mask, error, nx, ny)
-            if cfg.shape_shield == "rigid":
-                shaped = self._keep_headings(shaped, error == 0.0, phi, first[:, vessels, table])
-            if not cfg.shape_shield_narrows:
-                # Port plus starboard is at least twice the clearance: only leaders closer than half of D3 max
-                # to land (+1 px: the clearance lookup may overestimate by < 1 px) can be in the narrows.
-                d3_max = float(self._hi[2])
-                close = np.flatnonzero(self.raster.clearance(x[:, 0], y[:, 0]) < d3_max / 2 + 1.0)
-                leader = x[close, 0], y[close, 0], phi[close, 0]
-                width = passage_width(self.raster, *leader, NARROWS_CAP * d3_max, exact=True)
-                narrows = close[width < d3_max]
-                shaped[narrows] = mask[narrows]
-            mask = shaped
+            mask = self._shape_shielded(mask, x, y, phi, (nx, ny), first[:, vessels, table])
         return mask
+
+    def _shape_shielded(
+        self, mask: BoolArray, x: FloatArray, y: FloatArray, phi: FloatArray, nxt: tuple[FloatArray, FloatArray],
+        turns: FloatArray,
+    ) -> BoolArray:  # fmt: skip
+        """``mask`` (n, J) cut by the shape shield (``shape_shield``), from poses ``x, y, phi`` (n, 3), the next
+        positions ``nxt`` ((n, J, 3) each) and turns ``turns`` (n, J, 3) of the J joint steps; where the leader is
+        in the narrows (unless ``shape_shield_narrows``) the shape is let go."""
+        cfg = self.config
+        error = np.abs(range_error(pair_distances(x, y), self._lo, self._hi)).sum(axis=1)  # (n,) px now
+        shaped = self._keep_shape(mask, error, *nxt)
+        if cfg.shape_shield == "rigid":
+            shaped = self._keep_headings(shaped, error == 0.0, phi, turns)
+        if not cfg.shape_shield_narrows:
+            # Port plus starboard is at least twice the clearance: only leaders closer than half of D3 max
+            # to land (+1 px: the clearance lookup may overestimate by < 1 px) can be in the narrows.
+            d3_max = float(self._hi[2])
+            close = np.flatnonzero(self.raster.clearance(x[:, 0], y[:, 0]) < d3_max / 2 + 1.0)
+            leader = x[close, 0], y[close, 0], phi[close, 0]
+            width = passage_width(self.raster, *leader, NARROWS_CAP * d3_max, exact=True)
+            narrows = close[width < d3_max]
+            shaped[narrows] = mask[narrows]
+        return shaped
 
     def _keep_shape(self, mask: BoolArray, error: FloatArray, nx: FloatArray, ny: FloatArray) -> BoolArray:
         """``mask`` (n, 27) cut to the joint actions that keep or regain the shape (``shape_shield``): summed range
