@@ -47,6 +47,9 @@ VESSEL_ACTIONS_DEG = np.array([-10.0, 0.0, 10.0])
 VESSEL_ACTIONS_RAD = np.deg2rad(VESSEL_ACTIONS_DEG)
 N_JOINT = 27
 JOINT_TABLE = np.array([[i // 9, (i // 3) % 3, i % 3] for i in range(N_JOINT)], np.int64)
+_CONTINUOUS_TABLE = np.vstack([JOINT_TABLE, [[3, 3, 3], [4, 4, 4]]])
+"""The continuous shield's 29 candidate joint steps (``FormationCore.shield_turns``): the lattice's 27, then the
+learner's own turns (candidate 3 of each vessel) and their mean for all three (candidate 4)."""
 """``JOINT_TABLE[j]`` = the three per-vessel action indices of joint action ``j``."""
 FORMATION_OBS_DIM = 9
 SENSOR_ANGLES_DEG = (-90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0)
@@ -650,9 +653,8 @@ class FormationCore(BatchedCore):
         n = dphi.shape[0]
         common = np.broadcast_to(dphi.mean(axis=1)[:, None, None], (n, 3, 1))
         first = np.concatenate([np.broadcast_to(VESSEL_ACTIONS_RAD, (n, 3, 3)), dphi[:, :, None], common], axis=2)
-        table = np.vstack([JOINT_TABLE, [[3, 3, 3], [4, 4, 4]]])
-        mask = self._shield_columns(self.x, self.y, self.phi, first, table)
-        joint = first[:, np.arange(3), table]  # (n, 29, 3) each column's turns
+        mask = self._shield_columns(self.x, self.y, self.phi, first, _CONTINUOUS_TABLE)
+        joint = first[:, np.arange(3), _CONTINUOUS_TABLE]  # (n, 29, 3) each column's turns
         gap = np.where(mask, np.square(joint - dphi[:, None, :]).sum(axis=-1), np.inf)
         nearest = joint[np.arange(n), gap.argmin(axis=1)]
         result: FloatArray = np.where(mask[:, N_JOINT, None], dphi, nearest)

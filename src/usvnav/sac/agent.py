@@ -107,11 +107,11 @@ class SACAgent:
         # second buffer, so Polyak averaging is one lerp_ of the critics' slice.
         params = [*self.actor.parameters(), *self.critic.parameters(), self.log_alpha]
         flat, grad, views = flatten_parameters(params)
-        self._grads = (views[:6], views[6:12], views[12] if config.autotune_alpha else None)
+        k = len(list(self.actor.parameters()))
+        self._grads = (views[:k], views[k:-1], views[-1] if config.autotune_alpha else None)
         self.optim = FlatAdam(flat, grad, config.sac_lr)
         n_actor = sum(p.numel() for p in self.actor.parameters())
-        n_critic = sum(p.numel() for p in self.critic.parameters())
-        self._critic_flat = flat[n_actor : n_actor + n_critic]
+        self._critic_flat = flat[n_actor : flat.numel() - 1]  # the temperature is the last element
         self._target_flat = flatten_parameters(list(self.critic_target.parameters()))[0]
         self.online = NetworkView(self.actor, (self.obs_dim, *config.sac_hidden, 2 * self.action_dim), self.device)
         # the stochastic actor's noise comes from a torch generator seeded from the agent's numpy generator

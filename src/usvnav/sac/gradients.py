@@ -29,10 +29,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from usvnav.sac.networks import LOG_STD_MAX, LOG_STD_MIN, Actor, TwinCritic
-
-_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
-_LOG_2 = math.log(2.0)
+from usvnav.sac.networks import LOG_STD_MAX, LOG_STD_MIN, Actor, TwinCritic, squashed_sample
 
 
 def _relu_backward(grad: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
@@ -58,7 +55,10 @@ def flatten_parameters(params: list[nn.Parameter]) -> tuple[torch.Tensor, torch.
 class FlatAdam:
     """``torch.optim.Adam`` (no weight decay, no AMSGrad) on one flat parameter buffer and its gradient."""
 
-    def __init__(self, flat: torch.Tensor, grad: torch.Tensor, lr: float, betas=(0.9, 0.999), eps: float = 1e-8):  # type: ignore[no-untyped-def]
+    def __init__(
+        self, flat: torch.Tensor, grad: torch.Tensor, lr: float, betas: tuple[float, float] = (0.9, 0.999),
+        eps: float = 1e-8,
+    ) -> None:  # fmt: skip
         self.flat, self.grad = flat, grad
         self.lr, self.betas, self.eps = float(lr), (float(betas[0]), float(betas[1])), float(eps)
         self.exp_avg = torch.zeros_like(flat)
@@ -105,12 +105,8 @@ class _ActorPass:
         mean, raw = torch.addmm(bh, self.h2, wh.t()).split(actor.action_dim, dim=-1)
         log_std = raw.clamp(LOG_STD_MIN, LOG_STD_MAX)
         self.in_range = (raw >= LOG_STD_MIN) & (raw <= LOG_STD_MAX)
-        self.std = log_std.exp()
         self.eps = eps
-        u = torch.addcmul(mean, self.std, eps)
-        self.action = torch.tanh(u)
-        jacobian = (_LOG_2 - u) - nn.functional.softplus(-2.0 * u)  # log(1 - tanh(u)^2) / 2
-        self.logp = ((-0.5 * eps.square() - _HALF_LOG_2PI) - log_std - 2.0 * jacobian).sum(dim=-1)
+        self.action, self.logp, self.std = squashed_sample(mean, log_std, eps)
 
     def backward(
         self, actor: Actor, rows: slice, d_action: torch.Tensor, d_logp: torch.Tensor, grads: list[torch.Tensor]

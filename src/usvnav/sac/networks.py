@@ -21,6 +21,18 @@ def squashed_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor
     return (gauss - jacobian).sum(dim=-1)
 
 
+def squashed_sample(
+    mean: torch.Tensor, log_std: torch.Tensor, noise: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The reparameterised action ``tanh(u)``, ``u = mean + std * noise``, its log-probability summed over the last
+    axis (:func:`squashed_log_prob` with ``(u - mean) / std`` = the noise itself) and ``std``."""
+    std = log_std.exp()
+    u = torch.addcmul(mean, std, noise)
+    jacobian = (math.log(2.0) - u) - nn.functional.softplus(-2.0 * u)  # log(1 - tanh(u)^2) / 2
+    logp = (-0.5 * noise.square() - _HALF_LOG_2PI) - log_std - 2.0 * jacobian
+    return torch.tanh(u), logp.sum(dim=-1), std
+
+
 class Actor(nn.Module):
     """``obs -> Linear -> ReLU -> Linear -> ReLU -> (mean, log_std)`` of the Gaussian before the tanh."""
 
@@ -45,10 +57,8 @@ class Actor(nn.Module):
         mean, log_std = self(obs)
         if noise is None:
             noise = torch.randn_like(mean)
-        u = torch.addcmul(mean, log_std.exp(), noise)
-        jacobian = (math.log(2.0) - u) - nn.functional.softplus(-2.0 * u)
-        logp = (-0.5 * noise.square() - _HALF_LOG_2PI) - log_std - 2.0 * jacobian
-        return torch.tanh(u), logp.sum(dim=-1)
+        action, logp, _ = squashed_sample(mean, log_std, noise)
+        return action, logp
 
 
 class EnsembleLinear(nn.Module):
