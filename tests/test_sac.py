@@ -18,7 +18,14 @@ from usvnav.envs.kinematics import wrap_angle
 from usvnav.envs.single import SINGLE_ACTIONS_DEG, SingleUSVConfig, SingleUSVCore
 from usvnav.maps import load_map
 from usvnav.sac import SACAgent, SACConfig, squashed_log_prob
-from usvnav.sac.gradients import FlatAdam, alpha_gradient, flatten_parameters, reference_losses, sac_gradients
+from usvnav.sac.gradients import (
+    FlatAdam,
+    Workspace,
+    alpha_gradient,
+    flatten_parameters,
+    reference_losses,
+    sac_gradients,
+)
 
 
 def _agent(obs_dim: int = 3, action_dim: int = 1, seed: int = 0, **kw: object) -> SACAgent:
@@ -153,7 +160,8 @@ def test_hand_derived_gradients_equal_autograds(action_dim):
     )
     noise = (torch.randn(256, action_dim), torch.randn(256, action_dim))
     alpha = agent.log_alpha.detach().exp()
-    loss = sac_gradients(agent.networks, alpha, agent.target_entropy, tensors, noise, agent._grads)
+    # the agent's workspace, as its updates use it (buffers written by the updates before)
+    loss = sac_gradients(agent.networks, alpha, agent.target_entropy, tensors, noise, agent._grads, agent._workspace)
     ours = [g.clone() for g in (*agent._grads[0], *agent._grads[1], agent._grads[2])]
     reference = _autograd_gradients(agent, tensors, noise)
     want = reference_losses(agent.networks, agent.log_alpha, agent.target_entropy, tensors, noise)[0]
@@ -162,6 +170,25 @@ def test_hand_derived_gradients_equal_autograds(action_dim):
     for mine, ref in zip(ours, reference, strict=True):
         assert ref.abs().max() > 0  # every parameter gets a gradient
         torch.testing.assert_close(mine, ref, rtol=1e-4, atol=1e-6 * float(ref.abs().max()))
+
+
+def test_a_reused_workspace_gives_the_fresh_ones_gradients():
+    # The buffers of earlier updates (of other batch sizes too) never leak into a later update's gradients.
+    rng = np.random.default_rng(4)
+    agent = _agent(obs_dim=5, action_dim=2)
+    workspace = Workspace()
+    for n in (256, 100, 256, 7):
+        batch = _batch(rng, n, 5, 2)
+        tensors = batch_tensors(batch, agent.device, 0.9)
+        noise = (torch.randn(n, 2), torch.randn(n, 2))
+        alpha = agent.log_alpha.detach().exp()
+        sac_gradients(agent.networks, alpha, agent.target_entropy, tensors, noise, agent._grads, workspace)
+        reused = [g.clone() for g in (*agent._grads[0], *agent._grads[1], agent._grads[2])]
+        sac_gradients(agent.networks, alpha, agent.target_entropy, tensors, noise, agent._grads)
+        fresh = [g.clone() for g in (*agent._grads[0], *agent._grads[1], agent._grads[2])]
+        for a, b in zip(reused, fresh, strict=True):
+            assert torch.equal(a, b)
+        agent.update(batch)  # the weights move between batch sizes
 
 
 def test_flat_adam_is_torch_adam():

@@ -25,7 +25,7 @@ from torch import nn
 
 from usvnav.dqn.replay import Batch
 from usvnav.dqn.torch_agent import NetworkView, batch_tensors, check_device
-from usvnav.sac.gradients import FlatAdam, SACNetworks, flatten_parameters, sac_gradients
+from usvnav.sac.gradients import FlatAdam, SACNetworks, Workspace, flatten_parameters, sac_gradients
 from usvnav.sac.networks import Actor, TwinCritic
 from usvnav.validate import positive_int
 
@@ -110,6 +110,7 @@ class SACAgent:
         k = len(list(self.actor.parameters()))
         self._grads = (views[:k], views[k:-1], views[-1] if config.autotune_alpha else None)
         self.optim = FlatAdam(flat, grad, config.sac_lr)
+        self._workspace = Workspace()  # the update's intermediates, reused (not state: never checkpointed)
         n_actor = sum(p.numel() for p in self.actor.parameters())
         self._critic_flat = flat[n_actor : flat.numel() - 1]  # the temperature is the last element
         self._target_flat = flatten_parameters(list(self.critic_target.parameters()))[0]
@@ -137,8 +138,9 @@ class SACAgent:
         """Actions drawn from the policy for each observation (the exploration of training), batched; the noise
         is the caller's generator's."""
         noise = torch.as_tensor(rng.standard_normal((len(obs), self.action_dim)).astype(np.float32), device=self.device)
-        a, _ = self.actor.sample(torch.as_tensor(np.asarray(obs, np.float32), device=self.device), noise)
-        actions: F32 = a.cpu().numpy()
+        mean, log_std = self.actor(torch.as_tensor(np.asarray(obs, np.float32), device=self.device))
+        # the reparameterised sample of Actor.sample without its log-probability, which acting does not need
+        actions: F32 = torch.tanh(torch.addcmul(mean, log_std.exp(), noise)).cpu().numpy()
         return actions
 
     # -------------------------------------------------------------- learning
@@ -151,7 +153,7 @@ class SACAgent:
         noise = (self._randn(n), self._randn(n))  # the next actions', then the current actions'
         entropy = self.target_entropy if cfg.autotune_alpha else None
         alpha = self.log_alpha.detach().exp()
-        critic_loss = sac_gradients(self.networks, alpha, entropy, tensors, noise, self._grads)
+        critic_loss = sac_gradients(self.networks, alpha, entropy, tensors, noise, self._grads, self._workspace)
         self.optim.step()
         self._target_flat.lerp_(self._critic_flat, cfg.tau)
         self.updates += 1

@@ -32,9 +32,9 @@ from torch import nn
 from usvnav.sac.networks import LOG_STD_MAX, LOG_STD_MIN, Actor, TwinCritic, squashed_sample
 
 
-def _relu_backward(grad: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
-    """``grad`` where the ReLU's output ``out`` is positive, else 0 (one kernel, autograd's own)."""
-    result: torch.Tensor = torch.ops.aten.threshold_backward(grad, out, 0.0)
+def _relu_backward_(grad: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+    """``grad`` zeroed in place where the ReLU's output ``out`` is not positive (one kernel, autograd's own)."""
+    result: torch.Tensor = torch.ops.aten.threshold_backward.grad_input(grad, out, 0.0, grad_input=grad)
     return result
 
 
@@ -93,15 +93,35 @@ class FlatAdam:
         self.flat.addcdiv_(self.exp_avg, denom, value=-self.lr / correction1)
 
 
+class Workspace:
+    """The passes' intermediate tensors, allocated once and reused by every update of the same batch size.
+
+    Why: a fresh tensor of 128 KiB or more is a fresh mapping from the C allocator, and touching its pages again
+    costs a page fault each; the critics' activations of a 256-batch are 256 KiB each, and allocating them anew
+    every update took about a quarter of the update (measured in one process: 2.1 ms with the allocator told to
+    keep big blocks, 2.3-3.2 ms without). Each name is one buffer; a pass never reuses a name it still needs."""
+
+    def __init__(self) -> None:
+        self._buffers: dict[str, torch.Tensor] = {}
+
+    def __call__(self, name: str, shape: tuple[int, ...], like: torch.Tensor) -> torch.Tensor:
+        """The buffer ``name`` of ``shape`` with ``like``'s dtype and device (contents undefined)."""
+        buf = self._buffers.get(name)
+        if buf is None or buf.shape != shape or buf.dtype != like.dtype or buf.device != like.device:
+            buf = self._buffers[name] = torch.empty(shape, dtype=like.dtype, device=like.device)
+        return buf
+
+
 class _ActorPass:
     """The actor's forward pass on ``obs`` with the reparameterisation noise ``eps``, keeping what its backward
     pass needs."""
 
-    def __init__(self, actor: Actor, obs: torch.Tensor, eps: torch.Tensor) -> None:
+    def __init__(self, actor: Actor, obs: torch.Tensor, eps: torch.Tensor, ws: Workspace) -> None:
         (w1, b1), (w2, b2), (wh, bh) = actor.linear_params()
-        self.obs = obs
-        self.h1 = torch.relu(torch.addmm(b1, obs, w1.t()))
-        self.h2 = torch.relu(torch.addmm(b2, self.h1, w2.t()))
+        self.obs, self.ws = obs, ws
+        rows = obs.shape[0]
+        self.h1 = torch.addmm(b1, obs, w1.t(), out=ws("actor.h1", (rows, w1.shape[0]), obs)).relu_()
+        self.h2 = torch.addmm(b2, self.h1, w2.t(), out=ws("actor.h2", (rows, w2.shape[0]), obs)).relu_()
         mean, raw = torch.addmm(bh, self.h2, wh.t()).split(actor.action_dim, dim=-1)
         log_std = raw.clamp(LOG_STD_MIN, LOG_STD_MAX)
         self.in_range = (raw >= LOG_STD_MIN) & (raw <= LOG_STD_MAX)
@@ -123,24 +143,29 @@ class _ActorPass:
         g1w, g1b, g2w, g2b, ghw, ghb = grads
         torch.mm(d_out.t(), h2, out=ghw)
         torch.sum(d_out, dim=0, out=ghb)
-        d_z2 = _relu_backward(torch.mm(d_out, wh), h2)
+        d_z2 = _relu_backward_(torch.mm(d_out, wh, out=self.ws("actor.d_z2", h2.shape, h2)), h2)
         torch.mm(d_z2.t(), h1, out=g2w)
         torch.sum(d_z2, dim=0, out=g2b)
-        d_z1 = _relu_backward(torch.mm(d_z2, w2), h1)
+        d_z1 = _relu_backward_(torch.mm(d_z2, w2, out=self.ws("actor.d_z1", h1.shape, h1)), h1)
         torch.mm(d_z1.t(), self.obs[rows], out=g1w)
         torch.sum(d_z1, dim=0, out=g1b)
 
 
 class _CriticPass:
-    """The twin critics' forward pass on ``(obs, action)``, (2, B) values, keeping what the backward needs."""
+    """The twin critics' forward pass on ``(obs, action)``, (2, B) values, keeping what the backward needs; its
+    buffers are the workspace's ``TAG.*``."""
 
-    def __init__(self, critic: TwinCritic, obs: torch.Tensor, action: torch.Tensor) -> None:
+    def __init__(self, critic: TwinCritic, obs: torch.Tensor, action: torch.Tensor, ws: Workspace, tag: str) -> None:
         (w1, b1), (w2, b2), (w3, b3) = critic.linear_params()
-        self.x = torch.cat([obs, action], dim=-1).expand(2, -1, -1)
-        self.h1 = torch.relu(torch.baddbmm(b1, self.x, w1))
-        self.h2 = torch.relu(torch.baddbmm(b2, self.h1, w2))
+        self.ws, self.tag = ws, tag
+        rows = obs.shape[0]
+        x = torch.cat([obs, action], dim=-1, out=ws(f"{tag}.x", (rows, w1.shape[1]), obs))
+        self.x = x.expand(2, -1, -1)
+        self.h1 = torch.baddbmm(b1, self.x, w1, out=ws(f"{tag}.h1", (2, rows, w1.shape[2]), obs)).relu_()
+        self.h2 = torch.baddbmm(b2, self.h1, w2, out=ws(f"{tag}.h2", (2, rows, w2.shape[2]), obs)).relu_()
         # the one-output layer as a product and a sum: a batched matmul with one column is several times slower
-        self.q = torch.sum(self.h2 * w3.transpose(1, 2), dim=-1) + b3.squeeze(-1)
+        product = torch.mul(self.h2, w3.transpose(1, 2), out=ws(f"{tag}.product", self.h2.shape, obs))
+        self.q = torch.sum(product, dim=-1).add_(b3.squeeze(-1))
 
     def backward(
         self, critic: TwinCritic, d_q: torch.Tensor, n: int, obs_dim: int, grads: list[torch.Tensor]
@@ -150,14 +175,16 @@ class _CriticPass:
         (the critics' loss on the first ``n`` rows, the actor's on the rest: one backward chain for both)."""
         (w1, _), (w2, _), (w3, _) = critic.linear_params()
         g1w, g1b, g2w, g2b, g3w, g3b = grads
+        ws, tag, h1, h2 = self.ws, self.tag, self.h1, self.h2
         d_q = d_q.unsqueeze(-1)  # (2, B, 1)
         first = slice(None, n)
-        torch.sum(self.h2[:, first] * d_q[:, first], dim=1, out=g3w.squeeze(-1))
+        product = torch.mul(h2[:, first], d_q[:, first], out=ws(f"{tag}.d_w3", h2[:, first].shape, h2))
+        torch.sum(product, dim=1, out=g3w.squeeze(-1))
         torch.sum(d_q[:, first], dim=1, keepdim=True, out=g3b)
-        d_z2 = _relu_backward(d_q * w3.transpose(1, 2), self.h2)
-        torch.bmm(self.h1[:, first].transpose(1, 2), d_z2[:, first], out=g2w)
+        d_z2 = _relu_backward_(torch.mul(d_q, w3.transpose(1, 2), out=ws(f"{tag}.d_z2", h2.shape, h2)), h2)
+        torch.bmm(h1[:, first].transpose(1, 2), d_z2[:, first], out=g2w)
         torch.sum(d_z2[:, first], dim=1, keepdim=True, out=g2b)
-        d_z1 = _relu_backward(torch.bmm(d_z2, w2.transpose(1, 2)), self.h1)
+        d_z1 = _relu_backward_(torch.bmm(d_z2, w2.transpose(1, 2), out=ws(f"{tag}.d_z1", h1.shape, h1)), h1)
         torch.bmm(self.x[:, first].transpose(1, 2), d_z1[:, first], out=g1w)
         torch.sum(d_z1[:, first], dim=1, keepdim=True, out=g1b)
         return torch.bmm(d_z1[:, n:], w1[:, obs_dim:].transpose(1, 2)).sum(dim=0)
@@ -187,27 +214,30 @@ def sac_gradients(
     batch: BatchTensors,
     noise: tuple[torch.Tensor, torch.Tensor],
     grads: tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor | None],
+    workspace: Workspace | None = None,
 ) -> torch.Tensor:
     """Write the gradients of the three losses (module docstring) into ``grads`` = (the actor's six views, the
     critics' six, the log-temperature's or None when it is not tuned); return the critics' loss. ``batch`` is
     :func:`usvnav.dqn.torch_agent.batch_tensors`' tuple (``gamma`` already the discount), ``noise`` the standard
-    normal draws of the next and of the current actions, ``target_entropy`` None when the temperature is fixed."""
+    normal draws of the next and of the current actions, ``target_entropy`` None when the temperature is fixed,
+    ``workspace`` the buffers of earlier updates to reuse (None: fresh ones)."""
     actor, critic, critic_target = nets
+    ws = Workspace() if workspace is None else workspace
     obs, action, reward, next_obs, not_done, gamma = batch
     n = obs.shape[0]
     with torch.no_grad():
         # One actor pass for the next actions (rows :n) and the current ones (n:), one pass of the online critics
         # for the replayed actions (:n, the critics' loss) and the current ones (n:, the actor's loss).
-        actor_pass = _ActorPass(actor, torch.cat([next_obs, obs]), torch.cat(noise))
+        actor_pass = _ActorPass(actor, torch.cat([next_obs, obs]), torch.cat(noise), ws)
         next_action, next_logp = actor_pass.action[:n], actor_pass.logp[:n]
         pi_action, pi_logp = actor_pass.action[n:], actor_pass.logp[n:]
-        next_q = _CriticPass(critic_target, next_obs, next_action).q.min(dim=0).values
+        next_q = _CriticPass(critic_target, next_obs, next_action, ws, "target").q.min(dim=0).values
         y = reward + gamma * not_done * (next_q - alpha * next_logp)
-        critic_pass = _CriticPass(critic, torch.cat([obs, obs]), torch.cat([action, pi_action]))
+        critic_pass = _CriticPass(critic, torch.cat([obs, obs]), torch.cat([action, pi_action]), ws, "online")
         err = critic_pass.q[:, :n] - y
         pi_q = critic_pass.q[:, n:]
-        pick = pi_q.argmin(dim=0)  # the smaller critic per sample (ties: the first, as min)
-        d_pi_q = torch.zeros_like(pi_q).scatter_(0, pick[None], -1.0 / n)
+        second = pi_q[1] < pi_q[0]  # the smaller critic per sample (ties: the first, as min)
+        d_pi_q = torch.stack([~second, second]).to(pi_q.dtype).mul_(-1.0 / n)
         d_action = critic_pass.backward(critic, torch.cat([err / n, d_pi_q], dim=1), n, obs.shape[1], grads[1])
         actor_pass.backward(actor, slice(n, None), d_action, (alpha / n).expand_as(pi_logp), grads[0])
         if grads[2] is not None and target_entropy is not None:
