@@ -257,6 +257,27 @@ def test_the_policy_acts_within_minus_one_and_one():
         assert a.shape == (512, 3) and np.abs(a).max() <= 1.0
 
 
+def test_numpy_acting_is_the_torch_actors_policy_as_the_weights_change():
+    # Acting runs in numpy on views of the actor's weights: it must follow the optimiser's in-place updates and a
+    # load of other weights, and agree with the torch actor (Actor.sample with the same noise; tanh of the mean).
+    rng = np.random.default_rng(2)
+    agent, other = _agent(obs_dim=4, action_dim=2), _agent(obs_dim=4, action_dim=2, seed=7)
+    obs = rng.normal(size=(32, 4)).astype(np.float32)
+    for step in range(3):
+        if step == 1:
+            for _ in range(3):
+                agent.update(_batch(rng, 64, 4, 2))
+        if step == 2:
+            agent.load_tensors(other.tensors())
+        draws = np.random.default_rng(step).standard_normal((32, 2)).astype(np.float32)
+        want, _ = agent.actor.sample(torch.as_tensor(obs), torch.as_tensor(draws))
+        got = agent.act(obs, np.random.default_rng(step))
+        np.testing.assert_allclose(got, want.detach().numpy(), atol=1e-6)
+        mean, _ = agent.actor(torch.as_tensor(obs))
+        np.testing.assert_allclose(agent.greedy(obs), torch.tanh(mean).detach().numpy(), atol=1e-6)
+    np.testing.assert_allclose(agent.greedy(obs), other.greedy(obs), atol=0)
+
+
 def test_a_table_turn_as_a_continuous_action_steps_like_the_discrete_action():
     grid = load_map("complex")
     a = np.arange(13)

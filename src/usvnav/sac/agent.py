@@ -26,7 +26,7 @@ from torch import nn
 from usvnav.dqn.replay import Batch
 from usvnav.dqn.torch_agent import NetworkView, batch_tensors, check_device
 from usvnav.sac.gradients import FlatAdam, SACNetworks, Workspace, flatten_parameters, sac_gradients
-from usvnav.sac.networks import Actor, TwinCritic
+from usvnav.sac.networks import LOG_STD_MAX, LOG_STD_MIN, Actor, TwinCritic
 from usvnav.validate import positive_int
 
 F32 = NDArray[np.float32]
@@ -118,6 +118,7 @@ class SACAgent:
         # the stochastic actor's noise comes from a torch generator seeded from the agent's numpy generator
         self._noise = torch.Generator(device=self.device).manual_seed(int(rng.integers(0, 2**62)))
         self.updates = 0
+        self._actor_arrays: list[tuple[F32, F32]] | None = None
 
     @property
     def alpha(self) -> float:
@@ -125,22 +126,37 @@ class SACAgent:
         return float(self.log_alpha.detach().exp())
 
     # --------------------------------------------------------------- acting
-    @torch.no_grad()
+    def _mean_log_std(self, obs: F32) -> tuple[F32, F32]:
+        """The actor's Gaussian (before the tanh) for each observation, as numpy arrays. On a CPU in numpy on views
+        of the actor's weights (the same memory the optimiser updates): a batch of 32 observations takes a few
+        numpy calls where torch's dispatch costs several times more (acting is a tenth of a SAC run's loop)."""
+        x = np.asarray(obs, np.float32)
+        if self.device.type != "cpu":
+            with torch.no_grad():
+                mean_t, log_std_t = self.actor(torch.as_tensor(x, device=self.device))
+            return mean_t.cpu().numpy(), log_std_t.cpu().numpy()
+        if self._actor_arrays is None:  # views, built once: the weights are updated in place
+            self._actor_arrays = [(w.detach().numpy().T, b.detach().numpy()) for w, b in self.actor.linear_params()]
+        (w1, b1), (w2, b2), (wh, bh) = self._actor_arrays
+        h = np.maximum(x @ w1 + b1, 0.0)
+        h = np.maximum(h @ w2 + b2, 0.0)
+        out = h @ wh + bh
+        d = self.action_dim
+        return out[:, :d], np.clip(out[:, d:], LOG_STD_MIN, LOG_STD_MAX)
+
     def greedy(self, obs: F32, mask: NDArray[np.bool_] | None = None) -> F32:
         """The deterministic action ``tanh(mean)`` for each observation, (N, action_dim) in [-1, 1] (``mask`` is
         the discrete shield's and is ignored)."""
-        mean, _ = self.actor(torch.as_tensor(np.asarray(obs, np.float32), device=self.device))
-        actions: F32 = torch.tanh(mean).cpu().numpy()
+        actions: F32 = np.tanh(self._mean_log_std(obs)[0])
         return actions
 
-    @torch.no_grad()
     def act(self, obs: F32, rng: np.random.Generator) -> F32:
         """Actions drawn from the policy for each observation (the exploration of training), batched; the noise
-        is the caller's generator's."""
-        noise = torch.as_tensor(rng.standard_normal((len(obs), self.action_dim)).astype(np.float32), device=self.device)
-        mean, log_std = self.actor(torch.as_tensor(np.asarray(obs, np.float32), device=self.device))
-        # the reparameterised sample of Actor.sample without its log-probability, which acting does not need
-        actions: F32 = torch.tanh(torch.addcmul(mean, log_std.exp(), noise)).cpu().numpy()
+        is the caller's generator's. The reparameterised sample of ``Actor.sample``, without the log-probability
+        that acting does not need."""
+        noise = rng.standard_normal((len(obs), self.action_dim)).astype(np.float32)
+        mean, log_std = self._mean_log_std(obs)
+        actions: F32 = np.tanh(mean + np.exp(log_std) * noise)
         return actions
 
     # -------------------------------------------------------------- learning
