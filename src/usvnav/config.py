@@ -97,7 +97,8 @@ class TrainConfig:
     device: str = "cpu"
     """Torch device of the torch learner ("cpu", "cuda", "cuda:1", ...; the numpy learner runs on the CPU)."""
     torch_threads: int = 2
-    """Threads of torch's CPU kernels (torch learner only; the machine's cores, not more)."""
+    """Threads of torch's CPU kernels and of numpy's BLAS in a torch learner's run (the machine's cores, not
+    more)."""
     memory_budget_gb: float = field(default=16.0, metadata={"flag": "memory-budget", "metavar": "GB"})
     """Memory (GB) the run may plan to use: the replay memory, the networks, the envs and the maps' tables are
     estimated before anything is allocated, and a run over the budget is refused with the estimate."""
@@ -355,6 +356,12 @@ SAC_RANDOM_START_SHARE = 1.0
 Fig. 10(b), worse on 10(c), docs/results/sac.md)."""
 
 
+SAC_TORCH_THREADS = 1
+"""SAC's torch threads by default: its 64-64 networks are too small to split, and a second thread only spins
+where another run uses the core (a 60,000-step Fig. 10(a) run beside two others: 22 s at one thread, 42 s at
+two)."""
+
+
 SAC_FIXED_SHAPE: dict[str, Any] = {"shield": 1, "shape_shield": "rigid", "shape_shield_narrows": True}
 """What keeps a fixed triangle under continuous joint actions: three sampled turns are never equal, so the rigid
 shape shield passes on the same turn for all three (their mean, :meth:`usvnav.envs.formation.FormationCore.
@@ -381,7 +388,7 @@ def usvnav_defaults(kind: str, speed: float, mode: str = "flexible", algo: str =
             env = replace(env, random_start=True, **(SAC_FIXED_SHAPE if mode == "fixed" else {}))
         steps = SAC_STEPS[kind]
         base = replace(base, algo="sac", env=env, updates_per_step=1, keep_best=True, max_env_steps=steps,
-                       episodes=10 * steps)  # fmt: skip
+                       episodes=10 * steps, torch_threads=SAC_TORCH_THREADS)  # fmt: skip
     return base
 
 

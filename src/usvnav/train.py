@@ -184,8 +184,11 @@ class Session:
         )
         if cfg.uses_torch:
             import torch
+            from threadpoolctl import threadpool_limits
 
             torch.set_num_threads(cfg.torch_threads)
+            # numpy's BLAS too (SAC acts in numpy): its idle workers spin on the cores another run is using
+            threadpool_limits(cfg.torch_threads, user_api="blas")
         self.agent = make_learner(cfg, self.core.obs_dim, self.core.n_actions, rng_agent, cfg.device)
         self.continuous = bool(getattr(self.agent, "continuous", False))
         if cfg.init_from is not None and not resume:
