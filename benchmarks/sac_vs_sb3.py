@@ -35,13 +35,19 @@ from typing import Any
 import numpy as np
 
 
-def _settings(scenario: str) -> Any:
+def _settings(scenario: str, hidden: tuple[int, int] | None) -> Any:
+    """The scenario's SAC settings, with ``hidden`` layers instead of its default ones when given."""
+    from dataclasses import replace
+
     from usvnav.experiments.scenarios import scenario_config
 
-    return scenario_config(scenario, algo="sac")
+    cfg = scenario_config(scenario, algo="sac")
+    return cfg if hidden is None else replace(cfg, sac=replace(cfg.sac, sac_hidden=hidden))
 
 
-def sb3_run(scenario: str, seed: int, steps: int, eval_every: int, solved_evals: int, vec: bool) -> dict[str, Any]:
+def sb3_run(
+    scenario: str, seed: int, steps: int, eval_every: int, solved_evals: int, vec: bool, hidden: tuple[int, int] | None
+) -> dict[str, Any]:
     import gymnasium as gym
     import torch
     from stable_baselines3 import SAC
@@ -51,7 +57,7 @@ def sb3_run(scenario: str, seed: int, steps: int, eval_every: int, solved_evals:
     import usvnav  # noqa: F401
     from usvnav.envs import SINGLE_ID
 
-    cfg = _settings(scenario)
+    cfg = _settings(scenario, hidden)
     sac, env_kw = cfg.sac, {"map": cfg.map, "speed": cfg.env.speed, "max_episode_steps": cfg.env.max_steps,
                             "continuous": True}  # fmt: skip
     starts = {"random_start": cfg.env.random_start, "random_start_share": cfg.env.random_start_share}
@@ -109,11 +115,17 @@ def sb3_run(scenario: str, seed: int, steps: int, eval_every: int, solved_evals:
 
 
 def usvnav_run(
-    scenario: str, seed: int, steps: int, eval_every: int, solved_evals: int, threads: int
+    scenario: str,
+    seed: int,
+    steps: int,
+    eval_every: int,
+    solved_evals: int,
+    threads: int,
+    hidden: tuple[int, int] | None,
 ) -> dict[str, Any]:
     from usvnav.train import train
 
-    cfg = _settings(scenario)
+    cfg = _settings(scenario, hidden)
     from dataclasses import replace
 
     cfg = replace(
@@ -161,6 +173,7 @@ def main() -> None:
     ap.add_argument("--solved-evals", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1, help="torch threads of every learner")
     ap.add_argument("--learners", default="usvnav,sb3-1env,sb3-vec")
+    ap.add_argument("--hidden", type=int, nargs=2, metavar=("H1", "H2"), help="hidden layers (default: the scenario's)")
     ap.add_argument("--json", type=Path, help="write all rows here")
     ap.add_argument("--md", type=Path, help="write the summary table here (Markdown)")
     args = ap.parse_args()
@@ -169,19 +182,25 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     seeds = [int(s) for s in args.seeds.split(",")]
     learners = args.learners.split(",")
+    hidden = tuple(args.hidden) if args.hidden else None
     rows: list[dict[str, Any]] = []
     for seed in seeds:
         for learner in learners:
             if learner == "usvnav":
-                row = usvnav_run(args.scenario, seed, args.steps, args.eval_every, args.solved_evals, args.threads)
+                row = usvnav_run(
+                    args.scenario, seed, args.steps, args.eval_every, args.solved_evals, args.threads, hidden
+                )
             else:
-                row = sb3_run(args.scenario, seed, args.steps, args.eval_every, args.solved_evals, learner == "sb3-vec")
+                vec = learner == "sb3-vec"
+                row = sb3_run(args.scenario, seed, args.steps, args.eval_every, args.solved_evals, vec, hidden)
             rows.append(row)
             print(json.dumps(row), flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
+    net = "-".join(map(str, _settings(args.scenario, hidden).sac.sac_hidden))
     lines = [
-        f"scenario {args.scenario}, seeds {seeds}, {args.steps:,} env steps per run, {args.threads} torch thread(s), "
+        f"scenario {args.scenario}, seeds {seeds}, {args.steps:,} env steps per run, {net} networks, "
+        f"{args.threads} torch thread(s), "
         f"{platform.processor() or platform.machine()}; solved = {args.solved_evals} consecutive greedy arrivals "
         f"(evaluated every {args.eval_every:,} env steps)",
         "",

@@ -351,14 +351,18 @@ SAC_STEPS: dict[str, int] = {"single": 600_000, "formation": 300_000}
 core each. At 300,000 env steps two of three Fig. 10(c) seeds never had a greedy rollout that arrived, at 600,000
 both did (docs/results/sac.md); on the formation 1,000,000 left Fig. 14(c) seed 0 colliding as at 300,000
 (docs/results/sac_formation.md)."""
+SAC_HIDDEN: dict[str, tuple[int, int]] = {"single": (128, 128)}
+"""SAC's hidden layers by default where they differ from ``SACConfig.sac_hidden`` (64-64), per task: 128-128 for a
+single USV, whose greedy routes then thread the gaps of Fig. 10(b)-(c) (seeds 0-2: 1.08-1.13 x the geodesic on
+10(b) against 1.18-1.28 x at 64-64; 10(c) 1.09-1.35 x against 1.30-1.46 x; docs/results/sac.md)."""
 SAC_RANDOM_START_SHARE = 1.0
 """SAC's share of episodes from random water cells by default (``random_start_share``; 0.5 measured no better on
 Fig. 10(b), worse on 10(c), docs/results/sac.md)."""
 
 
 SAC_TORCH_THREADS = 1
-"""SAC's torch threads by default: its 64-64 networks are too small to split, and a second thread only spins
-where another run uses the core (a 60,000-step Fig. 10(a) run beside two others: 22 s at one thread, 42 s at
+"""SAC's torch threads by default: its networks (64-64, 128-128) are too small to split well, and a second thread
+spins where another run uses the core (a 60,000-step Fig. 10(a) run beside two others: 22 s at one thread, 42 s at
 two)."""
 
 
@@ -387,7 +391,8 @@ def usvnav_defaults(kind: str, speed: float, mode: str = "flexible", algo: str =
         elif isinstance(env, FormationConfig):
             env = replace(env, random_start=True, **(SAC_FIXED_SHAPE if mode == "fixed" else {}))
         steps = SAC_STEPS[kind]
-        base = replace(base, algo="sac", env=env, updates_per_step=1, keep_best=True, max_env_steps=steps,
+        sac = replace(base.sac, sac_hidden=SAC_HIDDEN[kind]) if kind in SAC_HIDDEN else base.sac
+        base = replace(base, algo="sac", env=env, sac=sac, updates_per_step=1, keep_best=True, max_env_steps=steps,
                        episodes=10 * steps, torch_threads=SAC_TORCH_THREADS)  # fmt: skip
     return base
 
