@@ -361,9 +361,9 @@ Fig. 10(b), worse on 10(c), docs/results/sac.md)."""
 
 
 SAC_TORCH_THREADS = 1
-"""SAC's torch threads by default: its networks (64-64, 128-128) are too small to split well, and a second thread
-spins where another run uses the core (a 60,000-step Fig. 10(a) run beside two others: 22 s at one thread, 42 s at
-two)."""
+"""SAC's torch threads by default: its networks (64-64, 128-128) are too small to split, and the second thread's
+synchronisation costs more than it computes (a 60,000-step Fig. 10(a) run, 128-128, alone on the 2-core machine:
+12-13 s at one thread, 44-46 s at two; beside two other runs 22 s and 42 s)."""
 
 
 SAC_FIXED_SHAPE: dict[str, Any] = {"shield": 1, "shape_shield": "rigid", "shape_shield_narrows": True}
