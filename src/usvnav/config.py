@@ -353,8 +353,9 @@ both did (docs/results/sac.md); on the formation 1,000,000 left Fig. 14(c) seed 
 (docs/results/sac_formation.md)."""
 SAC_HIDDEN: dict[str, tuple[int, int]] = {"single": (128, 128)}
 """SAC's hidden layers by default where they differ from ``SACConfig.sac_hidden`` (64-64), per task: 128-128 for a
-single USV, whose greedy routes then thread the gaps of Fig. 10(b)-(c) (seeds 0-2: 1.08-1.13 x the geodesic on
-10(b) against 1.18-1.28 x at 64-64; 10(c) 1.09-1.35 x against 1.30-1.46 x; docs/results/sac.md)."""
+single USV. Which route a run ends with is close to a coin flip between going through the gaps and around the
+obstacles; over the runs recorded in docs/results/sac.md, 128-128 took a route within 1.15 x the geodesic on half
+of the Fig. 10(b) and 10(c) runs (64-64: 1 of 9, 2 of 7) and a third of 10(d)'s (64-64: 4 of 6)."""
 SAC_RANDOM_START_SHARE = 1.0
 """SAC's share of episodes from random water cells by default (``random_start_share``; 0.5 measured no better on
 Fig. 10(b), worse on 10(c), docs/results/sac.md)."""
