@@ -354,6 +354,28 @@ def test_sac_training_resumes_bit_identically_and_its_policy_reloads(tmp_path):
     np.testing.assert_array_equal(loaded.greedy(obs), trained.greedy(obs))
 
 
+def test_a_torch_run_sets_torch_and_numpy_blas_to_its_threads(tmp_path):
+    # SAC acts in numpy: BLAS workers beyond the run's threads would spin on cores other runs use.
+    import os
+    from dataclasses import replace
+
+    import torch
+    from threadpoolctl import threadpool_info
+
+    from usvnav.train import train
+
+    before = torch.get_num_threads()
+    try:
+        for threads in (1, 2) if (os.cpu_count() or 1) >= 2 else (1,):  # BLAS never takes more than the cores
+            train(replace(_sac_config(solved_evals=0), torch_threads=threads), tmp_path / f"t{threads}",
+                  progress=False, max_env_steps=64)  # fmt: skip
+            assert torch.get_num_threads() == threads
+            blas = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+            assert blas and all(n == threads for n in blas)
+    finally:
+        torch.set_num_threads(before)
+
+
 @pytest.mark.slow
 def test_sac_learns_to_arrive_from_the_command_line(tmp_path):
     import json
