@@ -24,6 +24,16 @@ F32 = NDArray[np.float32]
 LAYER_NAMES = ("0", "2", "4")
 
 
+def relu_mlp(params: Sequence[F32], x: F32) -> F32:
+    """``x @ W1 + b1 -> ReLU -> @ W2 + b2 -> ReLU -> @ W3 + b3`` for ``params = (W1, b1, W2, b2, W3, b3)``, each
+    ``W`` of shape ``(in, out)``: the forward pass of :class:`MLP` and of SAC's acting."""
+    w1, b1, w2, b2, w3, b3 = params
+    h = np.maximum(x @ w1 + b1, 0.0)
+    h = np.maximum(h @ w2 + b2, 0.0)
+    out: F32 = h @ w3 + b3
+    return out
+
+
 class MLP:
     """``obs -> Linear -> ReLU -> Linear -> ReLU -> Linear -> Q``; parameters live in one flat float32 buffer.
 
@@ -72,11 +82,7 @@ class MLP:
         self.flat[...] = other.flat
 
     def forward(self, x: F32) -> F32:
-        w1, b1, w2, b2, w3, b3 = self.params
-        h = np.maximum(x @ w1 + b1, 0.0)
-        h = np.maximum(h @ w2 + b2, 0.0)
-        q: F32 = h @ w3 + b3
-        return q
+        return relu_mlp(self.params, x)
 
     def forward_cached(self, x: F32) -> tuple[F32, tuple[F32, F32, F32]]:
         """Forward pass that keeps the activations the backward pass needs."""

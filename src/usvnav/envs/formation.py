@@ -47,10 +47,10 @@ VESSEL_ACTIONS_DEG = np.array([-10.0, 0.0, 10.0])
 VESSEL_ACTIONS_RAD = np.deg2rad(VESSEL_ACTIONS_DEG)
 N_JOINT = 27
 JOINT_TABLE = np.array([[i // 9, (i // 3) % 3, i % 3] for i in range(N_JOINT)], np.int64)
+"""``JOINT_TABLE[j]`` = the three per-vessel action indices of joint action ``j``."""
 _CONTINUOUS_TABLE = np.vstack([JOINT_TABLE, [[3, 3, 3], [4, 4, 4]]])
 """The continuous shield's 29 candidate joint steps (``FormationCore.shield_turns``): the lattice's 27, then the
 learner's own turns (candidate 3 of each vessel) and their mean for all three (candidate 4)."""
-"""``JOINT_TABLE[j]`` = the three per-vessel action indices of joint action ``j``."""
 FORMATION_OBS_DIM = 9
 SENSOR_ANGLES_DEG = (-90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0)
 """Bearings (relative to each vessel's heading) of the range sensor of ``observation="sensors"``."""

@@ -23,6 +23,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+from usvnav.dqn.network import relu_mlp
 from usvnav.dqn.replay import Batch
 from usvnav.dqn.torch_agent import NetworkView, batch_tensors, check_device
 from usvnav.sac.gradients import FlatAdam, SACNetworks, Workspace, flatten_parameters, sac_gradients
@@ -118,7 +119,7 @@ class SACAgent:
         # the stochastic actor's noise comes from a torch generator seeded from the agent's numpy generator
         self._noise = torch.Generator(device=self.device).manual_seed(int(rng.integers(0, 2**62)))
         self.updates = 0
-        self._actor_arrays: list[tuple[F32, F32]] | None = None
+        self._actor_arrays: list[F32] | None = None
 
     @property
     def alpha(self) -> float:
@@ -136,11 +137,10 @@ class SACAgent:
                 mean_t, log_std_t = self.actor(torch.as_tensor(x, device=self.device))
             return mean_t.cpu().numpy(), log_std_t.cpu().numpy()
         if self._actor_arrays is None:  # views, built once: the weights are updated in place
-            self._actor_arrays = [(w.detach().numpy().T, b.detach().numpy()) for w, b in self.actor.linear_params()]
-        (w1, b1), (w2, b2), (wh, bh) = self._actor_arrays
-        h = np.maximum(x @ w1 + b1, 0.0)
-        h = np.maximum(h @ w2 + b2, 0.0)
-        out = h @ wh + bh
+            self._actor_arrays = [
+                a for w, b in self.actor.linear_params() for a in (w.detach().numpy().T, b.detach().numpy())
+            ]
+        out = relu_mlp(self._actor_arrays, x)
         d = self.action_dim
         return out[:, :d], np.clip(out[:, d:], LOG_STD_MIN, LOG_STD_MAX)
 
