@@ -453,6 +453,7 @@ def _check_mission(cfg: Any) -> None:
 def cmd_train(args: argparse.Namespace) -> int:
     from usvnav import runs
     from usvnav.evaluate import finish_run
+    from usvnav.population import MemberFailed
     from usvnav.train import TrainingDiverged, TrainingInterrupted, train
 
     if args.resume is not None:
@@ -480,6 +481,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     except TrainingDiverged as exc:
         print(f"usvnav: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED
+    except MemberFailed as exc:  # the other members stopped after their checkpoints
+        print(f"usvnav: error: {exc}; continue with: usvnav train {cfg.kind} --resume {run}", file=sys.stderr)
+        return EXIT_DIVERGED if exc.kind == "TrainingDiverged" else EXIT_USAGE
     except OSError as exc:  # a full disk, a vanished folder: every file is written atomically, the old ones stand
         if isinstance(exc, FileExistsError | FileNotFoundError | PermissionError) or os.environ.get("USVNAV_DEBUG"):
             raise

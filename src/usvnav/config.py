@@ -99,6 +99,11 @@ class TrainConfig:
     torch_threads: int = 2
     """Threads of torch's CPU kernels and of numpy's BLAS in a torch learner's run (the machine's cores, not
     more)."""
+    population: int = 1
+    """Learners trained independently from seeds derived from ``seed`` (member 0 takes ``seed`` itself), in
+    ``RUN/members/K``, two at a time on two cores; the run keeps the member whose kept network's greedy rollout
+    ranks first: solving the task, then arriving, then fewer steps, then a larger discounted return (1: one
+    learner, no ``members`` folder). A task of one mission only (a single USV or a formation)."""
     memory_budget_gb: float = field(default=16.0, metadata={"flag": "memory-budget", "metavar": "GB"})
     """Memory (GB) the run may plan to use: the replay memory, the networks, the envs and the maps' tables are
     estimated before anything is allocated, and a run over the budget is refused with the estimate."""
@@ -112,6 +117,9 @@ class TrainConfig:
         if self.algo == "sac" and not ACTION_DIMS[self.env.kind]:
             raise ValueError(f"the {self.env.kind} task has no continuous action: use --algo dqn")
         positive_int("torch_threads", self.torch_threads, maximum=1024)
+        positive_int("population", self.population, maximum=64)
+        if self.population > 1 and not self.env.uses_map:
+            raise ValueError(f"population needs a task of one mission; the {self.kind} is evaluated on a mission set")
         gb = self.memory_budget_gb
         if isinstance(gb, bool) or not isinstance(gb, int | float) or not (math.isfinite(gb) and gb > 0):
             raise ValueError(f"memory_budget_gb must be a positive number of GB, got {gb!r}")
@@ -356,6 +364,12 @@ SAC_HIDDEN: dict[str, tuple[int, int]] = {"single": (128, 128)}
 single USV. Which route a run ends with is close to a coin flip between going through the gaps and around the
 obstacles; over the runs recorded in docs/results/sac.md, 128-128 took a route within 1.15 x the geodesic on half
 of the Fig. 10(b) and 10(c) runs (64-64: 1 of 9, 2 of 7) and a third of 10(d)'s (64-64: 4 of 6)."""
+SAC_POPULATION: dict[str, int] = {"single": 4}
+"""SAC's population by default (``population``, :mod:`usvnav.population`), per task: four independent learners
+for a single USV, two at a time on two cores, keeping the best-ranked. With one learner taking the geodesic's
+homotopy class at rate p (about 0.5 on Fig. 10(b)-(c) and 0.3 on 10(d), docs/results/sac.md), four take it at
+least once at rate 1 - (1 - p)^4 (0.94, 0.76). The formation keeps one: its failures are the same on every seed
+(docs/results/sac_formation.md)."""
 SAC_RANDOM_START_SHARE = 1.0
 """SAC's share of episodes from random water cells by default (``random_start_share``; 0.5 measured no better on
 Fig. 10(b), worse on 10(c), docs/results/sac.md)."""
@@ -394,7 +408,8 @@ def usvnav_defaults(kind: str, speed: float, mode: str = "flexible", algo: str =
         steps = SAC_STEPS[kind]
         sac = replace(base.sac, sac_hidden=SAC_HIDDEN[kind]) if kind in SAC_HIDDEN else base.sac
         base = replace(base, algo="sac", env=env, sac=sac, updates_per_step=1, keep_best=True, max_env_steps=steps,
-                       episodes=10 * steps, torch_threads=SAC_TORCH_THREADS)  # fmt: skip
+                       episodes=10 * steps, torch_threads=SAC_TORCH_THREADS,
+                       population=SAC_POPULATION.get(kind, 1))  # fmt: skip
     return base
 
 

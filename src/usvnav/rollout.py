@@ -29,22 +29,27 @@ class Rollout(NamedTuple):
     """(steps + 1, vessels, 3) poses ``(x, y, phi)``, start first."""
     actions: NDArray[Any]
     """(steps,) action indices taken, or (steps, action_dim) continuous actions."""
+    rewards: NDArray[np.float64]
+    """(steps,) the reward of each step (a formation's: the sum over its vessels)."""
 
 
 def greedy_rollout(core: BatchedCore, agent: DQNAgent) -> Rollout:
     """Greedy episode from the scenario start on a 1-env core (no auto-reset), among the allowed actions."""
     core.reset_envs(np.arange(1), start=core.scenario.start)
-    path, actions = [core.poses(0)], []
+    path, actions, rewards = [core.poses(0)], [], []
     out = None
     for _ in range(core.config.max_steps):
         a = agent.greedy(core.observe(), core.mask if core.shielded else None)
         out = apply_actions(core, agent, a)
         path.append(core.poses(0))
         actions.append(a[0])
+        rewards.append(float(np.sum(out.reward[0])))
         if out.terminated[0] or out.truncated[0]:
             break
     assert out is not None
-    return Rollout(bool(out.success[0]), bool(out.collision[0]), len(actions), np.array(path), np.array(actions))
+    return Rollout(
+        bool(out.success[0]), bool(out.collision[0]), len(actions), np.array(path), np.array(actions), np.array(rewards)
+    )
 
 
 def rollout_solves(core: BatchedCore, r: Rollout) -> bool:

@@ -12,6 +12,7 @@ policy), :class:`Reporter` (progress line and TensorBoard) and :class:`StopSigna
 from __future__ import annotations
 
 import csv
+import json
 import math
 import os
 import sys
@@ -48,6 +49,11 @@ class TrainSummary:
     replay_ratio: float
     first_solved_env_steps: int | None
     evals: list[dict[str, Any]]
+    member: int | None = None
+    """A population's (``TrainConfig.population``) kept member; the fields above are its own run's, except
+    ``env_steps``, ``updates``, ``wall_s`` and ``env_steps_per_s``, which count the whole population."""
+    members: list[dict[str, Any]] | None = None
+    """A population's members as ranked (:class:`usvnav.population.Ranked`) with their training seconds."""
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -87,7 +93,81 @@ def train(
     """
     out = Path(out_dir)
     with runs.writer_lock(out, new=not resume):
+        if cfg.population > 1:
+            return _train_population(cfg, out, progress, max_env_steps, resume, checkpoint_every_s, tensorboard)
         return _train_locked(cfg, out, progress, max_env_steps, resume, checkpoint_every_s, tensorboard)
+
+
+def _train_population(
+    cfg: TrainConfig,
+    out: Path,
+    progress: bool,
+    max_env_steps: int | None,
+    resume: bool,
+    checkpoint_every_s: float,
+    tensorboard: bool,
+) -> TrainSummary:
+    """``cfg.population`` members (:mod:`usvnav.population`), then the kept member's policy and metrics copied to
+    the run directory, so that ``usvnav eval``, plots and exports read it as any run."""
+    from usvnav import population as pop
+    from usvnav.io import atomic_write_bytes
+
+    def read_json(path: Path) -> Any:
+        return json.loads(path.read_text(encoding="utf-8"))
+
+    if not resume and (out / runs.CONFIG).exists():
+        raise FileExistsError(f"run directory {out} already holds a run (config.json); choose another --out")
+    if tensorboard:
+        Reporter.check_tensorboard()
+    if resume:
+        if runs.load_config(out) != cfg:  # the CLI resumes with the run's own config (episodes at most larger)
+            runs.write_config(out, cfg)
+    else:
+        runs.write_config(out, cfg)
+    state_path = out / pop.STATE
+    before = float(read_json(state_path)["wall_s"]) if resume and state_path.is_file() else 0.0
+    t0 = time.perf_counter()
+
+    def report(line: str) -> None:
+        if progress:
+            print(f"train population: {line}", file=sys.stderr, flush=True)
+
+    kwargs = {"max_env_steps": max_env_steps, "checkpoint_every_s": checkpoint_every_s, "tensorboard": tensorboard}
+    with StopSignals() as stop:
+        try:
+            signum = pop.train_members(cfg, out, _member_main, kwargs, resume, stop, report)
+        finally:
+            atomic_write_json(state_path, {"wall_s": before + time.perf_counter() - t0})
+    if signum:
+        raise TrainingInterrupted("training interrupted; every running member wrote its checkpoint", signum)
+    best, ranked = pop.best_member(cfg, out)
+    src = pop.member_dir(out, best.member)
+    for name in (runs.POLICY, runs.POLICY_META, runs.METRICS):
+        atomic_write_bytes(out / name, (src / name).read_bytes())
+    sums = [read_json(pop.member_dir(out, r.member) / runs.SUMMARY) for r in ranked]
+    kept = sums[best.member]
+    wall = before + time.perf_counter() - t0
+    steps = sum(int(s["env_steps"]) for s in sums)
+    members = [{**r._asdict(), "wall_s": s["wall_s"]} for r, s in zip(ranked, sums, strict=True)]
+    summary = TrainSummary(
+        kept["solved"], kept["episodes"], steps, sum(int(s["updates"]) for s in sums), wall, steps / max(wall, 1e-9),
+        kept["replay_ratio"], kept["first_solved_env_steps"], kept["evals"], best.member, members,
+    )  # fmt: skip
+    atomic_write_json(out / runs.SUMMARY, asdict(summary))
+    report(f"kept member {best.member} (seed {best.seed}) of {cfg.population}")
+    return summary
+
+
+def _member_main(cfg: TrainConfig, out: Path, resume: bool, queue: Any, k: int, **kwargs: Any) -> None:
+    """One population member's process: an ordinary run; a failure is put on ``queue`` as ``(k, kind, text)``."""
+    try:
+        _ = train(cfg, out, progress=False, resume=resume, **kwargs)
+    except TrainingInterrupted as exc:
+        queue.put((k, "interrupted", str(exc)))
+        raise SystemExit(128 + exc.signum) from None
+    except Exception as exc:  # noqa: BLE001 -- reported by the parent, one line
+        queue.put((k, type(exc).__name__, str(exc)))
+        raise SystemExit(1) from None
 
 
 def _train_locked(
