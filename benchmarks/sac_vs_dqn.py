@@ -53,7 +53,7 @@ def row(r: dict[str, Any], geodesic: float, ratio: float) -> dict[str, Any]:
     else:
         within = [e for e in s["evals"] if e["success"] and e["steps"] * r["speed"] <= ratio * geodesic + 1e-6]
     shape = m.get("reform") or {}
-    return {
+    out = {
         "solves": bool(m.get("solved")),
         "in_shape_outside": shape.get("fraction_in_shape_outside_narrows"),
         "arrives_in_shape": shape.get("arrives_in_shape"),
@@ -66,6 +66,10 @@ def row(r: dict[str, Any], geodesic: float, ratio: float) -> dict[str, Any]:
         "solved_wall": s["evals"][-1]["wall_s"] if s["solved"] and r["algo"] == "dqn" else None,
         "within_wall": within[0]["wall_s"] if within else None,
     }
+    if s.get("members"):  # a population's route exists once all its members trained and the best was kept
+        final = out["arrived"] and m["path_length_px"] <= ratio * geodesic + 1e-6
+        out["within_wall"] = s["wall_s"] if final or (out["solves"] and "reform" in m) else None
+    return out
 
 
 def _med(values: list[float | None]) -> str:

@@ -41,7 +41,7 @@ def _settings(scenario: str, hidden: tuple[int, int] | None) -> Any:
 
     from usvnav.experiments.scenarios import scenario_config
 
-    cfg = scenario_config(scenario, algo="sac")
+    cfg = scenario_config(scenario, algo="sac", population=1)  # one learner's rate against SB3's one learner
     return cfg if hidden is None else replace(cfg, sac=replace(cfg.sac, sac_hidden=hidden))
 
 

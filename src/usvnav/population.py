@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -23,6 +24,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from usvnav import checkpoint as ckpt
 from usvnav import runs
 from usvnav.config import TrainConfig
 from usvnav.rollout import greedy_rollout
@@ -107,6 +109,8 @@ def train_members(
     todo = []
     for k in range(cfg.population):
         d, mcfg = member_dir(run, k), member_config(cfg, k)
+        if (d / runs.CONFIG).exists() and not (d / ckpt.FILENAME).exists():
+            shutil.rmtree(d)  # stopped before its first checkpoint (e.g. killed): nothing to resume, start again
         if not (d / runs.CONFIG).exists():
             todo.append((k, mcfg, False))
         elif not ((d / runs.SUMMARY).exists() and runs.load_config(d) == mcfg):
