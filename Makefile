@@ -29,7 +29,7 @@ demo: $(VENV)/.installed
 	$(BIN)/usvnav demo --out $(DEMO_OUT)
 
 test: $(VENV)/.installed-dev
-	MPLBACKEND=Agg $(BIN)/python -m pytest -q
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q --durations=25
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check src tests benchmarks

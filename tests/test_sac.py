@@ -327,7 +327,9 @@ def _sac_config(**kw: object):
     from usvnav.experiments.scenarios import scenario_config
 
     return scenario_config(
-        "fig10a", algo="sac", **{"episodes": 100_000, "learning_starts": 500, "eval_every": 2_000, **kw}
+        "fig10a",
+        algo="sac",
+        **{"episodes": 100_000, "learning_starts": 500, "eval_every": 2_000, "population": 1, **kw},
     )
 
 
@@ -383,8 +385,9 @@ def test_sac_learns_to_arrive_from_the_command_line(tmp_path):
     from cli_helpers import run_cli
 
     out = tmp_path / "run"
+    # one learner (not the default population of four) must learn it
     r = run_cli("train", "single", "--scenario", "fig10a", "--algo", "sac", "--seed", "0", "--steps", "60000",
-                "--out", str(out), "--quiet")  # fmt: skip
+                "--population", "1", "--out", str(out), "--quiet")  # fmt: skip
     assert r.returncode == 0, r.stderr
     result = json.loads((out / "eval.json").read_text())
     assert result["success"] and not result["collision"]
