@@ -494,6 +494,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         ) from None
     result = finish_run(run)
     verdict = "solved" if summary.solved else "not solved within the budget"
+    if summary.members:  # the kept member's verdict and episodes; steps and time over the whole population
+        verdict += f" (kept member {summary.member} of a population of {len(summary.members)}; its episodes)"
     print(
         f"{verdict}: {summary.episodes} episodes, {summary.env_steps} env steps, {summary.wall_s:.1f} s "
         f"({summary.env_steps_per_s:,.0f} env steps/s, replay ratio {summary.replay_ratio:g})"

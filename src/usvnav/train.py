@@ -93,32 +93,30 @@ def train(
     """
     out = Path(out_dir)
     with runs.writer_lock(out, new=not resume):
+        if not resume and (out / runs.CONFIG).exists():
+            raise FileExistsError(f"run directory {out} already holds a run (config.json); choose another --out")
+        if tensorboard:
+            Reporter.check_tensorboard()
         if cfg.population > 1:
-            return _train_population(cfg, out, progress, max_env_steps, resume, checkpoint_every_s, tensorboard)
+            each = {
+                "max_env_steps": max_env_steps,
+                "checkpoint_every_s": checkpoint_every_s,
+                "tensorboard": tensorboard,
+            }
+            return _train_population(cfg, out, progress, resume, each)
         return _train_locked(cfg, out, progress, max_env_steps, resume, checkpoint_every_s, tensorboard)
 
 
-def _train_population(
-    cfg: TrainConfig,
-    out: Path,
-    progress: bool,
-    max_env_steps: int | None,
-    resume: bool,
-    checkpoint_every_s: float,
-    tensorboard: bool,
-) -> TrainSummary:
-    """``cfg.population`` members (:mod:`usvnav.population`), then the kept member's policy and metrics copied to
-    the run directory, so that ``usvnav eval``, plots and exports read it as any run."""
+def _train_population(cfg: TrainConfig, out: Path, progress: bool, resume: bool, each: dict[str, Any]) -> TrainSummary:
+    """``cfg.population`` members (:mod:`usvnav.population`), each trained by :func:`train` with the arguments
+    ``each``, then the kept member's policy and metrics copied to the run directory, so that ``usvnav eval``, plots
+    and exports read it as any run."""
     from usvnav import population as pop
     from usvnav.io import atomic_write_bytes
 
     def read_json(path: Path) -> Any:
         return json.loads(path.read_text(encoding="utf-8"))
 
-    if not resume and (out / runs.CONFIG).exists():
-        raise FileExistsError(f"run directory {out} already holds a run (config.json); choose another --out")
-    if tensorboard:
-        Reporter.check_tensorboard()
     if resume:
         if runs.load_config(out) != cfg:  # the CLI resumes with the run's own config (episodes at most larger)
             runs.write_config(out, cfg)
@@ -132,10 +130,9 @@ def _train_population(
         if progress:
             print(f"train population: {line}", file=sys.stderr, flush=True)
 
-    kwargs = {"max_env_steps": max_env_steps, "checkpoint_every_s": checkpoint_every_s, "tensorboard": tensorboard}
     with StopSignals() as stop:
         try:
-            signum = pop.train_members(cfg, out, _member_main, kwargs, resume, stop, report)
+            signum = pop.train_members(cfg, out, _member_main, each, resume, stop, report)
         finally:
             atomic_write_json(state_path, {"wall_s": before + time.perf_counter() - t0})
     if signum:
@@ -179,10 +176,6 @@ def _train_locked(
     checkpoint_every_s: float,
     tensorboard: bool,
 ) -> TrainSummary:
-    if not resume and (out / runs.CONFIG).exists():
-        raise FileExistsError(f"run directory {out} already holds a run (config.json); choose another --out")
-    if tensorboard:
-        Reporter.check_tensorboard()
     if cfg.uses_torch:  # before the maps and pools are built: a wrong device fails in a moment
         from usvnav.dqn.torch_agent import check_device
 
