@@ -367,8 +367,9 @@ of the Fig. 10(b) and 10(c) runs (64-64: 1 of 9, 2 of 7) and a third of 10(d)'s 
 SAC_POPULATION: dict[str, int] = {"single": 4}
 """SAC's population by default (``population``, :mod:`usvnav.population`), per task: four independent learners
 for a single USV, two at a time on two cores, keeping the best-ranked. With one learner taking the geodesic's
-homotopy class at rate p (about 0.5 on Fig. 10(b)-(c) and 0.3 on 10(d), docs/results/sac.md), four take it at
-least once at rate 1 - (1 - p)^4 (0.94, 0.76). The formation keeps one: its failures are the same on every seed
+homotopy class at rate p (within 1.15 x the geodesic: Fig. 10(b) 4 of 12 members of seeds 0-2, 10(c) and 10(d) 5
+of 12, docs/results/sac.md), four take it at least once at rate 1 - (1 - p)^4 (about 0.80 and 0.88); all twelve
+populations of seeds 0-2 did. The formation keeps one: its failures are the same on every seed
 (docs/results/sac_formation.md)."""
 SAC_RANDOM_START_SHARE = 1.0
 """SAC's share of episodes from random water cells by default (``random_start_share``; 0.5 measured no better on
