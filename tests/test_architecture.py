@@ -8,7 +8,7 @@ The layers, lowest first (a module may import its own layer and those below, nev
     envs                                            kinematics, rewards, the batched cores, Gymnasium/PettingZoo
     dqn, sac                                        the learners: network, replay, agents
     presets, config, learners, rollout, metrics,    where the task and the learner meet
-    runs, checkpoint, train
+    runs, checkpoint, train, population
     evaluate, planners, plots, export               what reads trained runs and maps
     experiments                                     the paper's scenarios and the reproduction report
     flags, cli                                      the command line
@@ -30,7 +30,7 @@ LAYERS: list[set[str]] = [
     {"maps"},
     {"envs"},
     {"dqn", "sac"},
-    {"presets", "config", "learners", "rollout", "metrics", "runs", "checkpoint", "train"},
+    {"presets", "config", "learners", "rollout", "metrics", "runs", "checkpoint", "train", "population"},
     {"evaluate", "planners", "plots", "export"},
     {"experiments"},
     {"flags", "cli"},
