@@ -100,6 +100,7 @@ def test_a_population_keeps_its_best_ranked_member_whose_member_0_is_the_plain_r
     kept_rank = members[summary["member"]]
     assert r.returncode == (0 if kept_rank.solves else 1), r.stderr  # eval's status: 1 = the rollout fails
     assert json.loads((run / "eval.json").read_text())["steps"] == kept_rank.steps
+    assert (run / "members.png").stat().st_size > 10_000  # every member's route, the kept one named
 
 
 @pytest.mark.slow

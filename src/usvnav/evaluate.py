@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +16,13 @@ from usvnav.export import add_lat_lon
 from usvnav.io import atomic_write_json
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
 from usvnav.metrics import rollout_metrics
-from usvnav.plots import plot_pair_distances, plot_training_curve, plot_trajectories, write_joint_actions_csv
+from usvnav.plots import (
+    plot_pair_distances,
+    plot_training_curve,
+    plot_trajectories,
+    plot_trajectory_grid,
+    write_joint_actions_csv,
+)
 from usvnav.rollout import MissionRollouts, Rollout, greedy_missions, greedy_paths, greedy_rollout
 
 
@@ -139,7 +146,32 @@ def write_eval(run: Path, json_path: Path | None = None, plot_path: Path | None 
     if result["kind"] == "formation":
         plot_pair_distances(result, run / "pair_distances.png")
         write_joint_actions_csv(result, run / "actions.csv")
+    if plot_path is None:
+        plot_members(run)
     return result
+
+
+MEMBERS_FIGURE = "members.png"
+
+
+def plot_members(run: Path) -> Path | None:
+    """A population's (``--population K``) members' greedy routes side by side, the kept one named:
+    ``RUN/members.png``, the routes among which the run chose (None: the run has no members)."""
+    from usvnav.population import MEMBERS
+
+    folders = sorted((p for p in (run / MEMBERS).glob("*") if (p / runs.POLICY).is_file()), key=lambda p: int(p.name))
+    if not folders:
+        return None
+    summary = run / runs.SUMMARY
+    kept = json.loads(summary.read_text(encoding="utf-8")).get("member") if summary.is_file() else None
+    panels = []
+    for d in folders:
+        result, grid = evaluate_run(d)
+        length = result["metrics"]["path_length_px"]
+        mark = ", kept" if kept is not None and int(d.name) == kept else ""
+        panels.append((grid, result, f"member {d.name}{mark}, {length:.0f} px"))
+    plot_trajectory_grid(panels, run / MEMBERS_FIGURE, ncols=min(len(panels), 4))
+    return run / MEMBERS_FIGURE
 
 
 def finish_run(run: Path) -> dict[str, Any]:
