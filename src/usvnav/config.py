@@ -354,22 +354,25 @@ def _replace_paths(obj: Any, values: Mapping[str, Any]) -> Any:
     return replace(obj, **direct) if direct else obj
 
 
-SAC_STEPS: dict[str, int] = {"single": 600_000, "formation": 300_000}
-"""SAC's env-step budget by default, per task: about 100 s for a single USV and 80-160 s for a formation, one
-core each. At 300,000 env steps two of three Fig. 10(c) seeds never had a greedy rollout that arrived, at 600,000
-both did (docs/results/sac.md); on the formation 1,000,000 left Fig. 14(c) seed 0 colliding as at 300,000
+SAC_STEPS: dict[str, int] = {"single": 300_000, "formation": 300_000}
+"""SAC's env-step budget by default, per task (per member of a population): about 40-50 s for a single USV and
+80-160 s for a formation, one core each. A single learner needed 600,000 (at 300,000 two of three Fig. 10(c) seeds
+never had a greedy rollout that arrived); in a population of eight a member that does not arrive costs nothing, and
+the routes within 1.15 x the geodesic appeared by 245,000 steps in every member of seeds 0-2 that found one
+(docs/results/sac.md). On the formation 1,000,000 left Fig. 14(c) seed 0 colliding as at 300,000
 (docs/results/sac_formation.md)."""
 SAC_HIDDEN: dict[str, tuple[int, int]] = {"single": (128, 128)}
 """SAC's hidden layers by default where they differ from ``SACConfig.sac_hidden`` (64-64), per task: 128-128 for a
 single USV. Which route a run ends with is close to a coin flip between going through the gaps and around the
 obstacles; over the runs recorded in docs/results/sac.md, 128-128 took a route within 1.15 x the geodesic on half
 of the Fig. 10(b) and 10(c) runs (64-64: 1 of 9, 2 of 7) and a third of 10(d)'s (64-64: 4 of 6)."""
-SAC_POPULATION: dict[str, int] = {"single": 4}
-"""SAC's population by default (``population``, :mod:`usvnav.population`), per task: four independent learners
-for a single USV, two at a time on two cores, keeping the best-ranked. With one learner taking the geodesic's
-homotopy class at rate p (within 1.15 x the geodesic: Fig. 10(b) 4 of 12 members of seeds 0-2, 10(c) and 10(d) 5
-of 12, docs/results/sac.md), four take it at least once at rate 1 - (1 - p)^4 (about 0.80 and 0.88); all twelve
-populations of seeds 0-2 did. The formation keeps one: its failures are the same on every seed
+SAC_POPULATION: dict[str, int] = {"single": 8}
+"""SAC's population by default (``population``, :mod:`usvnav.population`), per task: eight independent learners
+of :data:`SAC_STEPS` each for a single USV, two at a time on two cores, keeping the best-ranked. One learner takes
+the geodesic's homotopy class at rate p (within 1.15 x the geodesic at 300,000 steps, 24 members of seeds 0-2 each:
+Fig. 10(b) 4, 10(c) 8, 10(d) 12, docs/results/sac.md); eight miss it with probability (1 - p)^8, about 0.23, 0.04
+and 0.004; four of 600,000 steps, in about the same time, 0.48, 0.20 and 0.06 if p is no higher at 600,000 (the
+routes found appeared early). The formation keeps one: its failures are the same on every seed
 (docs/results/sac_formation.md)."""
 SAC_RANDOM_START_SHARE = 1.0
 """SAC's share of episodes from random water cells by default (``random_start_share``; 0.5 measured no better on
