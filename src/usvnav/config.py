@@ -160,6 +160,11 @@ class TrainConfig:
         return self.algo == "sac" or self.dqn.backend == "torch"
 
     @property
+    def gamma(self) -> float:
+        """The run's learner's discount."""
+        return self.sac.sac_gamma if self.algo == "sac" else self.dqn.gamma
+
+    @property
     def replay_ratio(self) -> float:
         """Sample-gradients per env step."""
         return self.batch_size * self.updates_per_step / self.num_envs

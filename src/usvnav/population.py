@@ -76,8 +76,7 @@ def rank(run: Path, k: int) -> Ranked:
     core = cfg.make_core(cfg.load_grid(), 1, evaluation=True)
     agent = runs.load_agent(d, cfg, core.obs_dim, core.n_actions)
     ro = greedy_rollout(core, agent)
-    gamma = cfg.sac.sac_gamma if cfg.algo == "sac" else cfg.dqn.gamma
-    ret = float(np.sum(ro.rewards * gamma ** np.arange(ro.rewards.size)))
+    ret = float(np.sum(ro.rewards * cfg.gamma ** np.arange(ro.rewards.size)))
     arrived = ro.success and not ro.collision
     return Ranked(k, cfg.seed, bool(core.solves(ro.success, ro.path)), arrived, ro.steps, ret)
 
@@ -100,12 +99,12 @@ def train_members(
     stop: Any,
     report: Callable[[str], None],
     workers: int | None = None,
-) -> int:
+) -> tuple[int, dict[int, Ranked]]:
     """Train every member that has not finished, ``workers`` processes at a time (default: the cores over the
     run's torch threads, at most the members left). ``member_main(cfg, dir, resume, queue, **train_kwargs)`` runs
     in each process (spawned: torch is never forked) and puts ``(k, kind, message)`` on the queue when it fails.
     Returns 0, or the signal that ``stop`` (a :class:`usvnav.train.StopSignals`) received, after every running
-    member was sent it and wrote its checkpoint."""
+    member was sent it and wrote its checkpoint; and the members that finished here, ranked."""
     todo = []
     for k in range(cfg.population):
         d, mcfg = member_dir(run, k), member_config(cfg, k)
@@ -122,6 +121,7 @@ def train_members(
     cores = os.cpu_count() or 1
     workers = workers or max(1, min(len(todo), cores // max(cfg.torch_threads, 1)))
     running: dict[int, Any] = {}
+    ranked: dict[int, Ranked] = {}
     failure: tuple[int, str, str] | None = None
     pending = list(todo)
     while pending or running:
@@ -142,7 +142,7 @@ def train_members(
             p.join()
             del running[k]
             if p.exitcode == 0:
-                r = rank(run, k)
+                r = ranked[k] = rank(run, k)
                 report(
                     f"member {k} (seed {r.seed}): {'solves' if r.solves else 'arrives' if r.arrived else 'fails'}, "
                     f"{r.steps} steps, return {r.discounted_return:.3f}"
@@ -165,10 +165,10 @@ def train_members(
     if failure is not None:
         k, kind, message = failure
         raise MemberFailed(f"population member {k} ({member_dir(run, k)}): {message}", kind)
-    return int(stop.requested)
+    return int(stop.requested), ranked
 
 
-def best_member(cfg: TrainConfig, run: Path) -> tuple[Ranked, list[Ranked]]:
-    """Every member ranked, and the one the run keeps."""
-    ranked = [rank(run, k) for k in range(cfg.population)]
+def best_member(cfg: TrainConfig, run: Path, known: dict[int, Ranked]) -> tuple[Ranked, list[Ranked]]:
+    """Every member ranked (those in ``known`` already were), and the one the run keeps."""
+    ranked = [known[k] if k in known else rank(run, k) for k in range(cfg.population)]
     return max(ranked, key=Ranked.key), ranked

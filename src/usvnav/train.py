@@ -132,12 +132,12 @@ def _train_population(cfg: TrainConfig, out: Path, progress: bool, resume: bool,
 
     with StopSignals() as stop:
         try:
-            signum = pop.train_members(cfg, out, _member_main, each, resume, stop, report)
+            signum, ranked_now = pop.train_members(cfg, out, _member_main, each, resume, stop, report)
         finally:
             atomic_write_json(state_path, {"wall_s": before + time.perf_counter() - t0})
     if signum:
         raise TrainingInterrupted("training interrupted; every running member wrote its checkpoint", signum)
-    best, ranked = pop.best_member(cfg, out)
+    best, ranked = pop.best_member(cfg, out, ranked_now)
     src = pop.member_dir(out, best.member)
     for name in (runs.POLICY, runs.POLICY_META, runs.METRICS):
         atomic_write_bytes(out / name, (src / name).read_bytes())
@@ -270,9 +270,8 @@ class Session:
         # A continuous learner stores its action vectors; only DQN bootstraps among a shield's allowed actions.
         n_masked = self.core.n_actions if self.core.shielded and not self.continuous else 0
         action_dim = self.core.action_dim if self.continuous else 0
-        gamma = cfg.sac.sac_gamma if cfg.algo == "sac" else cfg.dqn.gamma
         self.memory = ReplayMemory(
-            cfg.memory, self.core.obs_dim, n_masked, cfg.n_step, gamma, cfg.num_envs, action_dim=action_dim
+            cfg.memory, self.core.obs_dim, n_masked, cfg.n_step, cfg.gamma, cfg.num_envs, action_dim=action_dim
         )
         if resume:
             loaded = ckpt.load_checkpoint(out, self.agent, self.memory, self.core, self._rngs())
