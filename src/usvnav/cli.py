@@ -115,7 +115,9 @@ def _plan_parser(sub: Any) -> None:
         "plan", help="plan one mission: a trained generalist (rl), fast marching or an 8-connected grid path"
     )
     pn.add_argument(
-        "method", choices=["rl", "fmm", "astar", "apf"], help="rl (the shipped generalist), fmm, astar or apf"
+        "method",
+        choices=["rl", "fmm", "astar", "apf", "time-optimal"],
+        help="rl (the shipped generalist), fmm, astar, apf, or time-optimal (the fastest route in a current)",
     )
     pn.add_argument(
         "--policy", type=Path, metavar="RUN", help="generalist run directory (rl; default: the shipped one)"
@@ -157,6 +159,15 @@ def _plan_parser(sub: Any) -> None:
     )
     pn.add_argument("--json", type=Path, help="write the path JSON (the shape of usvnav eval)")
     pn.add_argument("--plot", type=Path, help="write the path figure")
+    pn.add_argument(
+        "--current", metavar="SPEC", help="time-optimal: the current (uniform:SPEED,DIR, vortices:N,SEED[,EDGE], "
+        "tidal:PEAK,flood|ebb|HOURS, file:PATH; m/s, degrees true it flows to)",
+    )  # fmt: skip
+    pn.add_argument("--wind", metavar="SPEED,DIR", help="time-optimal: wind (m/s, degrees it blows from): leeway")
+    pn.add_argument(
+        "--vessel", choices=["paper", "otter"], default="otter", help="time-optimal: the vessel's speed (default otter)"
+    )
+    pn.add_argument("--depart-h", type=_finite, default=0.0, metavar="H", help="time-optimal: departure time (h)")
 
 
 def _bench_parser(sub: Any) -> None:
@@ -189,6 +200,12 @@ def _maps_parser(sub: Any) -> None:
     ms.add_argument("--png", type=Path, help="write the map as a north-up black/white PNG")
     ms.add_argument("--npy", type=Path, help="write occ[iy, ix] (row 0 = south, True = obstacle) as .npy")
     ms.add_argument("--figure", type=Path, help="write a figure with the start and the goal area")
+    ms.add_argument(
+        "--current", metavar="SPEC", help="draw this current field (--png F: the figure): uniform:SPEED,DIR, "
+        "vortices:N,SEED[,EDGE], tidal:PEAK,flood|ebb|HOURS or file:PATH",
+    )  # fmt: skip
+    ms.add_argument("--wind", metavar="SPEED,DIR", help="with --current: add the leeway drift of this wind")
+    ms.add_argument("--time-h", type=_finite, default=0.0, metavar="H", help="the field's time (h; default 0)")
     mb = msub.add_parser("build", help="rasterise a real coastline (needs: pip install 'usvnav[harbour]')")
     mb.add_argument("name", help="map name; a shipped preset (portsmouth, plymouth) is rebuilt from its own bbox")
     mb.add_argument(
@@ -323,6 +340,17 @@ def cmd_maps(args: argparse.Namespace) -> int:
     if args.maps_command == "build":
         return _maps_build(args)
     grid = load_map(args.name)
+    if args.current or args.wind:
+        from usvnav.maps.currents import parse_current
+
+        field = parse_current(args.current, grid, args.wind)
+        if not (args.png or args.figure):
+            raise CliError("--current draws a figure: give --png F")
+        out = args.png or args.figure
+        title = f"{grid.name}: {field.spec} at {args.time_h:g} h"  # type: ignore[union-attr]
+        plot_map(grid, out, title=title, current=field, t=3600.0 * args.time_h)
+        print(f"wrote {out} (speed at most {field.max_speed():.2f} m/s)")  # type: ignore[union-attr]
+        return 0
     if args.png:
         save_png(grid, args.png)
         print(f"wrote {args.png}")
@@ -579,6 +607,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     mission = _mission(args, grid, map_name)
     if args.method == "rl":
         return _plan_rl(args, grid, mission, map_name, speed)
+    if args.method == "time-optimal":
+        return _plan_time_optimal(args, grid, mission, map_name)
+    if args.current or args.wind:
+        raise CliError("--current and --wind apply to time-optimal planning only")
     plan = {"fmm": fmm_plan, "astar": grid_plan, "apf": apf_plan}[args.method](grid, mission, margin=args.margin)
     result = plan_json(grid, mission, plan, map_name, speed or default_speed, max_turn)
     if args.json:
@@ -594,6 +626,34 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"planned in {m['planning_s'] * 1000:.0f} ms"
     )
     return 0 if result["success"] else 1
+
+
+def _plan_time_optimal(args: argparse.Namespace, grid: Any, mission: Any, map_name: str) -> int:
+    """``usvnav plan time-optimal``: Zermelo's problem on the map (:func:`usvnav.planners.time_optimal_plan`)."""
+    from usvnav.envs.vessel import VESSELS
+    from usvnav.io import atomic_write_json
+    from usvnav.maps.currents import parse_current
+    from usvnav.planners import time_optimal_json, time_optimal_plan
+    from usvnav.plots import plot_trajectories
+
+    field = parse_current(args.current, grid, args.wind)
+    vessel = VESSELS[args.vessel]
+    plan = time_optimal_plan(grid, mission, field, vessel.speed_mps, 3600.0 * args.depart_h, margin=args.margin)
+    result = time_optimal_json(grid, mission, plan, map_name, vessel.name, args.current, args.wind)
+    if args.json:
+        atomic_write_json(args.json, result, indent=1)
+    if args.plot:
+        plot_trajectories(grid, result, args.plot, title=f"{map_name}: time-optimal")
+    m = result["metrics"]
+    if not plan.success:
+        print(f"time-optimal: {plan.reason}")
+        return 1
+    print(
+        f"time-optimal: arrives after {m['arrival_time_s'] / 60:.1f} min ({vessel.name}, "
+        f"{vessel.speed_mps:g} m/s through the water, {args.current or 'calm water'}), path "
+        f"{m['path_length_px']:.1f} px in {len(plan.points) - 1} legs, planned in {plan.planning_s * 1000:.0f} ms"
+    )
+    return 0
 
 
 def _mission(args: argparse.Namespace, grid: Any, map_name: str) -> Any:

@@ -15,7 +15,7 @@ from usvnav.envs.core import BatchedCore
 from usvnav.export import add_lat_lon
 from usvnav.io import atomic_write_json
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
-from usvnav.metrics import rollout_metrics
+from usvnav.metrics import add_sea, rollout_metrics
 from usvnav.plots import (
     plot_pair_distances,
     plot_training_curve,
@@ -46,6 +46,8 @@ def rollout_json(cfg: TrainConfig, core: BatchedCore, ro: Rollout) -> dict[str, 
         ],
         "metrics": rollout_metrics(core, ro),
     }
+    if getattr(cfg.env, "sea", False):
+        add_sea(result, core, ro)
     return add_lat_lon(result, core.grid)
 
 

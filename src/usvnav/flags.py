@@ -102,7 +102,7 @@ def _argparse_kwargs(tp: Any, f: dataclasses.Field[Any]) -> dict[str, Any] | Non
     if base in (int, float):
         return {"type": _number(base), "metavar": f.metadata.get("metavar", f.name.upper() if base is int else "X")}
     if base is str:
-        return {"type": str}
+        return {"type": str, "metavar": f.metadata.get("metavar", f.name.upper())}
     args = typing.get_args(base)
     if typing.get_origin(base) is tuple and len(set(args)) == 1 and args[0] in (int, float) and len(args) in (2, 3):
         kind = args[0]

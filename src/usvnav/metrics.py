@@ -154,3 +154,31 @@ def rollout_metrics(core: BatchedCore, ro: Rollout) -> dict[str, Any]:
     metrics["solved"] = core.solves(ro.success, ro.path)
     TASK_METRICS[core.kind](core, ro, metrics)
     return metrics
+
+
+def add_sea(result: dict[str, Any], core: BatchedCore, ro: Rollout) -> None:
+    """What a rollout with a vessel model or a current adds to its eval JSON: per vessel ``time_s`` (s at each
+    pose) and ``current_mps`` ((east, north) m/s at each pose), the sailed ground ``track``; in ``metrics``
+    ``arrival_time_s`` (the end of the step in which the goal was reached; None without arrival), ``step_s`` and
+    ``energy`` (as RobustFieldAutonomyLab's anchor reports it: the sum over steps of the turn and speed commands,
+    each as a fraction of its limit; the speed command is always 1 here); ``sea`` names the vessel, current and
+    wind."""
+    cfg = core.config
+    step_s = float(core.step_s)  # type: ignore[attr-defined]
+    t = np.arange(ro.steps + 1) * step_s
+    current = core.current  # type: ignore[attr-defined]
+    v = result["vessels"][0]
+    v["time_s"] = [float(x) for x in t]
+    if current is not None:
+        u, w = current.velocity(ro.path[:, 0, 0], ro.path[:, 0, 1], t)
+        v["current_mps"] = [
+            [float(a), float(b)] for a, b in zip(np.broadcast_to(u, t.shape), np.broadcast_to(w, t.shape))
+        ]
+    if ro.track is not None:
+        v["track"] = [[float(a), float(b)] for a, b in ro.track]
+    turns = np.abs(np.asarray(result["metrics"].get("heading_changes_deg", []), np.float64))
+    m = result["metrics"]
+    m["step_s"] = step_s
+    m["arrival_time_s"] = float(t[-1]) if ro.success else None
+    m["energy"] = float((turns / cfg.max_turn_deg).sum() + ro.steps)
+    result["sea"] = {"vessel": cfg.vessel, "current": cfg.current, "wind": cfg.wind}

@@ -69,11 +69,13 @@ def draw_map(
     ax.set_ylabel("y (px)")
 
 
-def plot_map(grid: OccupancyGrid, path: str | Path, title: str | None = None) -> None:
-    """The map with its scenario's start (red dot) and goal area."""
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+def plot_map(grid: OccupancyGrid, path: str | Path, title: str | None = None, current: Any = None, t: float = 0.0
+             ) -> None:  # fmt: skip
+    """The map with its scenario's start (red dot) and goal area, and a current field at time ``t`` s if given."""
+    fig, ax = plt.subplots(figsize=(6.2, 5.5) if current is not None else (5.5, 5.5))
     s = grid.scenario
     draw_map(ax, grid, s.goal if s else None, s.goal_half if s else None)
+    draw_current(ax, grid, current, t)
     if s is not None:
         ax.plot(s.start[0], s.start[1], "o", color="red", markersize=7, zorder=4)
     ax.set_title(title or grid.name)
@@ -84,12 +86,18 @@ def draw_trajectories(ax: Axes, grid: OccupancyGrid, rollout: dict[str, Any], ti
     """One path per vessel of ``rollout["vessels"]`` (eval JSON shape) on the map; formations get the triangle
     every few steps, leader red, followers blue and yellow (paper Figs. 10, 12, 14)."""
     draw_map(ax, grid, rollout.get("goal"), rollout.get("goal_half"))
+    sea = rollout.get("sea") or {}
+    if sea.get("current") or sea.get("wind"):
+        from usvnav.maps.currents import parse_current
+
+        draw_current(ax, grid, parse_current(sea.get("current"), grid, sea.get("wind")))
     vessels = rollout["vessels"]
     single = len(vessels) == 1
     for i, v in enumerate(vessels):
         p = np.asarray(v["path"], dtype=float)
         colour = VESSEL_COLOURS[i % len(VESSEL_COLOURS)]
-        ax.plot(p[:, 0], p[:, 1], "-", color="black" if single else colour, linewidth=1.2, zorder=4)
+        line = np.asarray(v["track"], dtype=float) if "track" in v else p  # the ground track where not straight
+        ax.plot(line[:, 0], line[:, 1], "-", color="black" if single else colour, linewidth=1.2, zorder=4)
         if not single:
             ax.plot(p[-1, 0], p[-1, 1], "o", color=colour, markersize=6, markeredgecolor="black", zorder=6)
         ax.plot(p[:, 0], p[:, 1], "o", color="red" if single else colour, markersize=3.5, zorder=5, label=v.get("name"))
@@ -106,6 +114,24 @@ def draw_trajectories(ax: Axes, grid: OccupancyGrid, rollout: dict[str, Any], ti
     outcome = "success" if rollout.get("success") else ("collision" if rollout.get("collision") else "no arrival")
     steps = f"{outcome} in {rollout.get('steps')} steps"
     ax.set_title(f"{title}: {steps}" if title else f"{rollout.get('map', grid.name)}: {steps}")
+
+
+def draw_current(ax: Axes, grid: OccupancyGrid, field: Any, t: float = 0.0, colorbar: bool = True) -> None:
+    """A current field under the paths: its speed (m/s) shaded over the water and streamlines, at time ``t``."""
+    if field is None:
+        return
+    u, v = field.sample_grid(grid, t)
+    speed = np.where(grid.occ, np.nan, np.hypot(u, v))
+    im = ax.imshow(speed, origin="lower", cmap="Blues", alpha=0.55, zorder=1, vmin=0.0,
+                   extent=(0, grid.width, 0, grid.height))  # fmt: skip
+    xs, ys = np.arange(grid.width) + 0.5, np.arange(grid.height) + 0.5
+    uu, vv = np.where(grid.occ, np.nan, u), np.where(grid.occ, np.nan, v)
+    if np.nanmax(speed) > 0:
+        ax.streamplot(xs, ys, uu, vv, density=1.2, color="0.35", linewidth=0.5, arrowsize=0.6, zorder=2)
+    ax.set_xlim(0, grid.width)
+    ax.set_ylim(0, grid.height)
+    if colorbar:
+        ax.figure.colorbar(im, ax=ax, fraction=0.046, pad=0.02, label="current (m/s)")
 
 
 def plot_trajectories(grid: OccupancyGrid, rollout: dict[str, Any], path: str | Path, title: str | None = None) -> None:

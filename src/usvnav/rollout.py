@@ -31,25 +31,33 @@ class Rollout(NamedTuple):
     """(steps,) action indices taken, or (steps, action_dim) continuous actions."""
     rewards: NDArray[np.float64]
     """(steps,) the reward of each step (a formation's: the sum over its vessels)."""
+    track: NDArray[np.float64] | None = None
+    """(K, 2) the ground track sailed, every integrator segment of every step (a core with a vessel model or a
+    current, whose steps are not straight), start first; None: the straight steps of ``path``."""
 
 
 def greedy_rollout(core: BatchedCore, agent: DQNAgent) -> Rollout:
     """Greedy episode from the scenario start on a 1-env core (no auto-reset), among the allowed actions."""
     core.reset_envs(np.arange(1), start=core.scenario.start)
     path, actions, rewards = [core.poses(0)], [], []
+    track: list[NDArray[np.float64]] = [core.poses(0)[:1, :2]]
     out = None
     for _ in range(core.config.max_steps):
         a = agent.greedy(core.observe(), core.mask if core.shielded else None)
         out = apply_actions(core, agent, a)
         path.append(core.poses(0))
+        sailed = getattr(core, "last_track", None)
+        if sailed is not None:
+            track.append(np.stack([sailed[0][1:, 0], sailed[1][1:, 0]], axis=-1))
         actions.append(a[0])
         rewards.append(float(np.sum(out.reward[0])))
         if out.terminated[0] or out.truncated[0]:
             break
     assert out is not None
     return Rollout(
-        bool(out.success[0]), bool(out.collision[0]), len(actions), np.array(path), np.array(actions), np.array(rewards)
-    )
+        bool(out.success[0]), bool(out.collision[0]), len(actions), np.array(path), np.array(actions),
+        np.array(rewards), np.concatenate(track) if len(track) > 1 else None,
+    )  # fmt: skip
 
 
 def rollout_solves(core: BatchedCore, r: Rollout) -> bool:

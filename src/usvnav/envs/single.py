@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,6 +17,8 @@ from numpy.typing import NDArray
 from usvnav.envs import rewards as R
 from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.envs.kinematics import advance, wrap_angle
+from usvnav.envs.vessel import VESSELS, sail
+from usvnav.maps.currents import M2_PERIOD_S, CurrentField, parse_current
 from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box, start_pool
 from usvnav.maps.grid import OccupancyGrid, Scenario
@@ -29,6 +31,10 @@ SINGLE_ACTIONS_DEG = np.arange(-60, 61, 10, dtype=np.float64)
 """The 13 heading changes of eq. (7): index 0 = -60 deg (starboard, clockwise), 6 = straight on, 12 = +60 deg."""
 SINGLE_ACTIONS_RAD = np.deg2rad(SINGLE_ACTIONS_DEG)
 OBS_DIM = 3
+SEA_OBS_DIM = 2
+"""Features a current adds to the observation: the local current along and across the heading, over the speed."""
+CURRENT_OBS_BOUND = 4.0
+"""Bound of those features (a current four times the vessel's speed)."""
 
 
 @dataclass(frozen=True)
@@ -53,9 +59,27 @@ class SingleUSVConfig:
     random_start_share: float = 1.0
     """With ``random_start``, the share of episodes that start at random; the others start at the scenario start."""
 
+    vessel: Literal["paper", "otter"] = "paper"
+    """Vessel model (:mod:`usvnav.envs.vessel`): ``paper`` turns at once and sails straight (the paper's
+    kinematics), ``otter`` is the Otter USV's heading response (Nomoto T = 1 s, yaw rate <= 10 deg/s)."""
+    current: str | None = field(default=None, metadata={"metavar": "SPEC"})
+    """Sea current field (:mod:`usvnav.maps.currents`): uniform:SPEED,DIR | vortices:N,SEED[,EDGE] |
+    tidal:PEAK,flood|ebb|HOURS | file:PATH; m/s, degrees true it flows to. None: calm water."""
+    wind: str | None = field(default=None, metadata={"metavar": "SPEED,DIR"})
+    """Wind as SPEED,DIR (m/s, degrees true it blows from): a leeway drift of 3% of its speed, downwind."""
+    track_segments: int = 8
+    """Straight ground-track segments per step with a current or a turning vessel, each tested for collision."""
+    random_time: bool = False
+    """Start each episode at a random time of the M2 tidal cycle (training over tidal phases)."""
+
     @property
     def obs_dim(self) -> int:
-        return OBS_DIM
+        return OBS_DIM + (SEA_OBS_DIM if self.current or self.wind else 0)
+
+    @property
+    def sea(self) -> bool:
+        """Whether a step goes through the vessel model's integrator (else the paper's kinematics exactly)."""
+        return bool(self.current or self.wind) or self.vessel != "paper"
 
     def __post_init__(self) -> None:
         step_length("speed", self.speed)
@@ -64,6 +88,11 @@ class SingleUSVConfig:
         share = self.random_start_share
         if isinstance(share, bool) or not isinstance(share, int | float) or not 0.0 <= share <= 1.0:
             raise ValueError(f"random_start_share must be a number in [0, 1], got {share!r}")
+        positive_int("track_segments", self.track_segments, maximum=1000)
+        for name in ("current", "wind"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, str) or not v.strip()):
+                raise ValueError(f"{name} must be a spec string or None, got {v!r}")
 
 
 class SingleUSVCore(BatchedCore):
@@ -77,6 +106,8 @@ class SingleUSVCore(BatchedCore):
     kind = "single"
     vessel_names = ("usv",)
     obs_dim = OBS_DIM
+    current: CurrentField | None
+    """The sea current (None: calm water)."""
     n_actions = int(SINGLE_ACTIONS_DEG.size)
     action_dim = 1
 
@@ -97,6 +128,23 @@ class SingleUSVCore(BatchedCore):
         self.y = np.zeros(num_envs)
         self.phi = np.zeros(num_envs)
         self._start_cells: NDArray[np.intp] | None = None
+        cfg = self.config
+        self.vessel = VESSELS[cfg.vessel]
+        self.current = parse_current(cfg.current, grid, cfg.wind)
+        self.obs_dim = cfg.obs_dim
+        self.step_s = self.vessel.step_s(cfg.speed, grid.metres_per_px)
+        """Seconds of one step: the time to sail ``speed`` px through the water."""
+        self.t = np.zeros(num_envs)
+        """Each episode's time (s): the tidal clock."""
+        self.r = np.zeros(num_envs)
+        """Each vessel's yaw rate (rad/s; 0 for the paper's kinematics)."""
+        self.current_mps = np.zeros((num_envs, 2))
+        """The mean current (east, north m/s) each vessel met in its last step."""
+        self.last_track: tuple[FloatArray, FloatArray] | None = None
+        """The ground track of the last step ((segments + 1, N) x and y px), when it went through the vessel
+        model's integrator."""
+        if self.current is not None and self.current.stationary and self.current.max_speed() >= self.vessel.speed_mps:
+            _check_reachable(self.current, self.vessel.speed_mps, self.scenario, grid)
 
     # ---------------------------------------------------------------- resets
     def _random_start_cells(self) -> NDArray[np.intp]:
@@ -128,13 +176,34 @@ class SingleUSVCore(BatchedCore):
         else:
             self.x[idx], self.y[idx], self.phi[idx] = self.scenario.start
         self.steps[idx] = 0
+        if self.config.sea:
+            self.r[idx] = 0.0
+            self.t[idx] = self._random(idx).uniform(0.0, M2_PERIOD_S, n) if self.config.random_time else 0.0
+
+    def state_arrays(self) -> dict[str, NDArray[np.generic]]:
+        arrays = super().state_arrays()
+        if self.config.sea:  # the tidal clock and the yaw rate (absent from calm-water checkpoints)
+            arrays.update(t=self.t, r=self.r)
+        return arrays
 
     def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        return np.array([0.0, 0.0, -1.0], np.float32), np.ones(OBS_DIM, np.float32)
+        lo, hi = np.array([0.0, 0.0, -1.0], np.float32), np.ones(OBS_DIM, np.float32)
+        if self.current is None:
+            return lo, hi
+        b = np.full(SEA_OBS_DIM, CURRENT_OBS_BOUND, np.float32)
+        return np.concatenate([lo, -b]), np.concatenate([hi, b])
 
     def observe(self) -> NDArray[np.float32]:
         """Normalised observations ``(x / W, y / H, phi / pi)``, shape (N, 3), clipped to the observation box."""
-        return self._normalise(self.x, self.y, self.phi)
+        obs = self._normalise(self.x, self.y, self.phi)
+        if self.current is None:
+            return obs
+        u, v = self.current.velocity(self.x, self.y, self.t)
+        c, s = np.cos(self.phi), np.sin(self.phi)
+        along = (u * c + v * s) / self.vessel.speed_mps  # the world frame: x east, y north, phi from +x
+        across = (-u * s + v * c) / self.vessel.speed_mps
+        extra = np.clip(np.stack([along, across], axis=-1), -CURRENT_OBS_BOUND, CURRENT_OBS_BOUND)
+        return np.concatenate([obs, extra.astype(np.float32)], axis=1)
 
     def _normalise(self, x: FloatArray, y: FloatArray, phi: FloatArray) -> NDArray[np.float32]:
         obs = np.empty((x.size, OBS_DIM), np.float32)
@@ -145,11 +214,14 @@ class SingleUSVCore(BatchedCore):
         return obs
 
     # ------------------------------------------------------------------ step
-    def _entered_goal(self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray) -> BoolArray:
-        """Segments that meet the goal square; only those ending near it need the slab test."""
+    def _entered_goal(
+        self, x0: FloatArray, y0: FloatArray, x1: FloatArray, y1: FloatArray, longest: float | None = None
+    ) -> BoolArray:
+        """Segments that meet the goal square; only those ending near it need the slab test (``longest``: an
+        upper bound of the segments' lengths, default the speed)."""
         gx, gy = self.scenario.goal
         h = self.scenario.goal_half
-        reach = h + self.config.speed + 1.0
+        reach = h + (self.config.speed if longest is None else longest) + 1.0
         out = np.zeros(x0.shape, np.bool_)
         near = np.flatnonzero((np.abs(x1 - gx) <= reach) & (np.abs(y1 - gy) <= reach))
         if near.size:
@@ -168,9 +240,13 @@ class SingleUSVCore(BatchedCore):
         rc = cfg.rewards
         gx, gy = self.scenario.goal
         x, y, phi = self.x, self.y, self.phi
-        x1, y1, phi1 = advance(x, y, phi, dphi, cfg.speed)
-        collision, unsafe = self.raster.move_checks(x, y, x1, y1)
-        success = self._entered_goal(x, y, x1, y1) & ~collision
+        if cfg.sea:
+            x1, y1, phi1, collision, unsafe, entered = self._sail(dphi)
+            success = entered & ~collision
+        else:
+            x1, y1, phi1 = advance(x, y, phi, dphi, cfg.speed)
+            collision, unsafe = self.raster.move_checks(x, y, x1, y1)
+            success = self._entered_goal(x, y, x1, y1) & ~collision
         phi_ref = np.arctan2(gy - y, gx - x) if rc.arrival_heading is None else np.full_like(x, rc.arrival_heading)
         terms = {
             "terminal": R.terminal_term(success, rc),
@@ -182,3 +258,45 @@ class SingleUSVCore(BatchedCore):
         reward = terms["terminal"] + terms["obstacle"] + terms["heading"] + terms["distance"] + terms["safety"]
         self.x, self.y, self.phi = x1, y1, phi1
         return self._end_step(reward, success, collision, terms)
+
+    def _sail(self, dphi: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray, BoolArray, BoolArray]:
+        """One step through :func:`usvnav.envs.vessel.sail`: the end poses, and collision (any ground-track
+        segment blocked), unsafe (at the end point) and goal entered (by any segment)."""
+        cfg = self.config
+        track = sail(
+            self.vessel, self.x, self.y, self.phi, self.r, self.phi + dphi, self.t, self.step_s,
+            self.grid.metres_per_px, self.current, cfg.track_segments,
+        )  # fmt: skip
+        collision = np.zeros(self.num_envs, np.bool_)
+        entered = np.zeros(self.num_envs, np.bool_)
+        unsafe = collision
+        for k in range(track.xs.shape[0] - 1):
+            x0, y0, x1, y1 = track.xs[k], track.ys[k], track.xs[k + 1], track.ys[k + 1]
+            blocked, unsafe = self.raster.move_checks(x0, y0, x1, y1)
+            longest = float((np.abs(x1 - x0) + np.abs(y1 - y0)).max(initial=0.0))
+            entered |= ~collision & self._entered_goal(x0, y0, x1, y1, longest)
+            collision |= blocked
+        self.r = track.r
+        self.t = self.t + self.step_s
+        self.current_mps = np.stack([track.u_mean, track.v_mean], axis=-1)
+        self.last_track = (track.xs, track.ys)
+        return track.xs[-1], track.ys[-1], track.phi, collision, unsafe, entered
+
+
+def _check_reachable(current: CurrentField, speed_mps: float, scenario: Scenario, grid: OccupancyGrid) -> None:
+    """A uniform current at least the vessel's speed that sets away from the goal makes it unreachable: refuse
+    it in one line (other fields are judged by the rollout: an episode that cannot arrive is truncated)."""
+    from usvnav.maps.currents import CurrentError, Uniform
+
+    if not isinstance(current, Uniform):
+        return
+    u, v = current.velocity(np.zeros(1), np.zeros(1))
+    bx, by = scenario.goal[0] - scenario.start[0], scenario.goal[1] - scenario.start[1]
+    norm = math.hypot(bx, by) or 1.0
+    along = (float(u[0]) * bx + float(v[0]) * by) / norm
+    across = (-float(u[0]) * by + float(v[0]) * bx) / norm
+    if speed_mps**2 < across**2 or along + math.sqrt(max(speed_mps**2 - across**2, 0.0)) <= 0.0:
+        raise CurrentError(
+            f"map {grid.name!r}: the current {current.spec!r} ({current.max_speed():g} m/s) is at least the "
+            f"vessel's speed ({speed_mps:g} m/s) and sets away from the goal: the goal cannot be reached"
+        )
