@@ -429,3 +429,57 @@ def test_cli_bad_sea_input_is_one_line_and_exit_2(tmp_path, args):
     r = _cli(*args)
     assert r.returncode == 2, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+
+
+def test_a_planned_route_sailed_through_the_env_arrives_when_the_planner_says():
+    from usvnav.planners import follow_routes
+
+    grid = named_map("empty")
+    sc = Scenario((40.5, 40.5, 0.0), (400.5, 300.5), 10.0)
+    for spec in (None, "uniform:1.2,200"):
+        field = parse_current(spec, grid)
+        plan = time_optimal_plan(grid, sc, field, 3.0, margin=0)
+        core = SingleUSVCore(grid, 1, SingleUSVConfig(speed=10.0, max_steps=300, vessel="otter", current=spec),
+                             sc, autoreset=False)  # fmt: skip
+        core.reset_envs(np.arange(1), start=sc.start)
+        ro = follow_routes(core, [plan.points])
+        assert ro.success[0] and not ro.collision[0]
+        # the goal area's edge is reached before the plan's goal point: at most its half-size early
+        early = sc.goal_half * math.sqrt(2) * grid.metres_per_px / 1.0
+        assert plan.arrival_s - early <= core.arrival_s[0] <= plan.arrival_s * 1.02
+
+
+def test_arrival_time_is_the_first_entry_into_the_goal_area():
+    grid = named_map("empty")
+    sc = Scenario((100.0, 100.0, 0.0), (140.0, 100.0), 5.0)
+    core = SingleUSVCore(grid, 1, SingleUSVConfig(speed=30.0, vessel="otter"), sc, autoreset=False)
+    core.reset_envs(np.arange(1), start=sc.start)
+    core.step_turns(np.zeros(1))  # 100 -> 130: not yet
+    assert np.isnan(core.arrival_s[0])
+    core.step_turns(np.zeros(1))  # 130 -> 160 enters the square [135, 145] in the second of 8 segments
+    assert core.arrival_s[0] == pytest.approx(10.0 + 2 * 10.0 / 8)
+    core.step_turns(np.zeros(1))  # sailing on (no auto-reset) keeps the first entry
+    assert core.arrival_s[0] == pytest.approx(12.5)
+
+
+def test_geodesic_progress_term_by_hand():
+    occ = np.ones((60, 100), bool)
+    occ[10:50, 10:90] = False
+    occ[10:40, 45:55] = True  # a wall from the south: the way from west to east goes round its north end
+    grid = OccupancyGrid(occ, "wall", Scenario((20.0, 20.0, math.pi / 2), (80.0, 20.0), 5.0))
+    from dataclasses import replace
+
+    cfg = SingleUSVConfig(speed=10.0)
+    cfg = replace(cfg, rewards=replace(cfg.rewards, progress=0.5))
+    core = SingleUSVCore(grid, 1, cfg, autoreset=False)
+    core.reset_envs(np.arange(1), start=(20.0, 20.0, math.pi / 2))
+    g0 = core._to_go(np.array([20.0]), np.array([20.0]))[0]
+    out = core.step_turns(np.zeros(1))  # north, along the way round the wall
+    g1 = core._to_go(np.array([20.0]), np.array([30.0]))[0]
+    assert out.terms["progress"][0] == pytest.approx(0.5 * (g0 - g1))
+    assert 0.0 < out.terms["progress"][0] <= 0.5 * 10.0 + 1e-6  # towards the wall's end: some of the 10 px
+    core.reset_envs(np.arange(1), start=(60.0, 45.0, 0.0))  # north of the wall, heading east: straight at the goal
+    out = core.step_turns(np.zeros(1))
+    g0, g1 = (core._to_go(np.array([x]), np.array([45.0]))[0] for x in (60.0, 70.0))
+    assert out.terms["progress"][0] == pytest.approx(0.5 * (g0 - g1)) and g0 - g1 > 0
+    assert "progress" not in SingleUSVCore(grid, 1, SingleUSVConfig(speed=10.0)).step_turns(np.zeros(1)).terms

@@ -159,7 +159,8 @@ def rollout_metrics(core: BatchedCore, ro: Rollout) -> dict[str, Any]:
 def add_sea(result: dict[str, Any], core: BatchedCore, ro: Rollout) -> None:
     """What a rollout with a vessel model or a current adds to its eval JSON: per vessel ``time_s`` (s at each
     pose) and ``current_mps`` ((east, north) m/s at each pose), the sailed ground ``track``; in ``metrics``
-    ``arrival_time_s`` (the end of the step in which the goal was reached; None without arrival), ``step_s`` and
+    ``arrival_time_s`` (when the track entered the goal area, to a track segment; None without arrival; the
+    rollout starts at time 0), ``step_s`` and
     ``energy`` (as RobustFieldAutonomyLab's anchor reports it: the sum over steps of the turn and speed commands,
     each as a fraction of its limit; the speed command is always 1 here); ``sea`` names the vessel, current and
     wind."""
@@ -179,6 +180,6 @@ def add_sea(result: dict[str, Any], core: BatchedCore, ro: Rollout) -> None:
     turns = np.abs(np.asarray(result["metrics"].get("heading_changes_deg", []), np.float64))
     m = result["metrics"]
     m["step_s"] = step_s
-    m["arrival_time_s"] = float(t[-1]) if ro.success else None
+    m["arrival_time_s"] = float(core.arrival_s[0]) if ro.success else None  # type: ignore[attr-defined]
     m["energy"] = float((turns / cfg.max_turn_deg).sum() + ro.steps)
     result["sea"] = {"vessel": cfg.vessel, "current": cfg.current, "wind": cfg.wind}

@@ -585,3 +585,56 @@ def time_optimal_json(
         "metrics": metrics,
         "sea": {"vessel": vessel, "current": current, "wind": wind},
     }
+
+
+# -------------------------------------------------------------------------------------------- sailing a route
+def follow_routes(core: Any, routes: list[NDArray[np.float64]], lookahead_px: float | None = None) -> Any:
+    """Sail each env of ``core`` (a single-USV core, from its current state) along its route ``routes[i]``
+    ((K, 2) px, start to goal area) with a pure-pursuit autopilot: every step it aims at the route point
+    ``lookahead_px`` (default: the step length) beyond the point nearest the vessel (never going back along the
+    route), and commands the heading through the water that points the ground velocity at it in the local
+    current (Zermelo's heading of a uniform current, :func:`zermelo_uniform`; straight at it where the current is
+    too strong), within the vessel's turn limit. So a plan is judged on the physics a learned policy faces: the
+    vessel model, the current on the track sailed, the exact collision test. Returns
+    :class:`usvnav.rollout.MissionRollouts` (with the poses of every step)."""
+    from usvnav.rollout import MissionRollouts
+
+    n = core.num_envs
+    look = float(core.config.speed if lookahead_px is None else lookahead_px)
+    dense = [resample(np.asarray(r, np.float64), 1.0) for r in routes]
+    progress = np.zeros(n, np.int64)
+    running = np.ones(n, bool)
+    success, collision = np.zeros(n, bool), np.zeros(n, bool)
+    steps = np.zeros(n, np.int64)
+    poses = [np.stack([core.x, core.y, core.phi], axis=-1).reshape(n, 3)]
+    limit = float(core.turn_limits_rad()[0])
+    v_px = core.vessel.speed_mps / core.grid.metres_per_px
+    tick = time.perf_counter()
+    for _ in range(core.config.max_steps):
+        tx, ty = np.empty(n), np.empty(n)
+        for i, pts in enumerate(dense):
+            window = pts[progress[i] : progress[i] + int(4 * look) + 8]
+            d = np.hypot(window[:, 0] - core.x[i], window[:, 1] - core.y[i])
+            progress[i] += int(np.argmin(d))
+            j = min(progress[i] + int(round(look)), len(pts) - 1)
+            tx[i], ty[i] = pts[j]
+        cu = cv = np.zeros(n)
+        if core.current is not None:
+            u, v = core.current.velocity(core.x, core.y, core.t)
+            cu, cv = np.asarray(u) / core.grid.metres_per_px, np.asarray(v) / core.grid.metres_per_px
+        want = np.array(
+            [zermelo_uniform(tx[i] - core.x[i], ty[i] - core.y[i], cu[i], cv[i], v_px)[1] for i in range(n)]
+        )
+        direct = np.arctan2(ty - core.y, tx - core.x)
+        want = np.where(np.isfinite(want), want, direct)
+        dphi = np.clip(wrap_angle(want - core.phi), -limit, limit)
+        out = core.step_turns(dphi, masks=False)
+        success |= running & out.success
+        collision |= running & out.collision
+        steps += running
+        now = np.stack([core.x, core.y, core.phi], axis=-1).reshape(n, 3)
+        poses.append(np.where(running[:, None], now, poses[-1]))
+        running &= ~(out.terminated | out.truncated)
+        if not running.any():
+            break
+    return MissionRollouts(success, collision, steps, np.array(poses), time.perf_counter() - tick)

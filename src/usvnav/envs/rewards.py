@@ -38,9 +38,15 @@ class SingleRewardConfig:
     """r_sur: reward when any obstacle lies in the safety square around the next position (negative)."""
     arrival_heading: float | None = None
     """Fixed reference heading phi0 (rad). None: the bearing from the vessel's current position to the goal."""
+    progress: float = 0.0
+    """Weight (per px) of a geodesic progress term ``progress * (g(s) - g(s'))``, g the fast-marching distance
+    to the goal area through water (not in the paper; 0: off, the paper's reward). For missions round land, where
+    the Euclidean distance and the goal bearing point into it (a harbour entered from the sea)."""
 
     def __post_init__(self) -> None:
         check_rewards(self, "reward coefficient")
+        if self.progress < 0:
+            raise ValueError(f"reward coefficient progress must be >= 0, got {self.progress}")
         if self.terminal <= 0:
             raise ValueError(f"reward coefficient terminal must be > 0, got {self.terminal}")
         if self.obstacle >= 0 or self.safety > 0:

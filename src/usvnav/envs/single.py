@@ -20,6 +20,7 @@ from usvnav.envs.kinematics import advance, wrap_angle
 from usvnav.envs.vessel import VESSELS, sail
 from usvnav.maps.currents import M2_PERIOD_S, CurrentField, parse_current
 from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
+from usvnav.maps.geodesic import geodesic_lookup
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box, start_pool
 from usvnav.maps.grid import OccupancyGrid, Scenario
 from usvnav.validate import MAX_EPISODE_STEPS, MAX_STEP_PX, positive_int, step_length
@@ -70,7 +71,8 @@ class SingleUSVConfig:
     track_segments: int = 8
     """Straight ground-track segments per step with a current or a turning vessel, each tested for collision."""
     random_time: bool = False
-    """Start each episode at a random time of the M2 tidal cycle (training over tidal phases)."""
+    """Start each training episode at a random time of the M2 tidal cycle (training over tidal phases; an
+    episode from a given start, as evaluation's, begins at time 0)."""
 
     @property
     def obs_dim(self) -> int:
@@ -140,9 +142,14 @@ class SingleUSVCore(BatchedCore):
         """Each vessel's yaw rate (rad/s; 0 for the paper's kinematics)."""
         self.current_mps = np.zeros((num_envs, 2))
         """The mean current (east, north m/s) each vessel met in its last step."""
+        self.arrival_s = np.full(num_envs, np.nan)
+        """When each vessel entered the goal area (s, at the end of the track segment that entered it; NaN
+        before)."""
         self.last_track: tuple[FloatArray, FloatArray] | None = None
         """The ground track of the last step ((segments + 1, N) x and y px), when it went through the vessel
         model's integrator."""
+        self._geodesic = geodesic_lookup(grid, self.scenario) if cfg.rewards.progress > 0 else None
+        """(H, W) geodesic px to the goal area of each cell (the ``progress`` term), or None."""
         if self.current is not None and self.current.stationary and self.current.max_speed() >= self.vessel.speed_mps:
             _check_reachable(self.current, self.vessel.speed_mps, self.scenario, grid)
 
@@ -178,7 +185,10 @@ class SingleUSVCore(BatchedCore):
         self.steps[idx] = 0
         if self.config.sea:
             self.r[idx] = 0.0
-            self.t[idx] = self._random(idx).uniform(0.0, M2_PERIOD_S, n) if self.config.random_time else 0.0
+            self.arrival_s[idx] = np.nan
+            # a random tidal time for training's episodes; a given start (an evaluation, a mission) begins at 0
+            random_time = self.config.random_time and start is None
+            self.t[idx] = self._random(idx).uniform(0.0, M2_PERIOD_S, n) if random_time else 0.0
 
     def state_arrays(self) -> dict[str, NDArray[np.generic]]:
         arrays = super().state_arrays()
@@ -256,8 +266,20 @@ class SingleUSVCore(BatchedCore):
             "safety": R.safety_term(unsafe, rc.safety),
         }
         reward = terms["terminal"] + terms["obstacle"] + terms["heading"] + terms["distance"] + terms["safety"]
+        if self._geodesic is not None:
+            terms["progress"] = rc.progress * (self._to_go(x, y) - self._to_go(x1, y1))
+            reward = reward + terms["progress"]
         self.x, self.y, self.phi = x1, y1, phi1
         return self._end_step(reward, success, collision, terms)
+
+    def _to_go(self, x: FloatArray, y: FloatArray) -> FloatArray:
+        """Geodesic px to the goal area from the cell under each point (the edge cells beyond the map)."""
+        assert self._geodesic is not None
+        h, w = self._geodesic.shape
+        ix = np.clip(np.floor(x).astype(np.intp), 0, w - 1)
+        iy = np.clip(np.floor(y).astype(np.intp), 0, h - 1)
+        result: FloatArray = self._geodesic[iy, ix].astype(np.float64)
+        return result
 
     def _sail(self, dphi: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray, BoolArray, BoolArray]:
         """One step through :func:`usvnav.envs.vessel.sail`: the end poses, and collision (any ground-track
@@ -270,11 +292,15 @@ class SingleUSVCore(BatchedCore):
         collision = np.zeros(self.num_envs, np.bool_)
         entered = np.zeros(self.num_envs, np.bool_)
         unsafe = collision
-        for k in range(track.xs.shape[0] - 1):
+        n_seg = track.xs.shape[0] - 1
+        for k in range(n_seg):
             x0, y0, x1, y1 = track.xs[k], track.ys[k], track.xs[k + 1], track.ys[k + 1]
             blocked, unsafe = self.raster.move_checks(x0, y0, x1, y1)
             longest = float((np.abs(x1 - x0) + np.abs(y1 - y0)).max(initial=0.0))
-            entered |= ~collision & self._entered_goal(x0, y0, x1, y1, longest)
+            now = ~entered & ~collision & self._entered_goal(x0, y0, x1, y1, longest)
+            first = now & np.isnan(self.arrival_s)  # the first entry since the episode began
+            self.arrival_s[first] = self.t[first] + (k + 1) * self.step_s / n_seg
+            entered |= now
             collision |= blocked
         self.r = track.r
         self.t = self.t + self.step_s
