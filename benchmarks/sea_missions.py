@@ -1,15 +1,17 @@
 """Missions in a current (issue 16): the time-optimal plan, calm-water plans sailed in the current, a learned policy.
 
-Draws ``--missions`` missions on a map: a start at a random water cell of ``--region`` (at least 10 px from land
-and connected to the goal; random heading) and a departure time uniform over the M2 tidal cycle, all to the map's
-goal area. For each, in the same physics (``--vessel``, ``--current``, the exact collision test on the track
-sailed, the scenario's step length):
+Draws ``--missions`` missions on a map: a start at a random water cell of ``--region`` (at least 30 px from land
+and the map's edge, connected to the goal; random heading) and a departure time uniform over the M2 tidal
+cycle, all to the map's goal area. For each, in the same physics (``--vessel``, ``--current``, the exact
+collision test on the track sailed, the scenario's step length):
 
 * ``time-optimal``: :func:`usvnav.planners.time_optimal_plan` for that start and departure (its arrival time is
   the reference ``T*``), then sailed by the pure-pursuit autopilot (:func:`usvnav.planners.follow_routes`);
 * ``calm time-optimal``: the same planner told the water is calm, sailed in the current;
 * ``calm fmm``: the fast-marching path (calm water), sailed in the current;
-* ``learned`` (with ``--run RUN``): the run's greedy policy from the same start and departure.
+* ``learned`` (with ``--run RUN``): the run's greedy policy from the same start and departure; with
+  ``--lookahead H`` also that policy under the rollout algorithm of :func:`usvnav.rollout.greedy_paths` (each
+  move tried on a branch of the env, current and tide included, and followed greedily for H - 1 steps).
 
 Reports per method the share that arrives collision-free (Wilson 95% interval) and the median (IQR) of the arrival
 time over ``T*`` among the arrivals.
@@ -28,6 +30,9 @@ from typing import Any
 
 import numpy as np
 
+MARGIN_PX = 30
+"""Starts lie at least this far from land and the map's edge (three 10 px steps: room to turn round)."""
+
 
 def draw_missions(grid: Any, n: int, seed: int, region: str) -> list[tuple[float, float, float, float]]:
     """``n`` (x, y, heading, departure s) on ``grid`` (see the module docstring)."""
@@ -35,7 +40,11 @@ def draw_missions(grid: Any, n: int, seed: int, region: str) -> list[tuple[float
     from usvnav.maps.geometry import start_pool
 
     sc = grid.scenario
-    pool, _ = start_pool(grid.occ, sc.start[:2], sc.goal, 10)
+    pool, _ = start_pool(grid.occ, sc.start[:2], sc.goal, MARGIN_PX)
+    h, w = grid.occ.shape
+    edge = np.zeros_like(pool)
+    edge[MARGIN_PX : h - MARGIN_PX, MARGIN_PX : w - MARGIN_PX] = True
+    pool &= edge  # the map's edge is land to the vessel too
     iy, ix = np.nonzero(pool)
     keep = eval(region, {}, {"x": ix + 0.5, "y": iy + 0.5, "np": np})  # noqa: S307 - a benchmark's own flag
     iy, ix = iy[keep], ix[keep]
@@ -119,6 +128,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         agent = runs.load_agent(args.run, rcfg, core.obs_dim, core.n_actions)
         ro = greedy_paths(core, agent)
         record(f"learned ({Path(args.run).name})", _arrivals(core, ro, missions))
+        if args.lookahead:
+            core = _core(grid, env, missions)
+            ro = greedy_paths(core, agent, lookahead=args.lookahead)
+            record(f"learned + {args.lookahead}-step lookahead", _arrivals(core, ro, missions))
     return {
         "map": args.map,
         "current": args.current,
@@ -162,6 +175,7 @@ def main() -> None:
     ap.add_argument("--speed", type=float, default=20.0, help="step length (px)")
     ap.add_argument("--max-steps", type=int, default=150)
     ap.add_argument("--run", help="a trained single-USV run to sail the same missions")
+    ap.add_argument("--lookahead", type=int, default=0, help="also the learned policy with this lookahead (steps)")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--md", type=Path)
     args = ap.parse_args()

@@ -483,3 +483,34 @@ def test_geodesic_progress_term_by_hand():
     g0, g1 = (core._to_go(np.array([x]), np.array([45.0]))[0] for x in (60.0, 70.0))
     assert out.terms["progress"][0] == pytest.approx(0.5 * (g0 - g1)) and g0 - g1 > 0
     assert "progress" not in SingleUSVCore(grid, 1, SingleUSVConfig(speed=10.0)).step_turns(np.zeros(1)).terms
+
+
+def test_chart_observation_points_down_the_geodesic():
+    occ = np.ones((60, 100), bool)
+    occ[10:50, 10:90] = False
+    grid = OccupancyGrid(occ, "box", Scenario((20.0, 30.0, 0.0), (80.0, 30.0), 5.0))
+    core = SingleUSVCore(grid, 2, SingleUSVConfig(speed=10.0, observation="chart"), autoreset=False)
+    core.reset_envs(np.arange(2), start=(30.0, 30.0, 0.0))
+    core.phi[1] = math.pi / 2  # the second heads north: the goal's way lies to starboard
+    obs = core.observe()
+    assert obs.shape == (2, 6)
+    assert obs[0, 3] == pytest.approx(1.0, abs=1e-3) and obs[0, 4] == pytest.approx(0.0, abs=1e-2)
+    assert obs[1, 3] == pytest.approx(0.0, abs=1e-2) and obs[1, 4] == pytest.approx(-1.0, abs=1e-3)
+    g = core._to_go(np.array([30.0]), np.array([30.0]))[0]
+    assert obs[0, 5] == pytest.approx(g / (g + 100.0)) and 40.0 < g < 50.0
+
+
+def test_a_branch_of_the_sea_core_simulates_ahead_without_touching_the_episodes():
+    grid = load_map("portsmouth")
+    cfg = SingleUSVConfig(speed=10.0, vessel="otter", current="tidal:2.5,ebb", observation="chart", random_start=True)
+    core = SingleUSVCore(grid, 3, cfg, autoreset=False)
+    core.reset(seed=4)
+    core.t[:] = [0.0, 3600.0, 20000.0]
+    before = {k: v.copy() for k, v in core.state_arrays().items()}
+    sim = core.branch(np.array([0, 1, 2, 1]))
+    turns = np.radians([10.0, -20.0, 0.0, -20.0])
+    sim.step_turns(turns)
+    assert all(np.array_equal(before[k], v) for k, v in core.state_arrays().items())  # untouched
+    core.step_turns(turns[:3])
+    assert np.array_equal(sim.x[:3], core.x) and np.array_equal(sim.t[:3], core.t)
+    assert sim.x[1] == sim.x[3] and sim.to_go.shape == (4,)

@@ -835,6 +835,18 @@ def cmd_demo(args: argparse.Namespace) -> int:
             atomic_write_json(out / f"plan-{name}.json", result, indent=1)
             plot_trajectories(grid, result, out / f"plan-{name}.png", title=f"{name}: shipped generalist")
             print(f"  {_describe_plan(result)}")
+    print("planning Portsmouth's mission for an Otter USV at peak ebb and peak flood (time-optimal) ...")
+    for phase in ("ebb", "flood"):
+        spec = f"tidal:2.5,{phase}"
+        sea = ["--map", "portsmouth", "--current", spec, "--json", str(out / f"plan-portsmouth-{phase}.json")]
+        _plan_time_optimal(
+            build_parser().parse_args(
+                ["plan", "time-optimal", *sea, "--plot", str(out / f"plan-portsmouth-{phase}.png")]
+            ),
+            load_map("portsmouth"),
+            load_map("portsmouth").scenario,
+            "portsmouth",
+        )
     print(
         f"figures: {out}/plan-*.png, {run}/trajectory.png, {run}/training_curve.png, {frun}/trajectory.png, "
         f"{frun}/pair_distances.png, {out}/map-*.png"

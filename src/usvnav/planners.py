@@ -588,14 +588,34 @@ def time_optimal_json(
 
 
 # -------------------------------------------------------------------------------------------- sailing a route
-def follow_routes(core: Any, routes: list[NDArray[np.float64]], lookahead_px: float | None = None) -> Any:
+FOLLOW_TURNS = 13
+"""Turns a safe autopilot (:func:`follow_routes`) tries, evenly over the turn limit, when its own would collide."""
+
+
+def _clear_turns(core: Any, dphi: NDArray[np.float64], limit: float) -> NDArray[np.float64]:
+    """``dphi``, or where that step collides the nearest of :data:`FOLLOW_TURNS` turns whose step does not (the
+    core's own physics on a branch); unchanged where every one collides."""
+    n = core.num_envs
+    options = np.concatenate([dphi[:, None], np.linspace(-limit, limit, FOLLOW_TURNS)[None, :].repeat(n, 0)], 1)
+    sim = core.branch(np.repeat(np.arange(n), options.shape[1]))
+    hit = sim.step_turns(options.ravel(), masks=False).collision.reshape(n, -1)
+    cost = np.where(hit, np.inf, np.abs(options - dphi[:, None]))
+    best = options[np.arange(n), np.argmin(cost, axis=1)]
+    return np.where(hit.all(axis=1), dphi, best)
+
+
+def follow_routes(
+    core: Any, routes: list[NDArray[np.float64]], lookahead_px: float | None = None, safe: bool = True
+) -> Any:
     """Sail each env of ``core`` (a single-USV core, from its current state) along its route ``routes[i]``
     ((K, 2) px, start to goal area) with a pure-pursuit autopilot: every step it aims at the route point
     ``lookahead_px`` (default: the step length) beyond the point nearest the vessel (never going back along the
     route), and commands the heading through the water that points the ground velocity at it in the local
     current (Zermelo's heading of a uniform current, :func:`zermelo_uniform`; straight at it where the current is
-    too strong), within the vessel's turn limit. So a plan is judged on the physics a learned policy faces: the
-    vessel model, the current on the track sailed, the exact collision test. Returns
+    too strong), within the vessel's turn limit; ``safe``: where that step would collide (simulated on a branch
+    of the core), the nearest clear turn instead (:func:`_clear_turns`), as a collision-avoiding autopilot would.
+    So a plan is judged on the physics a learned policy faces: the vessel model, the current on the track
+    sailed, the exact collision test. Returns
     :class:`usvnav.rollout.MissionRollouts` (with the poses of every step)."""
     from usvnav.rollout import MissionRollouts
 
@@ -628,6 +648,8 @@ def follow_routes(core: Any, routes: list[NDArray[np.float64]], lookahead_px: fl
         direct = np.arctan2(ty - core.y, tx - core.x)
         want = np.where(np.isfinite(want), want, direct)
         dphi = np.clip(wrap_angle(want - core.phi), -limit, limit)
+        if safe:
+            dphi = _clear_turns(core, dphi, limit)
         out = core.step_turns(dphi, masks=False)
         success |= running & out.success
         collision |= running & out.collision

@@ -7,6 +7,7 @@ are thin wrappers over :class:`SingleUSVCore`.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal
@@ -34,6 +35,10 @@ SINGLE_ACTIONS_RAD = np.deg2rad(SINGLE_ACTIONS_DEG)
 OBS_DIM = 3
 SEA_OBS_DIM = 2
 """Features a current adds to the observation: the local current along and across the heading, over the speed."""
+CHART_OBS_DIM = 3
+"""Features ``observation="chart"`` adds: cos, sin of the geodesic's descent relative to the heading and
+``g / (g + CHART_SCALE_PX)`` of the geodesic distance to go."""
+CHART_SCALE_PX = 100.0
 CURRENT_OBS_BOUND = 4.0
 """Bound of those features (a current four times the vessel's speed)."""
 
@@ -70,13 +75,18 @@ class SingleUSVConfig:
     """Wind as SPEED,DIR (m/s, degrees true it blows from): a leeway drift of 3% of its speed, downwind."""
     track_segments: int = 8
     """Straight ground-track segments per step with a current or a turning vessel, each tested for collision."""
+    observation: Literal["pose", "chart"] = "pose"
+    """``pose``: the paper's (x, y, phi), normalised (plus the current where there is one); ``chart`` adds what
+    a chart tells a vessel: the fast-marching geodesic's descent relative to the heading (cos, sin) and the
+    geodesic distance to go, ``g / (g + 100 px)`` (for missions from many starts round land)."""
     random_time: bool = False
     """Start each training episode at a random time of the M2 tidal cycle (training over tidal phases; an
     episode from a given start, as evaluation's, begins at time 0)."""
 
     @property
     def obs_dim(self) -> int:
-        return OBS_DIM + (SEA_OBS_DIM if self.current or self.wind else 0)
+        chart = CHART_OBS_DIM if self.observation == "chart" else 0
+        return OBS_DIM + (SEA_OBS_DIM if self.current or self.wind else 0) + chart
 
     @property
     def sea(self) -> bool:
@@ -148,8 +158,14 @@ class SingleUSVCore(BatchedCore):
         self.last_track: tuple[FloatArray, FloatArray] | None = None
         """The ground track of the last step ((segments + 1, N) x and y px), when it went through the vessel
         model's integrator."""
-        self._geodesic = geodesic_lookup(grid, self.scenario) if cfg.rewards.progress > 0 else None
-        """(H, W) geodesic px to the goal area of each cell (the ``progress`` term), or None."""
+        chart = cfg.observation == "chart"
+        self._geodesic = geodesic_lookup(grid, self.scenario) if cfg.rewards.progress > 0 or chart else None
+        """(H, W) geodesic px to the goal area of each cell (the ``progress`` term, the chart), or None."""
+        self._downhill: FloatArray | None = None
+        if chart:
+            assert self._geodesic is not None
+            gy, gx = np.gradient(self._geodesic.astype(np.float64))
+            self._downhill = np.arctan2(-gy, -gx)
         if self.current is not None and self.current.stationary and self.current.max_speed() >= self.vessel.speed_mps:
             _check_reachable(self.current, self.vessel.speed_mps, self.scenario, grid)
 
@@ -197,23 +213,36 @@ class SingleUSVCore(BatchedCore):
         return arrays
 
     def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        lo, hi = np.array([0.0, 0.0, -1.0], np.float32), np.ones(OBS_DIM, np.float32)
-        if self.current is None:
-            return lo, hi
-        b = np.full(SEA_OBS_DIM, CURRENT_OBS_BOUND, np.float32)
-        return np.concatenate([lo, -b]), np.concatenate([hi, b])
+        lo, hi = [np.array([0.0, 0.0, -1.0], np.float32)], [np.ones(OBS_DIM, np.float32)]
+        if self.current is not None:
+            lo.append(np.full(SEA_OBS_DIM, -CURRENT_OBS_BOUND, np.float32))
+            hi.append(np.full(SEA_OBS_DIM, CURRENT_OBS_BOUND, np.float32))
+        if self._downhill is not None:
+            lo.append(np.array([-1.0, -1.0, 0.0], np.float32))
+            hi.append(np.ones(CHART_OBS_DIM, np.float32))
+        return np.concatenate(lo), np.concatenate(hi)
 
     def observe(self) -> NDArray[np.float32]:
-        """Normalised observations ``(x / W, y / H, phi / pi)``, shape (N, 3), clipped to the observation box."""
+        """Normalised observations ``(x / W, y / H, phi / pi)``, shape (N, 3), clipped to the observation box;
+        with a current also the current along and across the heading over the vessel's speed, with the chart its
+        three features (``observation``)."""
         obs = self._normalise(self.x, self.y, self.phi)
-        if self.current is None:
-            return obs
-        u, v = self.current.velocity(self.x, self.y, self.t)
-        c, s = np.cos(self.phi), np.sin(self.phi)
-        along = (u * c + v * s) / self.vessel.speed_mps  # the world frame: x east, y north, phi from +x
-        across = (-u * s + v * c) / self.vessel.speed_mps
-        extra = np.clip(np.stack([along, across], axis=-1), -CURRENT_OBS_BOUND, CURRENT_OBS_BOUND)
-        return np.concatenate([obs, extra.astype(np.float32)], axis=1)
+        parts = [obs]
+        if self.current is not None:
+            u, v = self.current.velocity(self.x, self.y, self.t)
+            c, s = np.cos(self.phi), np.sin(self.phi)
+            along = (u * c + v * s) / self.vessel.speed_mps  # the world frame: x east, y north, phi from +x
+            across = (-u * s + v * c) / self.vessel.speed_mps
+            extra = np.clip(np.stack([along, across], axis=-1), -CURRENT_OBS_BOUND, CURRENT_OBS_BOUND)
+            parts.append(extra.astype(np.float32))
+        if self._downhill is not None:
+            h, w = self._downhill.shape
+            ix = np.clip(np.floor(self.x).astype(np.intp), 0, w - 1)
+            iy = np.clip(np.floor(self.y).astype(np.intp), 0, h - 1)
+            rel = self._downhill[iy, ix] - self.phi
+            g = self._to_go(self.x, self.y)
+            parts.append(np.stack([np.cos(rel), np.sin(rel), g / (g + CHART_SCALE_PX)], axis=-1).astype(np.float32))
+        return obs if len(parts) == 1 else np.concatenate(parts, axis=1)
 
     def _normalise(self, x: FloatArray, y: FloatArray, phi: FloatArray) -> NDArray[np.float32]:
         obs = np.empty((x.size, OBS_DIM), np.float32)
@@ -271,6 +300,29 @@ class SingleUSVCore(BatchedCore):
             reward = reward + terms["progress"]
         self.x, self.y, self.phi = x1, y1, phi1
         return self._end_step(reward, success, collision, terms)
+
+    @property
+    def to_go(self) -> FloatArray:
+        """Geodesic px from each vessel to the goal area (a core with the chart or the progress term)."""
+        if self._geodesic is None:
+            raise ValueError("the geodesic distance to go needs observation='chart' or a progress reward")
+        return self._to_go(self.x, self.y)
+
+    @property
+    def speed(self) -> float:
+        """The step length (px)."""
+        return float(self.config.speed)
+
+    def branch(self, rows: NDArray[np.intp]) -> SingleUSVCore:
+        """A core whose envs are copies of this one's envs ``rows`` (repeats allowed) in the same states, on the
+        same map, current and tidal clock (no auto-reset): the lookahead of :func:`usvnav.rollout.greedy_paths`
+        simulates ahead on it. Scoring reads :attr:`to_go`, so a lookahead needs the chart or the progress term."""
+        sim = copy.copy(self)
+        sim.num_envs, sim.autoreset, sim.rng, sim.env_rngs = int(rows.size), False, np.random.default_rng(0), None
+        for name in ("x", "y", "phi", "steps", "t", "r", "arrival_s", "current_mps", "mask"):
+            setattr(sim, name, getattr(self, name)[rows].copy())
+        sim.final_mask, sim.last_track = sim.mask, None
+        return sim
 
     def _to_go(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Geodesic px to the goal area from the cell under each point (the edge cells beyond the map)."""
