@@ -617,16 +617,13 @@ def follow_routes(
     So a plan is judged on the physics a learned policy faces: the vessel model, the current on the track
     sailed, the exact collision test. Returns
     :class:`usvnav.rollout.MissionRollouts` (with the poses of every step)."""
-    from usvnav.rollout import MissionRollouts
+    from usvnav.rollout import EpisodeTally
 
     n = core.num_envs
     look = float(core.config.speed if lookahead_px is None else lookahead_px)
     dense = [resample(np.asarray(r, np.float64), 1.0) for r in routes]
     progress = np.zeros(n, np.int64)
-    running = np.ones(n, bool)
-    success, collision = np.zeros(n, bool), np.zeros(n, bool)
-    steps = np.zeros(n, np.int64)
-    poses = [np.stack([core.x, core.y, core.phi], axis=-1).reshape(n, 3)]
+    tally = EpisodeTally(core)
     limit = float(core.turn_limits_rad()[0])
     v_px = core.vessel.speed_mps / core.grid.metres_per_px
     tick = time.perf_counter()
@@ -650,13 +647,6 @@ def follow_routes(
         dphi = np.clip(wrap_angle(want - core.phi), -limit, limit)
         if safe:
             dphi = _clear_turns(core, dphi, limit)
-        out = core.step_turns(dphi, masks=False)
-        success |= running & out.success
-        collision |= running & out.collision
-        steps += running
-        now = np.stack([core.x, core.y, core.phi], axis=-1).reshape(n, 3)
-        poses.append(np.where(running[:, None], now, poses[-1]))
-        running &= ~(out.terminated | out.truncated)
-        if not running.any():
+        if not tally.add(core, core.step_turns(dphi, masks=False)):
             break
-    return MissionRollouts(success, collision, steps, np.array(poses), time.perf_counter() - tick)
+    return tally.result(time.perf_counter() - tick)

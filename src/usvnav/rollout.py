@@ -94,31 +94,49 @@ def greedy_paths(core: BatchedCore, agent: DQNAgent, lookahead: int = 0) -> Miss
     worse than the greedy policy's (the greedy move's branch is the greedy episode itself; tested)."""
     import time
 
-    n = core.num_envs
-    running = np.ones(n, bool)
-    success, collision = np.zeros(n, bool), np.zeros(n, bool)
-    steps = np.zeros(n, np.int64)
-    poses = [np.stack([core.x, core.y, core.phi], axis=-1).reshape(n, 3)]
+    tally = EpisodeTally(core)
     decide = 0.0
     obs = core.observe()
     for _ in range(core.config.max_steps):
         t0 = time.perf_counter()
         a = np.array(agent.greedy(obs, core.mask if core.shielded else None))
         if lookahead > 0:
-            idx = np.flatnonzero(running)
+            idx = np.flatnonzero(tally.running)
             a[idx] = _lookahead_moves(core, agent, idx, a[idx], lookahead)
         decide += time.perf_counter() - t0
         out = apply_actions(core, agent, a)
         obs = out.obs  # no auto-reset: the observation reached
-        success |= running & out.success
-        collision |= running & out.collision
-        steps += running
-        now = np.stack([core.x, core.y, core.phi], axis=-1).reshape(n, 3)
-        poses.append(np.where(running[:, None], now, poses[-1]))
-        running &= ~(out.terminated | out.truncated)
-        if not running.any():
+        if not tally.add(core, out):
             break
-    return MissionRollouts(success, collision, steps, np.array(poses), decide)
+    return tally.result(decide)
+
+
+class EpisodeTally:
+    """The outcome of N episodes of a core stepped together from its current state until all end (no
+    auto-reset): success, collision, steps and the poses of every step, an ended episode's repeated."""
+
+    def __init__(self, core: BatchedCore) -> None:
+        n = core.num_envs
+        self.running = np.ones(n, bool)
+        self.success, self.collision = np.zeros(n, bool), np.zeros(n, bool)
+        self.steps = np.zeros(n, np.int64)
+        self.poses = [self._now(core)]
+
+    @staticmethod
+    def _now(core: BatchedCore) -> NDArray[np.float64]:
+        return np.stack([core.x, core.y, core.phi], axis=-1).reshape(core.num_envs, 3)
+
+    def add(self, core: BatchedCore, out: StepBatch) -> bool:
+        """Count one step's outcome; whether any episode still runs."""
+        self.success |= self.running & out.success
+        self.collision |= self.running & out.collision
+        self.steps += self.running
+        self.poses.append(np.where(self.running[:, None], self._now(core), self.poses[-1]))
+        self.running &= ~(out.terminated | out.truncated)
+        return bool(self.running.any())
+
+    def result(self, decide_s: float) -> MissionRollouts:
+        return MissionRollouts(self.success, self.collision, self.steps, np.array(self.poses), decide_s)
 
 
 def _lookahead_moves(
