@@ -837,16 +837,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
             print(f"  {_describe_plan(result)}")
     print("planning Portsmouth's mission for an Otter USV at peak ebb and peak flood (time-optimal) ...")
     for phase in ("ebb", "flood"):
-        spec = f"tidal:2.5,{phase}"
-        sea = ["--map", "portsmouth", "--current", spec, "--json", str(out / f"plan-portsmouth-{phase}.json")]
-        _plan_time_optimal(
-            build_parser().parse_args(
-                ["plan", "time-optimal", *sea, "--plot", str(out / f"plan-portsmouth-{phase}.png")]
-            ),
-            load_map("portsmouth"),
-            load_map("portsmouth").scenario,
-            "portsmouth",
-        )
+        files = [
+            "--json",
+            str(out / f"plan-portsmouth-{phase}.json"),
+            "--plot",
+            str(out / f"plan-portsmouth-{phase}.png"),
+        ]
+        cmd_plan(build_parser().parse_args(["plan", "time-optimal", "--map", "portsmouth", "--current",
+                                            f"tidal:2.5,{phase}", *files]))  # fmt: skip
     print(
         f"figures: {out}/plan-*.png, {run}/trajectory.png, {run}/training_curve.png, {frun}/trajectory.png, "
         f"{frun}/pair_distances.png, {out}/map-*.png"

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from usvnav.envs.kinematics import wrap_angle
+from usvnav.maps.currents import zermelo_uniform
 from usvnav.maps.geodesic import blocked_with_margin, geodesic_field
 from usvnav.maps.geometry import CollisionRaster, in_box
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
@@ -295,24 +296,6 @@ class TimedPlan:
     planning_s: float
 
 
-def zermelo_uniform(dx: float, dy: float, cu: float, cv: float, speed: float) -> tuple[float, float]:
-    """Zermelo's problem in a uniform current, analytically: the time to cover the displacement ``(dx, dy)``
-    at ``speed`` through water moving at ``(cu, cv)`` (same length and time units), and the heading through the
-    water (rad, world frame). The optimal track is the straight line; the heading cancels the cross-current:
-    ground speed ``s = c.d + sqrt(V^2 - (c x d)^2)`` along the unit direction ``d``. ``inf`` when unreachable."""
-    dist = math.hypot(dx, dy)
-    if dist == 0.0:
-        return 0.0, 0.0
-    ex, ey = dx / dist, dy / dist
-    along, across = cu * ex + cv * ey, cu * ey - cv * ex
-    if speed * speed < across * across:
-        return math.inf, math.nan
-    s = along + math.sqrt(speed * speed - across * across)
-    if s <= 0.0:
-        return math.inf, math.nan
-    return dist / s, math.atan2(s * ey - cv, s * ex - cu)
-
-
 def _stencil(radius: int) -> NDArray[np.int64]:
     offsets = [
         (dx, dy)
@@ -381,19 +364,20 @@ def _search_kernel() -> Any:
                 my = min(max(iy + 0.5 * dy, 0.0), h - 1.0)
                 jx, jy = min(int(mx), w - 2), min(int(my), h - 2)
                 fx, fy = mx - jx, my - jy
-                c = np.zeros(2)
-                for q in range(2):
-                    f = cu if q == 0 else cv
-                    acc = 0.0
-                    for si, ws in ((s0, 1.0 - fs), (min(s0 + 1, n_slices - 1), fs)):
-                        if ws == 0.0:
-                            continue
+                c0 = c1 = 0.0
+                for si, ws in ((s0, 1.0 - fs), (min(s0 + 1, n_slices - 1), fs)):
+                    if ws == 0.0:
+                        continue
+                    for q in range(2):
+                        f = cu if q == 0 else cv
                         bottom = (1 - fx) * f[si, jy, jx] + fx * f[si, jy, jx + 1]
                         top = (1 - fx) * f[si, jy + 1, jx] + fx * f[si, jy + 1, jx + 1]
-                        acc += ws * ((1 - fy) * bottom + fy * top)
-                    c[q] = acc
+                        if q == 0:
+                            c0 += ws * ((1 - fy) * bottom + fy * top)
+                        else:
+                            c1 += ws * ((1 - fy) * bottom + fy * top)
                 ex, ey = dx / length, dy / length
-                along, across = c[0] * ex + c[1] * ey, c[0] * ey - c[1] * ex
+                along, across = c0 * ex + c1 * ey, c0 * ey - c1 * ex
                 disc = speed * speed - across * across
                 if disc < 0.0:
                     continue

@@ -33,7 +33,7 @@ from usvnav.envs.shape import (
 )
 from usvnav.envs.viability import ViabilityTable
 from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
-from usvnav.maps.geodesic import geodesic_lookup
+from usvnav.maps.geodesic import cell_values, geodesic_lookup
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box, start_pool
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
 from usvnav.validate import MAX_EPISODE_STEPS, check_literals, check_rewards, positive_int, step_length
@@ -522,7 +522,8 @@ class FormationCore(BatchedCore):
             return paper
         lx, ly = self.x[:, 0], self.y[:, 0]
         g = self.geodesic_px(lx, ly) / (self.grid.width + self.grid.height)
-        rel = self._cell_lookup(self._downhill, lx, ly) - self.phi[:, 0]
+        assert self._downhill is not None
+        rel = cell_values(self._downhill, lx, ly) - self.phi[:, 0]
         guide = np.stack([np.minimum(g, 1.0), np.cos(rel), np.sin(rel)], axis=1)
         if self.config.observation == "relative":
             return np.concatenate([paper, self._relative_features(), guide], axis=1, dtype=np.float32)
@@ -779,16 +780,7 @@ class FormationCore(BatchedCore):
     def geodesic_px(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Geodesic distance (px) from points to the goal area, read from the cell under each point."""
         assert self._geodesic is not None
-        return self._cell_lookup(self._geodesic, x, y)
-
-    @staticmethod
-    def _cell_lookup(table: NDArray[np.floating] | None, x: FloatArray, y: FloatArray) -> FloatArray:
-        assert table is not None
-        h, w = table.shape
-        ix = np.clip(np.floor(x).astype(np.intp), 0, w - 1)
-        iy = np.clip(np.floor(y).astype(np.intp), 0, h - 1)
-        result: FloatArray = table[iy, ix].astype(np.float64)
-        return result
+        return cell_values(self._geodesic, x, y)
 
     def _progress(
         self, x0: FloatArray, y0: FloatArray, phi0: FloatArray, x1: FloatArray, y1: FloatArray, phi1: FloatArray

@@ -19,9 +19,9 @@ from usvnav.envs import rewards as R
 from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.envs.kinematics import advance, wrap_angle
 from usvnav.envs.vessel import VESSELS, sail
-from usvnav.maps.currents import M2_PERIOD_S, CurrentField, parse_current
+from usvnav.maps.currents import M2_PERIOD_S, CurrentError, CurrentField, Uniform, parse_current, zermelo_uniform
 from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
-from usvnav.maps.geodesic import geodesic_lookup
+from usvnav.maps.geodesic import cell_values, geodesic_lookup
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box, start_pool
 from usvnav.maps.grid import OccupancyGrid, Scenario
 from usvnav.validate import MAX_EPISODE_STEPS, MAX_STEP_PX, positive_int, step_length
@@ -236,10 +236,7 @@ class SingleUSVCore(BatchedCore):
             extra = np.clip(np.stack([along, across], axis=-1), -CURRENT_OBS_BOUND, CURRENT_OBS_BOUND)
             parts.append(extra.astype(np.float32))
         if self._downhill is not None:
-            h, w = self._downhill.shape
-            ix = np.clip(np.floor(self.x).astype(np.intp), 0, w - 1)
-            iy = np.clip(np.floor(self.y).astype(np.intp), 0, h - 1)
-            rel = self._downhill[iy, ix] - self.phi
+            rel = cell_values(self._downhill, self.x, self.y) - self.phi
             g = self._to_go(self.x, self.y)
             parts.append(np.stack([np.cos(rel), np.sin(rel), g / (g + CHART_SCALE_PX)], axis=-1).astype(np.float32))
         return obs if len(parts) == 1 else np.concatenate(parts, axis=1)
@@ -327,11 +324,7 @@ class SingleUSVCore(BatchedCore):
     def _to_go(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Geodesic px to the goal area from the cell under each point (the edge cells beyond the map)."""
         assert self._geodesic is not None
-        h, w = self._geodesic.shape
-        ix = np.clip(np.floor(x).astype(np.intp), 0, w - 1)
-        iy = np.clip(np.floor(y).astype(np.intp), 0, h - 1)
-        result: FloatArray = self._geodesic[iy, ix].astype(np.float64)
-        return result
+        return cell_values(self._geodesic, x, y)
 
     def _sail(self, dphi: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray, BoolArray, BoolArray]:
         """One step through :func:`usvnav.envs.vessel.sail`: the end poses, and collision (any ground-track
@@ -362,18 +355,14 @@ class SingleUSVCore(BatchedCore):
 
 
 def _check_reachable(current: CurrentField, speed_mps: float, scenario: Scenario, grid: OccupancyGrid) -> None:
-    """A uniform current at least the vessel's speed that sets away from the goal makes it unreachable: refuse
-    it in one line (other fields are judged by the rollout: an episode that cannot arrive is truncated)."""
-    from usvnav.maps.currents import CurrentError, Uniform
-
+    """A uniform current at least the vessel's speed that sets away from the goal makes it unreachable (no heading
+    of :func:`usvnav.maps.currents.zermelo_uniform` makes way along the line to it): refuse it in one line (other
+    fields are judged by the rollout: an episode that cannot arrive is truncated)."""
     if not isinstance(current, Uniform):
         return
     u, v = current.velocity(np.zeros(1), np.zeros(1))
     bx, by = scenario.goal[0] - scenario.start[0], scenario.goal[1] - scenario.start[1]
-    norm = math.hypot(bx, by) or 1.0
-    along = (float(u[0]) * bx + float(v[0]) * by) / norm
-    across = (-float(u[0]) * by + float(v[0]) * bx) / norm
-    if speed_mps**2 < across**2 or along + math.sqrt(max(speed_mps**2 - across**2, 0.0)) <= 0.0:
+    if math.isinf(zermelo_uniform(bx, by, float(u[0]), float(v[0]), speed_mps)[0]):
         raise CurrentError(
             f"map {grid.name!r}: the current {current.spec!r} ({current.max_speed():g} m/s) is at least the "
             f"vessel's speed ({speed_mps:g} m/s) and sets away from the goal: the goal cannot be reached"

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -64,14 +65,16 @@ VESSELS = {
 """The named vessel models (``--vessel``)."""
 
 
-class Track:
+class Track(NamedTuple):
     """What :func:`sail` returns: the ground track ``xs``, ``ys`` ((segments + 1, N) px, row 0 the start), the
     final heading and yaw rate (N,), and the mean current over the step (N,) m/s east / north."""
 
-    __slots__ = ("phi", "r", "u_mean", "v_mean", "xs", "ys")
-
-    def __init__(self, xs: FloatArray, ys: FloatArray, phi: FloatArray, r: FloatArray, u: FloatArray, v: FloatArray):
-        self.xs, self.ys, self.phi, self.r, self.u_mean, self.v_mean = xs, ys, phi, r, u, v
+    xs: FloatArray
+    ys: FloatArray
+    phi: FloatArray
+    r: FloatArray
+    u_mean: FloatArray
+    v_mean: FloatArray
 
 
 def sail(

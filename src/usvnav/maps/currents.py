@@ -50,6 +50,24 @@ def compass_to_vector(speed: float, direction_deg: float) -> tuple[float, float]
     return speed * math.sin(a), speed * math.cos(a)
 
 
+def zermelo_uniform(dx: float, dy: float, cu: float, cv: float, speed: float) -> tuple[float, float]:
+    """Zermelo's problem in a uniform current, analytically: the time to cover the displacement ``(dx, dy)``
+    at ``speed`` through water moving at ``(cu, cv)`` (same length and time units), and the heading through the
+    water (rad, world frame). The optimal track is the straight line; the heading cancels the cross-current:
+    ground speed ``s = c.d + sqrt(V^2 - (c x d)^2)`` along the unit direction ``d``. ``inf`` when unreachable."""
+    dist = math.hypot(dx, dy)
+    if dist == 0.0:
+        return 0.0, 0.0
+    ex, ey = dx / dist, dy / dist
+    along, across = cu * ex + cv * ey, cu * ey - cv * ex
+    if speed * speed < across * across:
+        return math.inf, math.nan
+    s = along + math.sqrt(speed * speed - across * across)
+    if s <= 0.0:
+        return math.inf, math.nan
+    return dist / s, math.atan2(s * ey - cv, s * ex - cu)
+
+
 class CurrentField:
     """A velocity field ``(x px, y px, t s) -> (u east, v north) m/s``, vectorised over arrays of points."""
 
@@ -194,6 +212,7 @@ class FaceField(CurrentField):
         return (self.ue[:, 1:] - self.ue[:, :-1]) + (self.vn[1:, :] - self.vn[:-1, :])
 
     def max_speed(self) -> float:
+        """An upper bound over the cells and (``|factor| <= 1``) over time."""
         return float(np.hypot(np.abs(self.ue).max(), np.abs(self.vn).max()))
 
 
@@ -256,9 +275,6 @@ class TidalStream(FaceField):
 
     def factor(self, t: float | FloatArray) -> float | FloatArray:
         return np.cos(2.0 * math.pi * (np.asarray(t, np.float64) + self.phase_h * 3600.0) / M2_PERIOD_S)
-
-    def max_speed(self) -> float:
-        return float(np.hypot(np.abs(self.ue).max(), np.abs(self.vn).max()))
 
 
 _FLOWS: dict[tuple[OccupancyGrid, int], tuple[FloatArray, FloatArray, FloatArray]] = {}

@@ -46,3 +46,13 @@ def geodesic_lookup(grid: OccupancyGrid, scenario: Scenario, margin: int = 2) ->
         idx = ndimage.distance_transform_edt(bad, return_distances=False, return_indices=True)
         values = values[tuple(idx)]
     return np.maximum(values, 0.0).astype(np.float32)
+
+
+def cell_values(table: NDArray[np.floating], x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The values of a per-cell table (H, W) under world points (px; beyond the map: the nearest edge cell), as
+    float64: the geodesic and its descent direction read at vessels' positions."""
+    h, w = table.shape
+    ix = np.clip(np.floor(x).astype(np.intp), 0, w - 1)
+    iy = np.clip(np.floor(y).astype(np.intp), 0, h - 1)
+    result: NDArray[np.float64] = table[iy, ix].astype(np.float64)
+    return result
