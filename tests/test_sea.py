@@ -303,6 +303,29 @@ def test_observation_gains_the_current_in_the_body_frame():
     assert lo.shape == hi.shape == (5,)
 
 
+def test_current_probes_read_a_vortex_one_step_round_the_vessel():
+    # one anticlockwise Rankine vortex at (200, 100), core 20 px, 2 m/s at its edge; the vessel 60 px east of it
+    # heading north; four probes 30 px away: ahead (260, 130), port (230, 100), astern (260, 70), starboard (290, 100)
+    grid = named_map("empty")
+    core = _core(grid, speed=30.0, current="uniform:0,0", current_probes=4)
+    core.current = RankineVortices(((200.0, 100.0),), (20.0,), (2.0,), (1,))
+    core.x[:], core.y[:] = 260.0, 100.0
+    obs = core.observe()
+    assert obs.shape == (1, 3 + 2 * 5) and core.observation_bounds()[0].shape == (13,)
+
+    def body(px: float, py: float) -> tuple[float, float]:  # tangential speed 2 x 20 / r, anticlockwise
+        dx, dy = px - 200.0, py - 100.0
+        k = 2.0 * 20.0 / (dx * dx + dy * dy)
+        u, v = -k * dy, k * dx  # east, north; heading north: along = v, across (to port, west) = -u
+        return v / 3.0, -u / 3.0
+
+    expected = [body(260, 100), body(260, 130), body(230, 100), body(260, 70), body(290, 100)]
+    assert obs[0, 3:] == pytest.approx(np.ravel(expected), abs=1e-6)
+    assert obs[0, 3 + 2 * 2] == pytest.approx(2.0 * 20.0 / 30.0 / 3.0, abs=1e-6)  # port probe: nearer, faster
+    with pytest.raises(ValueError, match="current_probes"):
+        SingleUSVConfig(current_probes=-1)
+
+
 def test_a_uniform_current_too_strong_to_stem_is_refused():
     grid = named_map("empty")  # start north-west, goal south-east
     with pytest.raises(CurrentError, match="cannot be reached"):
@@ -402,6 +425,35 @@ def test_cli_trains_and_evaluates_in_a_current_reproducibly(tmp_path):
     assert len(v["time_s"]) == len(v["path"]) and v["time_s"][1] == pytest.approx(50.0 / 3.0)
     assert "arrival_time_s" in a["metrics"] and a["metrics"]["energy"] >= a["steps"]
     assert (tmp_path / "a" / "policy.safetensors").read_bytes() == (tmp_path / "b" / "policy.safetensors").read_bytes()
+
+
+def test_cli_evaluates_a_run_in_another_sea_and_keeps_its_own_eval(tmp_path):
+    run = tmp_path / "run"
+    cmd = ["train", "single", "--scenario", "fig10d", "--current", "uniform:0.5,90", "--vessel", "otter",
+           "--episodes", "300", "--seed", "1", "--out", str(run)]  # fmt: skip
+    assert _cli(*cmd).returncode in (0, 1)
+    own = (run / "eval.json").read_bytes()
+    r = _cli("eval", str(run), "--current", "uniform:1.5,270", "--wind", "10,0", "--json", str(tmp_path / "w.json"))
+    assert r.returncode in (0, 1), r.stderr
+    west = json.loads((tmp_path / "w.json").read_text())
+    assert west["sea"] == {"vessel": "otter", "current": "uniform:1.5,270", "wind": "10,0"}
+    u, v = west["vessels"][0]["current_mps"][0]
+    assert u == pytest.approx(-1.5) and v == pytest.approx(-0.3)  # 1.5 m/s west + 3% of a north wind, southward
+    assert (tmp_path / "w.png").stat().st_size > 0 and (run / "eval.json").read_bytes() == own
+    for args, message in [
+        (["--current", "uniform:1,0"], "give --json"),
+        (["--vessel", "paper", "--json", str(tmp_path / "x.json")], None),
+    ]:
+        r = _cli("eval", str(run), *args)
+        if message is None:
+            assert r.returncode in (0, 1), r.stderr
+        else:
+            assert r.returncode == 2 and message in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    calm = tmp_path / "calm"
+    cmd = ["train", "single", "--scenario", "fig10d", "--episodes", "20", "--out", str(calm)]
+    assert _cli(*cmd).returncode in (0, 1)
+    r = _cli("eval", str(calm), "--current", "uniform:1,0", "--json", str(tmp_path / "c.json"))
+    assert r.returncode == 2 and "trained in calm water" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 def test_cli_plan_time_optimal_and_maps_show_a_field(tmp_path):
@@ -514,3 +566,25 @@ def test_a_branch_of_the_sea_core_simulates_ahead_without_touching_the_episodes(
     core.step_turns(turns[:3])
     assert np.array_equal(sim.x[:3], core.x) and np.array_equal(sim.t[:3], core.t)
     assert sim.x[1] == sim.x[3] and sim.to_go.shape == (4,)
+
+
+# -------------------------------------------------------------------------------------------------- bench
+def test_bench_in_a_current_sails_every_plan_and_times_it_against_the_time_optimal_plan(tmp_path, monkeypatch):
+    from usvnav.experiments import bench as B
+
+    maps = [B.SuiteMap("empty", named_map("empty"), 30.0), B.SuiteMap("simple", named_map("simple"), 30.0)]
+    monkeypatch.setattr(B, "suite_maps", lambda suite, extra=None: maps)
+    sea = B.Sea("uniform:1.2,45", vessel="otter")
+    summary = B.bench("paper", 4, ["fmm", "time-optimal"], None, tmp_path, sea=sea, log=lambda m: None)
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["sea"] == {"vessel": "otter", "current": "uniform:1.2,45", "wind": None}
+    rows = results["missions"]
+    assert len(rows) == 8 and all(r["success"] for r in rows)
+    for r in rows:  # a plan sailed is never faster than the fastest plan (its pull-straight tolerance: 1%)
+        assert r["arrival_s"] >= 0.99 * r["t_star_s"] > 0 and r["time_ratio"] == r["arrival_s"] / r["t_star_s"]
+    assert summary["time-optimal"]["median_time_ratio"] <= summary["fmm"]["median_time_ratio"] + 0.01
+    assert "median arrival time / T*" in (tmp_path / "RESULTS.md").read_text()
+    with pytest.raises(ValueError, match="does not observe a current"):
+        B.bench("paper", 2, ["rl"], None, tmp_path, sea=sea)
+    with pytest.raises(ValueError, match="give --current"):
+        B.bench("paper", 2, ["time-optimal"], None, tmp_path)

@@ -172,7 +172,7 @@ def _plan_parser(sub: Any) -> None:
 
 def _bench_parser(sub: Any) -> None:
     """``usvnav bench SUITE``: a fixed-seed mission suite, every method on the same missions."""
-    from usvnav.experiments.bench import METHODS
+    from usvnav.experiments.bench import CALM_METHODS, METHODS, SEA_METHODS
 
     bn = sub.add_parser("bench", help="a fixed-seed mission suite on unseen maps, every method on the same missions")
     bn.add_argument(
@@ -181,13 +181,21 @@ def _bench_parser(sub: Any) -> None:
     bn.add_argument(
         "--n", type=_bounded_int(1, 100_000, "a number of missions"), default=200, help="missions (default 200)"
     )
-    bn.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated: {', '.join(METHODS)} (default all)")
+    bn.add_argument("--methods", help=f"comma-separated: {', '.join(METHODS)} (default {','.join(CALM_METHODS)}; in a "
+                    f"current {','.join(SEA_METHODS)})")  # fmt: skip
     bn.add_argument(
         "--policy", type=Path, metavar="RUN", help="generalist run directory (rl; default: the shipped one)"
     )
     bn.add_argument("--maps", nargs="*", default=None, help="more harbour maps (names or files) for 'harbours'")
     bn.add_argument("--seed", type=_seed, default=0, help="seed of the mission set (default 0)")
     bn.add_argument("--out", type=Path, required=True, help="folder for results.json and RESULTS.md")
+    bn.add_argument(
+        "--current", metavar="SPEC", help="sail every plan in this current (uniform:SPEED,DIR, vortices:N,SEED[,EDGE], "
+        "tidal:PEAK,flood|ebb|HOURS, file:PATH), judged against time-optimal",
+    )  # fmt: skip
+    bn.add_argument("--wind", metavar="SPEED,DIR", help="with it this wind (m/s, degrees it blows from): leeway")
+    bn.add_argument("--vessel", choices=["paper", "otter"], default="otter",
+                    help="the vessel model in a current (default otter)")  # fmt: skip
 
 
 def _maps_parser(sub: Any) -> None:
@@ -281,6 +289,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("run", type=Path, help="run directory (from usvnav train)")
     e.add_argument("--json", type=Path, help="write the rollout JSON here (default RUN/eval.json)")
     e.add_argument("--plot", type=Path, help="write the trajectory figure here (default RUN/trajectory.png)")
+    e.add_argument("--vessel", choices=["paper", "otter"], help="evaluate with this vessel model (default: the run's)")
+    e.add_argument("--current", metavar="SPEC", help="evaluate in this current (default: the run's; a run trained "
+                   "in calm water has no input for one): uniform:SPEED,DIR, vortices:N,SEED[,EDGE], "
+                   "tidal:PEAK,flood|ebb|HOURS, file:PATH")  # fmt: skip
+    e.add_argument("--wind", metavar="SPEED,DIR", help="evaluate in this wind (m/s, degrees it blows from): leeway")
 
     pl = sub.add_parser("plot", help="training curve and trajectory figures of a run")
     pl.add_argument("run", type=Path, help="run directory (from usvnav train)")
@@ -565,7 +578,12 @@ def _describe(result: dict[str, Any]) -> str:
 def cmd_eval(args: argparse.Namespace) -> int:
     from usvnav.evaluate import write_eval
 
-    result = write_eval(args.run, args.json, args.plot)
+    sea = {"vessel": args.vessel, "current": args.current, "wind": args.wind}
+    if any(sea.values()) and args.json is None:
+        raise CliError("evaluating in another sea than the run's: give --json F (RUN/eval.json keeps the run's own)")
+    if any(sea.values()) and args.plot is None:
+        args.plot = args.json.with_suffix(".png")
+    result = write_eval(args.run, args.json, args.plot, sea)
     print(_describe(result))
     print(f"wrote {args.json or args.run / 'eval.json'} and {args.plot or args.run / 'trajectory.png'}")
     solved = result["metrics"]["solved"] if "metrics" in result else result["success_rate"] >= 0.97
@@ -583,7 +601,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     plot_training_curve(metrics, args.run / "training_curve.png", window=args.window)
     print(f"wrote {args.run / 'training_curve.png'}")
     if (args.run / runs.POLICY).is_file():
-        cmd_eval(argparse.Namespace(run=args.run, json=None, plot=None))
+        cmd_eval(argparse.Namespace(run=args.run, json=None, plot=None, vessel=None, current=None, wind=None))
     return 0
 
 
@@ -737,13 +755,15 @@ def _describe_plan(result: dict[str, Any]) -> str:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from usvnav.experiments.bench import METHODS, bench
+    from usvnav.experiments.bench import CALM_METHODS, METHODS, SEA_METHODS, Sea, bench
 
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    sea = Sea(args.current, args.wind, args.vessel)
+    default = SEA_METHODS if sea.active else CALM_METHODS
+    methods = [m.strip() for m in (args.methods or ",".join(default)).split(",") if m.strip()]
     unknown = sorted(set(methods) - set(METHODS))
     if unknown:
         raise CliError(f"unknown method(s) {unknown}; known: {', '.join(METHODS)}")
-    summary = bench(args.suite, args.n, methods, args.policy, args.out, args.seed, args.maps)
+    summary = bench(args.suite, args.n, methods, args.policy, args.out, args.seed, args.maps, sea=sea)
     print((args.out / "RESULTS.md").read_text().rstrip())
     return 0 if summary else 1
 

@@ -122,9 +122,10 @@ def plan_rl_json(
     return add_lat_lon(result, grid)
 
 
-def evaluate_run(run_dir: str | Path) -> tuple[dict[str, Any], OccupancyGrid]:
-    """Greedy rollout from the scenario start of a trained run. Returns the eval JSON dict and the map."""
-    cfg = runs.load_config(run_dir)
+def evaluate_run(run_dir: str | Path, sea: dict[str, str | None] | None = None) -> tuple[dict[str, Any], OccupancyGrid]:
+    """Greedy rollout from the scenario start of a trained run (in another ``sea``: :func:`with_sea`). Returns
+    the eval JSON dict and the map."""
+    cfg = with_sea(runs.load_config(run_dir), sea or {}, str(Path(run_dir)))
     try:
         grid = cfg.load_grid()
     except MapError as exc:
@@ -134,15 +135,52 @@ def evaluate_run(run_dir: str | Path) -> tuple[dict[str, Any], OccupancyGrid]:
     return rollout_json(cfg, core, greedy_rollout(core, agent)), grid
 
 
-def write_eval(run: Path, json_path: Path | None = None, plot_path: Path | None = None) -> dict[str, Any]:
+SEA_SETTINGS = ("vessel", "current", "wind")
+"""The settings of a single-USV run that ``usvnav eval`` may change: the sea it is evaluated in."""
+
+
+def with_sea(cfg: TrainConfig, sea: dict[str, str | None], where: str) -> TrainConfig:
+    """``cfg`` with its vessel, current and wind replaced where ``sea`` gives them (keys of :data:`SEA_SETTINGS`;
+    None keeps the run's). The observation must keep its shape: a policy trained in calm water has no input for
+    a current (:class:`runs.RunError` naming it)."""
+    from dataclasses import replace
+
+    from usvnav.envs.single import SingleUSVConfig
+
+    given: dict[str, Any] = {k: v for k, v in sea.items() if v is not None}
+    if not given:
+        return cfg
+    unknown = sorted(set(given) - set(SEA_SETTINGS))
+    if unknown:
+        raise ValueError(f"unknown sea setting(s) {unknown}; known: {', '.join(SEA_SETTINGS)}")
+    if not isinstance(cfg.env, SingleUSVConfig):
+        raise runs.RunError(f"{where}: a {cfg.kind} run has no sea model: --vessel, --current and --wind apply to "
+                            "single-USV runs")  # fmt: skip
+    env = replace(cfg.env, **given)
+    if env.obs_dim != cfg.env.obs_dim:
+        had = "a current" if cfg.env.current or cfg.env.wind else "calm water"
+        raise runs.RunError(
+            f"{where}: the policy was trained in {had} and observes {cfg.env.obs_dim} features, this sea gives "
+            f"{env.obs_dim}: evaluate a current only on a run trained with one (calm water as 'uniform:0,0')"
+        )
+    return replace(cfg, env=env)
+
+
+def write_eval(
+    run: Path, json_path: Path | None = None, plot_path: Path | None = None, sea: dict[str, str | None] | None = None
+) -> dict[str, Any]:
     """Evaluate a run and write its eval JSON and trajectory figure (default: in the run directory), plus the
     pair-distance figure and joint-action table (the paper's Table 3) of a formation. A generalist run is
-    judged on its held-out missions (no single trajectory to draw)."""
+    judged on its held-out missions (no single trajectory to draw). ``sea``: another vessel, current or wind to
+    evaluate a single-USV run in (:func:`with_sea`)."""
     if not runs.load_config(run).env.uses_map:
+        if sea and any(v is not None for v in sea.values()):
+            raise runs.RunError(f"{run}: a generalist run has no sea model yet: --vessel, --current and --wind "
+                                "apply to single-USV runs")  # fmt: skip
         result = evaluate_missions(run)
         atomic_write_json(json_path or run / runs.EVAL, result, indent=1)
         return result
-    result, grid = evaluate_run(run)
+    result, grid = evaluate_run(run, sea)
     atomic_write_json(json_path or run / runs.EVAL, result, indent=1)
     plot_trajectories(grid, result, plot_path or run / "trajectory.png")
     if result["kind"] == "formation":

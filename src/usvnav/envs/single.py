@@ -79,6 +79,10 @@ class SingleUSVConfig:
     """``pose``: the paper's (x, y, phi), normalised (plus the current where there is one); ``chart`` adds what
     a chart tells a vessel: the fast-marching geodesic's descent relative to the heading (cos, sin) and the
     geodesic distance to go, ``g / (g + 100 px)`` (for missions from many starts round land)."""
+    current_probes: int = 0
+    """With a current, also observe it at this many points one step away round the vessel (evenly spaced,
+    dead ahead first, anticlockwise), each along and across the heading over the vessel's speed: where the
+    stream is weaker or fairer nearby, which the local current alone cannot tell (0: the local current only)."""
     random_time: bool = False
     """Start each training episode at a random time of the M2 tidal cycle (training over tidal phases; an
     episode from a given start, as evaluation's, begins at time 0)."""
@@ -86,7 +90,8 @@ class SingleUSVConfig:
     @property
     def obs_dim(self) -> int:
         chart = CHART_OBS_DIM if self.observation == "chart" else 0
-        return OBS_DIM + (SEA_OBS_DIM if self.current or self.wind else 0) + chart
+        sea = SEA_OBS_DIM * (1 + self.current_probes) if self.current or self.wind else 0
+        return OBS_DIM + sea + chart
 
     @property
     def sea(self) -> bool:
@@ -101,6 +106,7 @@ class SingleUSVConfig:
         if isinstance(share, bool) or not isinstance(share, int | float) or not 0.0 <= share <= 1.0:
             raise ValueError(f"random_start_share must be a number in [0, 1], got {share!r}")
         positive_int("track_segments", self.track_segments, maximum=1000)
+        positive_int("current_probes", self.current_probes, minimum=0, maximum=64)
         for name in ("current", "wind"):
             v = getattr(self, name)
             if v is not None and (not isinstance(v, str) or not v.strip()):
@@ -215,8 +221,9 @@ class SingleUSVCore(BatchedCore):
     def observation_bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         lo, hi = [np.array([0.0, 0.0, -1.0], np.float32)], [np.ones(OBS_DIM, np.float32)]
         if self.current is not None:
-            lo.append(np.full(SEA_OBS_DIM, -CURRENT_OBS_BOUND, np.float32))
-            hi.append(np.full(SEA_OBS_DIM, CURRENT_OBS_BOUND, np.float32))
+            n = SEA_OBS_DIM * (1 + self.config.current_probes)
+            lo.append(np.full(n, -CURRENT_OBS_BOUND, np.float32))
+            hi.append(np.full(n, CURRENT_OBS_BOUND, np.float32))
         if self._downhill is not None:
             lo.append(np.array([-1.0, -1.0, 0.0], np.float32))
             hi.append(np.ones(CHART_OBS_DIM, np.float32))
@@ -229,17 +236,27 @@ class SingleUSVCore(BatchedCore):
         obs = self._normalise(self.x, self.y, self.phi)
         parts = [obs]
         if self.current is not None:
-            u, v = self.current.velocity(self.x, self.y, self.t)
-            c, s = np.cos(self.phi), np.sin(self.phi)
-            along = (u * c + v * s) / self.vessel.speed_mps  # the world frame: x east, y north, phi from +x
-            across = (-u * s + v * c) / self.vessel.speed_mps
-            extra = np.clip(np.stack([along, across], axis=-1), -CURRENT_OBS_BOUND, CURRENT_OBS_BOUND)
-            parts.append(extra.astype(np.float32))
+            parts.append(self._current_features())
         if self._downhill is not None:
             rel = cell_values(self._downhill, self.x, self.y) - self.phi
             g = self._to_go(self.x, self.y)
             parts.append(np.stack([np.cos(rel), np.sin(rel), g / (g + CHART_SCALE_PX)], axis=-1).astype(np.float32))
         return obs if len(parts) == 1 else np.concatenate(parts, axis=1)
+
+    def _current_features(self) -> NDArray[np.float32]:
+        """(N, 2 (1 + K)): the current at each vessel and at its K probes (``current_probes``), each along and
+        across the heading over the vessel's speed, clipped to the observation box."""
+        k = self.config.current_probes
+        bearing = self.phi[:, None] + 2.0 * math.pi / max(k, 1) * np.arange(k)  # (N, K)
+        px = np.concatenate([self.x[:, None], self.x[:, None] + self.config.speed * np.cos(bearing)], axis=1)
+        py = np.concatenate([self.y[:, None], self.y[:, None] + self.config.speed * np.sin(bearing)], axis=1)
+        assert self.current is not None
+        u, v = self.current.velocity(px, py, self.t[:, None])
+        c, s = np.cos(self.phi)[:, None], np.sin(self.phi)[:, None]
+        along = (u * c + v * s) / self.vessel.speed_mps  # the world frame: x east, y north, phi from +x
+        across = (-u * s + v * c) / self.vessel.speed_mps
+        out = np.stack([along, across], axis=-1).reshape(self.num_envs, -1)
+        return np.clip(out, -CURRENT_OBS_BOUND, CURRENT_OBS_BOUND).astype(np.float32)
 
     def _normalise(self, x: FloatArray, y: FloatArray, phi: FloatArray) -> NDArray[np.float32]:
         obs = np.empty((x.size, OBS_DIM), np.float32)

@@ -9,6 +9,13 @@ ahead before it decides: the rollout algorithm), ``fmm`` (gradient descent on th
 ``astar`` (8-connected grid shortest path) and ``apf`` (the artificial potential field of the paper's ref. 4).
 Per method: arrival collision-free, collision, timeout, path length over the geodesic, minimum clearance, and the
 decision time per vessel-step (rl) or the planning time per mission (planners).
+
+In a current (:class:`Sea`: ``--current``, ``--wind``, ``--vessel``) every plan is sailed through the single USV's
+physics (the vessel model, the current on the track sailed, the exact collision test) by the crabbing autopilot of
+:func:`usvnav.planners.follow_routes`, departing at time 0, and judged on what it sailed; ``time-optimal`` plans
+with the current (:func:`usvnav.planners.time_optimal_plan`), and its plan's arrival time ``T*`` is every method's
+reference (``time_ratio``: arrival time over ``T*``). The ``rl`` methods need a generalist that observes the
+current, which does not exist yet: refused in a current.
 """
 
 from __future__ import annotations
@@ -31,12 +38,32 @@ from usvnav.maps.procedural import generated_map
 from usvnav.stats import wilson_interval
 
 SUITES = ("generated", "paper", "harbours")
-METHODS = ("rl", "rl-lookahead", "fmm", "astar", "apf")
+METHODS = ("rl", "rl-lookahead", "fmm", "astar", "apf", "time-optimal")
+CALM_METHODS = METHODS[:5]
+"""The methods a calm-water bench runs by default."""
+SEA_METHODS = ("fmm", "astar", "apf", "time-optimal")
+"""The methods of a bench in a current (the default there)."""
 BENCH_MAP_SEED = 2_000_000
 """Generated bench maps start at this seed (training uses 0.., evaluation during training 1,000,000..)."""
 HARBOURS = ("portsmouth", "plymouth", "poole", "falmouth", "milford-haven")
 """The shipped real-harbour presets; none is ever trained on."""
 GOAL_HALF = 10.0
+
+
+@dataclass(frozen=True)
+class Sea:
+    """The sea a bench sails its missions in (see the module docstring)."""
+
+    current: str | None = None
+    """A current spec of :func:`usvnav.maps.currents.parse_current` (None: calm water)."""
+    wind: str | None = None
+    """SPEED,DIR of the wind (its leeway drift)."""
+    vessel: str = "otter"
+    """The vessel model (:data:`usvnav.envs.vessel.VESSELS`)."""
+
+    @property
+    def active(self) -> bool:
+        return bool(self.current or self.wind)
 
 
 @dataclass(frozen=True)
@@ -122,10 +149,18 @@ def bench(
     seed: int = 0,
     extra_maps: list[str] | None = None,
     log: Any = print,
+    sea: Sea | None = None,
 ) -> dict[str, Any]:
-    """Run a suite and write ``out/results.json``, ``out/RESULTS.md`` and ``out/bench.png``; returns the summary."""
+    """Run a suite and write ``out/results.json``, ``out/RESULTS.md`` and ``out/bench.png``; returns the summary.
+    ``sea``: sail every plan in that current (the module docstring)."""
     from usvnav.plots import plot_bench
 
+    sea = sea if sea is not None and sea.active else None
+    if sea is not None and {"rl", "rl-lookahead"} & set(methods):
+        raise ValueError("the generalist does not observe a current yet: in a current bench "
+                         f"{', '.join(SEA_METHODS)}")  # fmt: skip
+    if sea is None and "time-optimal" in methods:
+        raise ValueError("time-optimal is the bench's reference in a current: give --current (or --wind)")
     maps = suite_maps(suite, extra_maps)
     counts = [n // len(maps) + (1 if k < n % len(maps) else 0) for k in range(len(maps))]
     rows: list[dict[str, Any]] = []
@@ -134,9 +169,14 @@ def bench(
         if count == 0:
             continue
         mission_set, geodesic = _missions(sm.grid, count, seed * 1000 + k, sm.speed)
+        reference = _time_optimal(sm, mission_set, sea) if sea is not None else None
         for method in methods:
             t0 = time.perf_counter()
-            rows += _run(method, sm, mission_set, geodesic, agent, cfg)
+            if sea is not None:
+                assert reference is not None
+                rows += _run_sea(method, sm, mission_set, geodesic, sea, reference)
+            else:
+                rows += _run(method, sm, mission_set, geodesic, agent, cfg)
             log(f"{suite}: {sm.name} {method}: {count} missions in {time.perf_counter() - t0:.1f} s")
     summary = {m: _summarise([r for r in rows if r["method"] == m]) for m in methods}
     per_map = {
@@ -146,8 +186,10 @@ def bench(
     }
     out.mkdir(parents=True, exist_ok=True)
     results = {"suite": suite, "n": n, "seed": seed, "summary": summary, "per_map": per_map, "missions": rows}
+    if sea is not None:
+        results["sea"] = {"vessel": sea.vessel, "current": sea.current, "wind": sea.wind}
     atomic_write_json(out / "results.json", results)
-    (out / "RESULTS.md").write_text(_table(suite, n, seed, summary, per_map))
+    (out / "RESULTS.md").write_text(_table(suite, n, seed, summary, per_map, sea))
     plot_bench(results, out / "bench.png")
     return summary
 
@@ -199,6 +241,70 @@ def _run(
     return rows
 
 
+def _time_optimal(sm: SuiteMap, mission_set: list[Scenario], sea: Sea) -> list[Any]:
+    """The time-optimal plan of each mission in the sea (departing at time 0): the sea bench's reference."""
+    from usvnav.envs.vessel import VESSELS
+    from usvnav.maps.currents import parse_current
+    from usvnav.planners import time_optimal_plan
+
+    field = parse_current(sea.current, sm.grid, sea.wind)
+    return [time_optimal_plan(sm.grid, sc, field, VESSELS[sea.vessel].speed_mps, 0.0) for sc in mission_set]
+
+
+def _run_sea(
+    method: str, sm: SuiteMap, mission_set: list[Scenario], geodesic: list[float], sea: Sea, reference: list[Any]
+) -> list[dict[str, Any]]:
+    """Each mission's ``method`` plan sailed in the sea (a plan that fails is not sailed), rows with its time."""
+    from usvnav.metrics import path_metrics
+    from usvnav.planners import apf_plan, fmm_plan, grid_plan
+
+    if method == "time-optimal":
+        plans: list[Any] = reference
+    else:
+        planner = {"fmm": fmm_plan, "astar": grid_plan, "apf": apf_plan}[method]
+        plans = [planner(sm.grid, sc, margin=2) for sc in mission_set]
+    sailed = _sail(sm, mission_set, [p.points if p.success else None for p in plans], sea)
+    rows = []
+    for sc, g, plan, ref, got in zip(mission_set, geodesic, plans, reference, sailed):
+        if got is None:  # the planner found no route
+            rows.append(_row(sm, method, sc, False, bool(getattr(plan, "collision", False)), {}, g, plan.planning_s))
+            continue
+        success, collision, arrival_s, path = got
+        row = _row(sm, method, sc, success, collision, path_metrics(sm.grid, path) if success else {}, g,
+                   plan.planning_s)  # fmt: skip
+        t_star = ref.arrival_s if ref.success else float("nan")
+        row.update(arrival_s=arrival_s if success else float("nan"), t_star_s=t_star,
+                   time_ratio=arrival_s / t_star if success and t_star > 0 else float("nan"))  # fmt: skip
+        rows.append(row)
+    return rows
+
+
+def _sail(
+    sm: SuiteMap, mission_set: list[Scenario], routes: list[Any], sea: Sea
+) -> list[tuple[bool, bool, float, Any] | None]:
+    """Sail each route (None: none) from its mission's start in the sea, one core per goal: (success,
+    collision, arrival s, the poses sailed) per mission."""
+    from usvnav.envs.single import SingleUSVConfig, SingleUSVCore
+    from usvnav.planners import follow_routes
+
+    cfg = SingleUSVConfig(speed=sm.speed, vessel=sea.vessel, current=sea.current, wind=sea.wind)  # type: ignore[arg-type]
+    out: list[tuple[bool, bool, float, Any] | None] = [None] * len(mission_set)
+    by_goal: dict[tuple[float, float, float], list[int]] = {}
+    for i, sc in enumerate(mission_set):
+        if routes[i] is not None:
+            by_goal.setdefault((*sc.goal, sc.goal_half), []).append(i)
+    for (gx, gy, half), idx in by_goal.items():
+        core = SingleUSVCore(sm.grid, len(idx), cfg, Scenario(mission_set[idx[0]].start, (gx, gy), half), False)
+        core.reset(seed=0)
+        for j, i in enumerate(idx):
+            core.reset_envs(np.array([j]), start=mission_set[i].start)
+        ro = follow_routes(core, [routes[i] for i in idx])
+        for j, i in enumerate(idx):
+            path = ro.paths[: ro.steps[j] + 1, j]
+            out[i] = (bool(ro.success[j]), bool(ro.collision[j]), float(core.arrival_s[j]), path)
+    return out
+
+
 def _row(sm, method, sc, success, collision, m, geodesic, seconds):  # type: ignore[no-untyped-def]
     length = m.get("path_length_px", float("nan"))
     return {
@@ -224,7 +330,14 @@ def _summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     ratios = [r["ratio"] for r in rows if r["success"] and math.isfinite(r["ratio"])]
     clear = [r["min_clearance_px"] for r in rows if r["success"]]
     low, high = wilson_interval(sum(bool(r["success"]) for r in rows), len(rows))
+    times = [r["time_ratio"] for r in rows if r["success"] and math.isfinite(r.get("time_ratio", math.nan))]
+    sea = (
+        {"median_time_ratio": float(np.median(times)) if times else float("nan")}
+        if any("t_star_s" in r for r in rows)
+        else {}
+    )
     return {
+        **sea,
         "missions": len(rows),
         "success": rate("success"),
         "success_ci95": [low, high],
@@ -237,21 +350,31 @@ def _summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _table(
-    suite: str, n: int, seed: int, summary: dict[str, Any], per_map: dict[str, dict[str, Any]] | None = None
+    suite: str,
+    n: int,
+    seed: int,
+    summary: dict[str, Any],
+    per_map: dict[str, dict[str, Any]] | None = None,
+    sea: Sea | None = None,
 ) -> str:
+    where = (
+        f", {sea.vessel} in {sea.current or 'calm water'}" + (f", wind {sea.wind}" if sea.wind else "") if sea else ""
+    )
+    sailed = " sailed" if sea else ""
     lines = [
-        f"# usvnav bench {suite} (n = {n}, seed {seed})",
+        f"# usvnav bench {suite} (n = {n}, seed {seed}{where})",
         "",
-        "| method | missions | arrived | 95% interval | collided | timed out | median path / geodesic | "
-        "median min clearance px | time |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        f"| method | missions | arrived | 95% interval | collided | timed out | median{sailed} path / geodesic | "
+        "median min clearance px | " + ("median arrival time / T* | " if sea else "") + "time |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|" + ("---:|" if sea else "") + "---:|",
     ]
     for method, s in summary.items():
         unit = "per vessel-step" if method.startswith("rl") else "per plan"
         low, high = s["success_ci95"]
+        timed = f"{s['median_time_ratio']:.3f} | " if sea else ""
         lines.append(
             f"| {method} | {s['missions']} | {s['success']:.1%} | {low:.1%}-{high:.1%} | {s['collision']:.1%} | "
-            f"{s['timeout']:.1%} | {s['median_ratio']:.3f} | {s['median_clearance_px']:.1f} | "
+            f"{s['timeout']:.1%} | {s['median_ratio']:.3f} | {s['median_clearance_px']:.1f} | {timed}"
             f"{s['median_seconds'] * 1e6:,.0f} us {unit} |"
         )
     if per_map:
