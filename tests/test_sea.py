@@ -414,7 +414,7 @@ def test_cli_trains_and_evaluates_in_a_current_reproducibly(tmp_path):
     for name in ("a", "b"):
         run = tmp_path / name
         cmd = ["train", "single", "--scenario", "fig10d", "--current", "uniform:0.5,90", "--vessel", "otter",
-               "--episodes", "600", "--seed", "3", "--out", str(run)]  # fmt: skip
+               "--current-probes", "4", "--episodes", "600", "--seed", "3", "--out", str(run)]  # fmt: skip
         assert _cli(*cmd).returncode in (0, 1)
         assert _cli("eval", str(run)).returncode in (0, 1)  # 1: the greedy rollout does not solve yet
         outs.append(json.loads((run / "eval.json").read_text()))
