@@ -266,13 +266,15 @@ def _run_sea(
     sailed = _sail(sm, mission_set, [p.points if p.success else None for p in plans], sea)
     rows = []
     for sc, g, plan, ref, got in zip(mission_set, geodesic, plans, reference, sailed):
+        t_star = ref.arrival_s if ref.success else float("nan")
         if got is None:  # the planner found no route
-            rows.append(_row(sm, method, sc, False, bool(getattr(plan, "collision", False)), {}, g, plan.planning_s))
+            row = _row(sm, method, sc, False, bool(getattr(plan, "collision", False)), {}, g, plan.planning_s)
+            row.update(arrival_s=float("nan"), t_star_s=t_star, time_ratio=float("nan"))
+            rows.append(row)
             continue
         success, collision, arrival_s, path = got
         row = _row(sm, method, sc, success, collision, path_metrics(sm.grid, path) if success else {}, g,
                    plan.planning_s)  # fmt: skip
-        t_star = ref.arrival_s if ref.success else float("nan")
         row.update(arrival_s=arrival_s if success else float("nan"), t_star_s=t_star,
                    time_ratio=arrival_s / t_star if success and t_star > 0 else float("nan"))  # fmt: skip
         rows.append(row)
