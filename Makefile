@@ -9,6 +9,8 @@ BIN := $(VENV)/bin
 TORCH_SPEC ?= torch==2.13.0
 TORCH_INDEX ?=
 DEMO_OUT ?= demo-out
+# Test workers (pytest-xdist): the build machine's two cores; TEST_WORKERS=0 runs the suite in one process.
+TEST_WORKERS ?= 2
 
 .PHONY: demo test lint typecheck bench clean
 
@@ -29,7 +31,7 @@ demo: $(VENV)/.installed
 	$(BIN)/usvnav demo --out $(DEMO_OUT)
 
 test: $(VENV)/.installed-dev
-	MPLBACKEND=Agg $(BIN)/python -m pytest -q --durations=25
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --durations=25
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check src tests benchmarks
