@@ -12,6 +12,7 @@ straight on.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
@@ -478,6 +479,18 @@ class FormationCore(BatchedCore):
         if self.shielded:
             self.mask[idx] = self.shield_mask(self.x[idx], self.y[idx], self.phi[idx])
 
+    def branch(self, rows: NDArray[np.intp]) -> FormationCore:
+        """A core whose envs are copies of this one's envs ``rows`` (repeats allowed), in the same states and masks
+        (the map, rasters, lattice and fields are shared, not copied; no auto-reset): what a search simulates ahead
+        on without touching the episodes themselves (:func:`usvnav.planners.formation_search`)."""
+        rows = np.asarray(rows, np.intp)
+        sim = copy.copy(self)
+        sim.num_envs, sim.autoreset, sim.rng, sim.env_rngs = int(rows.size), False, np.random.default_rng(0), None
+        for name in ("x", "y", "phi", "steps", "mask"):
+            setattr(sim, name, getattr(self, name)[rows].copy())
+        sim.final_mask = sim.mask.copy()
+        return sim
+
     def _refresh_masks(self) -> None:
         if self.shielded:
             self.mask = self.shield_mask(self.x, self.y, self.phi)
@@ -778,8 +791,10 @@ class FormationCore(BatchedCore):
         return result
 
     def geodesic_px(self, x: FloatArray, y: FloatArray) -> FloatArray:
-        """Geodesic distance (px) from points to the goal area, read from the cell under each point."""
-        assert self._geodesic is not None
+        """Geodesic distance (px) from points to the goal area, read from the cell under each point (the field is
+        marched on first use where no reward term or observation needed it)."""
+        if self._geodesic is None:
+            self._geodesic = geodesic_lookup(self.grid, self.scenario)
         return cell_values(self._geodesic, x, y)
 
     def _progress(

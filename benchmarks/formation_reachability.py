@@ -1,0 +1,79 @@
+"""Can the flexible formation's task be solved at all under its shield? (docs/results/formation_reachability.md)
+
+Searches every joint action a scenario's shield allows from the scenario start (:func:`usvnav.planners.
+formation_search`: breadth first, states within 0.5 px merged, a beam of ``--width`` where a depth holds more) and
+reports the arrivals and those that solve the task as training judges it (:meth:`FormationCore.solves`). A
+*complete* search with no solving arrival proves that no policy under that shield solves the task from that
+start, however it is trained: the shield, not the learner, is then what to change. Usage::
+
+    python benchmarks/formation_reachability.py                                   # the flexible scenarios
+    python benchmarks/formation_reachability.py --scenarios fig14d --set shape_shield=off --set speed=20
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from typing import Any
+
+import numpy as np
+
+from usvnav.experiments.scenarios import scenario_config
+from usvnav.planners import formation_search
+
+FLEXIBLE = ("fig14a", "fig14b", "fig14c", "fig14d", "fig16", "fig17b")
+
+
+def _value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def reachability(name: str, settings: dict[str, Any], width: int) -> dict[str, Any]:
+    """The search from scenario ``name``'s start with its env settings changed by ``settings``."""
+    cfg = scenario_config(name)
+    cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, **settings))
+    core = cfg.make_core(cfg.load_grid(), 1, evaluation=True)
+    core.reset_envs(np.array([0]))
+    found = formation_search(core, width=width)
+    row: dict[str, Any] = {
+        "scenario": name,
+        "settings": ", ".join(f"{k}={v}" for k, v in settings.items()) or "the scenario's",
+        "search": "complete" if found.complete else f"beam of {width:,}",
+        "most states": max(found.states_per_depth, default=0),
+        "arrivals": len(found.arrivals),
+        "solving": len(found.solving),
+        "wall s": round(found.wall_s, 1),
+    }
+    if found.solving:
+        path = found.solving[0]
+        report = core.shape_report(path)
+        row["steps"] = len(path) - 1
+        row["clearance px"] = round(min(core.raster.path_clearance(path[:, k, :2]) for k in range(3)), 1)
+        row["in shape outside narrows"] = f"{report['fraction_in_shape_outside_narrows']:.0%}"
+    elif found.arrivals:
+        reports = [core.shape_report(p) for p in found.arrivals]
+        row["arrivals in shape"] = sum(r["arrives_in_shape"] for r in reports)
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenarios", default=",".join(FLEXIBLE))
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a FormationConfig setting")
+    ap.add_argument("--width", type=int, default=20_000, help="most states kept per depth")
+    args = ap.parse_args()
+    settings = {k: _value(v) for k, v in (s.split("=", 1) for s in args.set)}
+    rows = [reachability(name, settings, args.width) for name in args.scenarios.split(",")]
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    print("| " + " | ".join(keys) + " |")
+    print("|" + "---|" * len(keys))
+    for r in rows:
+        print("| " + " | ".join(str(r.get(k, "-")) for k in keys) + " |")
+
+
+if __name__ == "__main__":
+    main()
