@@ -236,6 +236,7 @@ def test_pettingzoo_view_assembles_the_joint_action():
         ("intermediate", 30.0, True),
         ("complex", 30.0, True),
         ("dense", 30.0, False),
+        ("dense", 20.0, False),  # the dense scenarios' speed (DENSE_SPEED)
         ("intermediate", 50.0, False),
         ("complex", 50.0, False),
     ],

@@ -41,6 +41,14 @@ radius of 286 px, over half the 500 px map: on the 3- and 5-obstacle maps no col
 rigid triangle at all (a breadth-first search over all heading sequences finds none, tests/test_formation.py),
 while at 30 px/step (radius 172 px) one does. The paper presets keep 50 px/step."""
 
+DENSE_SPEED = 20.0
+"""px/step of both formations on the dense map (Fig. 12(d), 14(d)). At 30 px/step (a 172 px turning radius
+between blobs about 100 px apart) no trajectory the flexible scenario's shield allows from the start arrives in
+shape: a complete search (``benchmarks/formation_reachability.py``) finds 90 arrivals, every one a column squeezed
+against the map edge in the goal's corner, the closest 0.5 px out of range; so no policy could learn it. At 20
+px/step (115 px) most of a 5,000-state beam's arrivals re-form and arrive in shape
+(docs/results/formation_reachability.md). The harbours use the same speed."""
+
 FLEXIBLE_PROGRESS = 0.005
 """Geodesic progress reward per px of the flexible-formation scenarios (0.1-0.15 per step at 20-30 px/step, below
 the -0.25 of one broken position rule)."""
@@ -74,13 +82,17 @@ FLEXIBLE_AIDS: dict[str, Any] = {"progress": FLEXIBLE_PROGRESS, "shield": FLEXIB
 
 
 def _formation(fig: int, letter: str, map_name: str, mode: str) -> NamedScenario:
-    settings: dict[str, Any] = {"map": map_name, "speed": FORMATION_SPEED, "mode": mode}
+    speed = DENSE_SPEED if map_name == "dense" else FORMATION_SPEED
+    settings: dict[str, Any] = {"map": map_name, "speed": speed, "mode": mode}
     if mode == "flexible":
         settings.update(FLEXIBLE_AIDS)
         if map_name in ("complex", "dense"):  # exploring starts where the scenario start alone did not train
             settings["random_start"] = True
         if map_name == "dense":
             settings["viability"] = NARROW_VIABILITY
+            # Fig. 14(d)'s rule (issue 13) asks arrival in shape and re-forming, not the share in shape between
+            # the blobs, where the followers may keep apart longer; the share is reported.
+            settings["min_in_shape_outside_narrows"] = 0.0
         else:  # on dense the margin closed the gaps the formation must thread (every greedy rollout collided)
             settings["shield_margin"] = PAPER_MAP_MARGIN
     return NamedScenario(
