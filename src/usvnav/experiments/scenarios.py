@@ -98,6 +98,9 @@ def _formation(fig: int, letter: str, map_name: str, mode: str) -> NamedScenario
             settings["min_in_shape_outside_narrows"] = 0.0
         else:  # on dense the margin closed the gaps the formation must thread (every greedy rollout collided)
             settings["shield_margin"] = PAPER_MAP_MARGIN[map_name]
+            # and a run solves only keeping it (the shield keeps it only where it has a choice: 14(b) seed 7 solved
+            # 4.6 px from land without this, 10.0 with it)
+            settings["solve_clearance_px"] = float(PAPER_MAP_MARGIN[map_name])
     return NamedScenario(
         f"fig{fig}{letter}", f"Fig. {fig}({letter})", "formation", f"formation, {mode} shape, map {map_name}", settings
     )
