@@ -14,22 +14,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from typing import Any
 
 import numpy as np
 
 from usvnav.experiments.scenarios import scenario_config
+from usvnav.experiments.sweep import parse_set
 from usvnav.planners import formation_search
 
 FLEXIBLE = ("fig14a", "fig14b", "fig14c", "fig14d", "fig16", "fig17b")
-
-
-def _value(text: str) -> Any:
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
 
 
 def reachability(name: str, settings: dict[str, Any], width: int) -> dict[str, Any]:
@@ -66,7 +59,12 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a FormationConfig setting")
     ap.add_argument("--width", type=int, default=20_000, help="most states kept per depth")
     args = ap.parse_args()
-    settings = {k: _value(v) for k, v in (s.split("=", 1) for s in args.set)}
+    settings = {}
+    for text in args.set:
+        key, values = parse_set(text)
+        if len(values) != 1:
+            ap.error(f"--set {text!r}: one value per setting")
+        settings[key] = values[0]
     rows = [reachability(name, settings, args.width) for name in args.scenarios.split(",")]
     keys = list(dict.fromkeys(k for r in rows for k in r))
     print("| " + " | ".join(keys) + " |")

@@ -23,7 +23,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
+from usvnav.envs.formation import JOINT_TABLE, N_JOINT, VESSEL_ACTIONS_RAD
 from usvnav.envs.kinematics import wrap_angle
+from usvnav.envs.shape import pair_distances, range_error
 from usvnav.maps.currents import zermelo_uniform
 from usvnav.maps.geodesic import blocked_with_margin, geodesic_field
 from usvnav.maps.geometry import CollisionRaster, in_box
@@ -669,9 +671,6 @@ def formation_search(
     no longer ``complete``. Stops when no state is left, at the episode's length, or (``stop_at_solve``) at the
     first depth with a solving arrival. What it answers: whether the task, with this shield, can be solved from
     this start at all, which no amount of learning can change."""
-    from usvnav.envs.formation import JOINT_TABLE, N_JOINT, VESSEL_ACTIONS_RAD
-    from usvnav.envs.shape import pair_distances, range_error
-
     tick = time.perf_counter()
     lo, hi = core.pair_ranges
     cur = core.branch(np.zeros(1, np.intp))

@@ -8,6 +8,7 @@ physics and the rewards; the trainers, the Gymnasium vector env and the PettingZ
 
 from __future__ import annotations
 
+import copy
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -150,6 +151,18 @@ class BatchedCore:
         """A core whose envs are copies of this one's envs ``rows``, for simulating ahead (the lookahead of
         :func:`usvnav.rollout.greedy_paths`); cores that cannot branch say so."""
         raise NotImplementedError(f"a lookahead needs a core that branches (the generalist's), not {self.kind!r}")
+
+    def _branched(self, rows: NDArray[np.intp], per_env: tuple[str, ...]) -> Any:
+        """A shallow copy of this core holding the envs ``rows`` (repeats allowed) of each array named in
+        ``per_env`` (first axis per env), with its own masks, generator and no auto-reset: what :meth:`branch`
+        returns (the map, rasters and tables are shared, not copied)."""
+        rows = np.asarray(rows, np.intp)
+        sim = copy.copy(self)
+        sim.num_envs, sim.autoreset, sim.rng, sim.env_rngs = int(rows.size), False, np.random.default_rng(0), None
+        for name in per_env:
+            setattr(sim, name, getattr(self, name)[rows].copy())
+        sim.final_mask = sim.mask.copy()
+        return sim
 
     @classmethod
     def build(

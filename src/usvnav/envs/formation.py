@@ -12,7 +12,6 @@ straight on.
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
@@ -483,12 +482,7 @@ class FormationCore(BatchedCore):
         """A core whose envs are copies of this one's envs ``rows`` (repeats allowed), in the same states and masks
         (the map, rasters, lattice and fields are shared, not copied; no auto-reset): what a search simulates ahead
         on without touching the episodes themselves (:func:`usvnav.planners.formation_search`)."""
-        rows = np.asarray(rows, np.intp)
-        sim = copy.copy(self)
-        sim.num_envs, sim.autoreset, sim.rng, sim.env_rngs = int(rows.size), False, np.random.default_rng(0), None
-        for name in ("x", "y", "phi", "steps", "mask"):
-            setattr(sim, name, getattr(self, name)[rows].copy())
-        sim.final_mask = sim.mask.copy()
+        sim: FormationCore = self._branched(rows, ("x", "y", "phi", "steps", "mask"))
         return sim
 
     def _refresh_masks(self) -> None:

@@ -25,7 +25,6 @@ capped at +-2 step lengths), and ``step_cost`` every step.
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal
@@ -368,12 +367,9 @@ class GeneralistCore(BatchedCore):
         """A core whose envs are copies of this one's envs ``rows`` (repeats allowed), in the same states, on the
         same maps and missions (the atlas, rasters and pool are shared, not copied; no auto-reset): what a planner
         simulates ahead on without touching the episodes themselves."""
-        sim = copy.copy(self)
-        sim.num_envs, sim.autoreset, sim.rng, sim.env_rngs = int(rows.size), False, np.random.default_rng(0), None
-        for name in ("x", "y", "phi", "entry", "prev_action", "to_go", "speed", "steps", "mask", "_reach"):
-            setattr(sim, name, getattr(self, name)[rows].copy())
+        per_env = ("x", "y", "phi", "entry", "prev_action", "to_go", "speed", "steps", "mask", "_reach")
+        sim: GeneralistCore = self._branched(rows, per_env)
         sim._sensed = self._sensed[:, rows].copy()
-        sim.final_mask = sim.mask.copy()
         return sim
 
     def state_arrays(self) -> dict[str, NDArray[np.generic]]:
