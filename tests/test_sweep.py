@@ -258,3 +258,7 @@ def test_a_running_trial_is_one_line_read_off_its_metrics(tmp_path):
     rows = [f"{i},5,1.0,{int(i > 150)},0,0.01" for i in range(1, 201)]  # the last 100: 50 arrived
     (tmp_path / "metrics.csv").write_text("episode,steps,return,success,collision,wall_s\n" + "\n".join(rows) + "\n")
     assert _running_line(t, tmp_path) == "  fig10c lr=0.001 seed 4: 200 episodes, success 50%"
+    # read while the trial appends: a row cut short is not counted (it used to raise and stop the sweep)
+    with (tmp_path / "metrics.csv").open("a") as f:
+        f.write("201,5")
+    assert _running_line(t, tmp_path) == "  fig10c lr=0.001 seed 4: 200 episodes, success 50%"

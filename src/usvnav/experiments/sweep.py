@@ -409,15 +409,19 @@ class _Progress:
 
 def _running_line(trial: Trial, run: Path) -> str | None:
     """``scenario settings seed S: N episodes, success P%`` (over the last 100 rows of its metrics), or None
-    before the trial has written any."""
+    before the trial has written any. The file is read while the trial appends to it: only whole rows count (a
+    row cut short by the read would have raised and stopped the sweep)."""
     try:
         with (run / runs.METRICS).open("rb") as f:
             f.seek(0, os.SEEK_END)
             f.seek(max(0, f.tell() - 8192))
-            tail = f.read().decode(errors="replace").splitlines()[1:]
+            chunk = f.read().decode(errors="replace")
     except OSError:
         return None
-    rows = [r.split(",") for r in tail[-100:] if r and r[0].isdigit()]
+    # the first line may start mid-row, the last end mid-row (not yet terminated)
+    tail = chunk.split("\n")[1:-1]
+    rows = [r.split(",") for r in tail if r[:1].isdigit()]
+    rows = [r for r in rows if len(r) == len(runs.METRICS_COLUMNS)][-100:]
     if not rows:
         return None
     success = np.mean([r[3] == "1" for r in rows])
