@@ -8,6 +8,11 @@ start, however it is trained: the shield, not the learner, is then what to chang
 
     python benchmarks/formation_reachability.py                                   # the flexible scenarios
     python benchmarks/formation_reachability.py --scenarios fig14d --set shape_shield=off --set speed=20
+    python benchmarks/formation_reachability.py --scenarios fig17a,fig17b --set shield=3 --every-depth
+
+``--every-depth`` searches on past the first solving depth (to the episode's length), so "least leader turns"
+is the smallest heading-change sum of the leader over every solving arrival found, not only the shortest ones:
+what the straightest route under that shield turns (Fig. 17's clause).
 """
 
 from __future__ import annotations
@@ -20,18 +25,24 @@ import numpy as np
 
 from usvnav.experiments.scenarios import scenario_config
 from usvnav.experiments.sweep import parse_set
+from usvnav.metrics import path_metrics
 from usvnav.planners import formation_search
 
 FLEXIBLE = ("fig14a", "fig14b", "fig14c", "fig14d", "fig16", "fig17b")
 
 
-def reachability(name: str, settings: dict[str, Any], width: int) -> dict[str, Any]:
+def leader_turns_deg(core: Any, path: np.ndarray) -> float:
+    """The leader's heading-change sum along a search path (the metric ``usvnav eval`` reports)."""
+    return float(path_metrics(core.grid, path[:, 0, :], core.raster)["heading_change_sum_deg"])
+
+
+def reachability(name: str, settings: dict[str, Any], width: int, every_depth: bool = False) -> dict[str, Any]:
     """The search from scenario ``name``'s start with its env settings changed by ``settings``."""
     cfg = scenario_config(name)
     cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, **settings))
     core = cfg.make_core(cfg.load_grid(), 1, evaluation=True)
     core.reset_envs(np.array([0]))
-    found = formation_search(core, width=width)
+    found = formation_search(core, width=width, stop_at_solve=not every_depth)
     row: dict[str, Any] = {
         "scenario": name,
         "settings": ", ".join(f"{k}={v}" for k, v in settings.items()) or "the scenario's",
@@ -46,7 +57,9 @@ def reachability(name: str, settings: dict[str, Any], width: int) -> dict[str, A
         report = core.shape_report(path)
         row["steps"] = len(path) - 1
         row["clearance px"] = round(min(core.raster.path_clearance(path[:, k, :2]) for k in range(3)), 1)
-        row["in shape outside narrows"] = f"{report['fraction_in_shape_outside_narrows']:.0%}"
+        share = report["fraction_in_shape_outside_narrows"]
+        row["in shape outside narrows"] = "-" if share is None else f"{share:.0%}"
+        row["least leader turns deg"] = round(min(leader_turns_deg(core, p) for p in found.solving))
     elif found.arrivals:
         reports = [core.shape_report(p) for p in found.arrivals]
         row["arrivals in shape"] = sum(r["arrives_in_shape"] for r in reports)
@@ -58,6 +71,7 @@ def main() -> None:
     ap.add_argument("--scenarios", default=",".join(FLEXIBLE))
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a FormationConfig setting")
     ap.add_argument("--width", type=int, default=20_000, help="most states kept per depth")
+    ap.add_argument("--every-depth", action="store_true", help="search on past the first solving depth")
     args = ap.parse_args()
     settings = {}
     for text in args.set:
@@ -65,7 +79,7 @@ def main() -> None:
         if len(values) != 1:
             ap.error(f"--set {text!r}: one value per setting")
         settings[key] = values[0]
-    rows = [reachability(name, settings, args.width) for name in args.scenarios.split(",")]
+    rows = [reachability(name, settings, args.width, args.every_depth) for name in args.scenarios.split(",")]
     keys = list(dict.fromkeys(k for r in rows for k in r))
     print("| " + " | ".join(keys) + " |")
     print("|" + "---|" * len(keys))
