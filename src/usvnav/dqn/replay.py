@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,8 +13,8 @@ class Batch(NamedTuple):
     episode is not terminal and its TD target still bootstraps."""
 
     obs: NDArray[np.float32]
-    action: NDArray[np.int64] | NDArray[np.float32]
-    """(B,) action indices, or (B, action_dim) continuous actions."""
+    action: NDArray[Any]
+    """(B,) int64 action indices, or (B, action_dim) float32 continuous actions (the memory's dtype)."""
     reward: NDArray[np.float32]
     next_obs: NDArray[np.float32]
     terminated: NDArray[np.float32]
@@ -67,7 +67,7 @@ class ReplayMemory:
     def add(
         self,
         obs: NDArray[np.float32],
-        action: NDArray[np.integer] | NDArray[np.floating],
+        action: NDArray[Any],
         reward: NDArray[np.floating],
         next_obs: NDArray[np.float32],
         terminated: NDArray[np.bool_],
