@@ -86,6 +86,14 @@ def test_every_flexible_scenario_has_the_shape_aids_and_the_paper_mdp_has_none()
     assert r.shape_nominal == r.shape_error == r.clearance == r.arrival_in_shape == r.progress == 0.0
 
 
+def test_every_paper_map_flexible_scenario_keeps_and_asks_at_least_3_px_from_land():
+    # issue 13: Fig. 14's larger safety margin, at least 3 px on every paper map (the harbours ask none)
+    for name in ("fig14a", "fig14b", "fig14c", "fig14d"):
+        env = scenario_config(name).env
+        assert env.shield_margin >= 3 and env.solve_clearance_px == env.shield_margin, name
+    assert scenario_config("fig16").env.shield_margin == scenario_config("fig16").env.solve_clearance_px == 0
+
+
 def test_flat_legacy_config_with_an_epsilon_schedule_is_refused():
     flat = json.loads((Path(__file__).parent / "data/legacy_runs/single-fig10a/config.json").read_text())
     assert TrainConfig.from_json(flat).env.speed == 30.0

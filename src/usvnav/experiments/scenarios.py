@@ -74,12 +74,13 @@ unless none is safe; out of shape, at least 5 px of range error closed a step wh
 the leader's frame in the observation, a graded pull towards the start triangle's pair distances (-0.5 per unit of
 summed error, each pair's error a fraction of its range's maximum), +10 for arriving in shape, and a learning rate
 of 0.003 (at 0.01 the greedy policy kept and lost the shape from one evaluation to the next)."""
-PAPER_MAP_MARGIN: dict[str, int] = {"simple": 10, "intermediate": 10, "complex": 3}
+PAPER_MAP_MARGIN: dict[str, int] = {"simple": 10, "intermediate": 10, "complex": 3, "dense": 3}
 """px of land the shield keeps clear on the paper's maps, where Fig. 14 asks a larger safety margin than the fixed
-shape's: the fixed triangle starts 10 px from the map edge, so where the water allows, 10 px (on the 1- and
-3-obstacle maps every seed then keeps 10.0 px, session 17); on the 5-obstacle map 10 px left the shield without a
-choice in the gaps (1.6 px on seed 1), so 3 px there. Not on dense (a 3 px margin closes every route:
-``benchmarks/formation_reachability.py``) nor the harbours (Portsmouth's route passes 2 px from land)."""
+shape's and at least 3 px: the fixed triangle starts 10 px from the map edge, so where the water allows, 10 px (on
+the 1- and 3-obstacle maps every seed then keeps 10.0 px, session 17); on the 5-obstacle map 10 px left the shield
+without a choice in the gaps (1.6 px on seed 1), so 3 px there, and on the dense map (without a margin every seed
+ran 0.7-0.9 px from the map edge; with 3 px, 3.3-4.0 px, session 18). Not on the harbours (Portsmouth's route
+passes 2 px from land)."""
 FLEXIBLE_AIDS: dict[str, Any] = {"progress": FLEXIBLE_PROGRESS, "shield": FLEXIBLE_SHIELD, **FLEXIBLE_SHAPE}
 """Every flexible scenario's additions to the paper's MDP and learner."""
 
@@ -96,11 +97,10 @@ def _formation(fig: int, letter: str, map_name: str, mode: str) -> NamedScenario
             # Fig. 14(d)'s rule (issue 13) asks arrival in shape and re-forming, not the share in shape between
             # the blobs, where the followers may keep apart longer; the share is reported.
             settings["min_in_shape_outside_narrows"] = 0.0
-        else:  # on dense the margin closed the gaps the formation must thread (every greedy rollout collided)
-            settings["shield_margin"] = PAPER_MAP_MARGIN[map_name]
-            # and a run solves only keeping it (the shield keeps it only where it has a choice: 14(b) seed 7 solved
-            # 4.6 px from land without this, 10.0 with it)
-            settings["solve_clearance_px"] = float(PAPER_MAP_MARGIN[map_name])
+        settings["shield_margin"] = PAPER_MAP_MARGIN[map_name]
+        # and a run solves only keeping it (the shield keeps it only where it has a choice: 14(b) seed 7 solved
+        # 4.6 px from land without this, 10.0 with it)
+        settings["solve_clearance_px"] = float(PAPER_MAP_MARGIN[map_name])
     return NamedScenario(
         f"fig{fig}{letter}", f"Fig. {fig}({letter})", "formation", f"formation, {mode} shape, map {map_name}", settings
     )
