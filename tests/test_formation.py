@@ -590,3 +590,29 @@ def test_random_start_share_starts_the_rest_at_the_scenario_start(share):
         assert at_start.all() == (share == 0.0) and at_start.any() == (share == 0.0)
     else:
         assert 0.35 < at_start.mean() < 0.65
+
+
+def test_a_robust_lattice_keeps_its_promise_for_every_pose_of_a_cell_not_only_its_centre():
+    # The coupled shield needs: a pose the table rates k steps afloat has a turn whose real next pose is rated at
+    # least k - 1. Poses drawn anywhere in their cells on `dense` (20 px/step, 3 px cells): the centre-only table
+    # breaks it (what let shielded formations collide, docs/results/shield_invariant.md), the robust one never.
+    from usvnav.envs.kinematics import advance
+    from usvnav.envs.viability import TURNS_BINS, ViabilityTable
+
+    grid = named_map("dense")
+    rng = np.random.default_rng(3)
+    broken = {}
+    for robust in (False, True):
+        table = ViabilityTable(grid, grid.scenario, 20.0, 10, cell=3.0, inflate=3, robust=robust)
+        hb, iy, ix = np.nonzero(table.survive > 0)
+        pick = rng.choice(hb.size, 20_000)
+        x = (ix[pick] + rng.uniform(0.0, 1.0, pick.size)) * table.cell
+        y = (iy[pick] + rng.uniform(0.0, 1.0, pick.size)) * table.cell
+        phi = table.offset + np.deg2rad(10.0) * hb[pick]
+        rated = table.survival(x, y, phi)
+        nx, ny, nphi = advance(
+            x[:, None], y[:, None], phi[:, None], np.deg2rad(10.0) * np.array(TURNS_BINS)[None, :], 20.0
+        )
+        best = table.survival(nx, ny, nphi).max(axis=1)
+        broken[robust] = int((best < rated - 1).sum())
+    assert broken[False] > 0 and broken[True] == 0, broken

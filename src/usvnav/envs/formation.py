@@ -229,6 +229,13 @@ class FormationConfig:
     """Cell size (px) of the viability lattice; land is inflated by ``max(2, ceil(cell))`` px for it. A finer
     lattice builds slower and sits closer to the exact reach of a pose, the lattice being consistent at cell
     centres only (build times and their effect: docs/results/shield_random_policy.txt)."""
+    viability_robust: bool = False
+    """With ``viability``: each lattice state's successor is every cell a pose anywhere in its cell can reach (the
+    worst of up to 2 x 2), not only the cell its centre reaches, so the shield's condition holds for real poses, not
+    only cell centres: from a pose that meets it some joint action keeps it. Off (the default): centres only, which
+    in narrow water lets a pose the table rated 25 steps afloat reach one with no clear step (a shielded random
+    policy on dense arrives 12 of 256 times, with this 189; docs/results/shield_invariant.md). More conservative: at
+    ``viability_cell`` 3 it closes the Portsmouth entrance (1.5 keeps it open)."""
     random_start: bool = False
     """Exploring starts: each episode puts the leader on a random water cell 10 px clear of land and connected to
     the goal, the followers at their usual offsets (their cells also in that pool), all three heading down the
@@ -375,7 +382,12 @@ class FormationCore(BatchedCore):
         self._turning: ViabilityTable | None = None
         if self.config.viability or self.config.progress_metric == "turning":
             table = ViabilityTable.build(
-                grid, self.scenario, self.config.speed, self.config.viability, self.config.viability_cell
+                grid,
+                self.scenario,
+                self.config.speed,
+                self.config.viability,
+                self.config.viability_cell,
+                self.config.viability_robust,
             )
             self._viability = table if self.config.viability else None
             self._turning = table if self.config.progress_metric == "turning" else None

@@ -52,8 +52,10 @@ class ViabilityTable:
         horizon: int,
         cell: float = 3.0,
         inflate: int = 3,
+        robust: bool = False,
     ) -> None:
         self.cell = float(cell)
+        self.robust = bool(robust)
         self.horizon = int(horizon)
         self.offset = math.remainder(scenario.start[2], math.radians(10.0))
         h, w = grid.occ.shape
@@ -67,20 +69,27 @@ class ViabilityTable:
         n_cells = px.size
         free = ~raster.point_blocked(px, py)
         goal = in_box(px, py, scenario.goal[0], scenario.goal[1], scenario.goal_half)
-        # The successor of a cell moving with heading bin hb1 (whatever bin it turned from): its lattice index,
-        # -1 when the segment is blocked or leaves the map. One segment test per free cell and heading.
+        # The successor of a cell moving with heading bin hb1 (whatever bin it turned from): the cell of the
+        # centre's end point; with ``robust``, every cell a pose anywhere in the cell can end in (up to half a
+        # cell either way of that point: up to 2 x 2 cells), a state's value then the worst of theirs, so the
+        # table holds for every pose of a cell, not only its centre. -1 when the segment is blocked or a cell is
+        # off the map. One segment test per free cell and heading.
+        half = 0.5 * cell - 1e-9
+        corners = ((-half, -half), (-half, half), (half, -half), (half, half)) if robust else ((0.0, 0.0),)
         on_water = np.flatnonzero(free)
-        succ = np.full((N_HEADINGS, n_cells), -1, np.int32)
+        succ = np.full((N_HEADINGS, len(corners), n_cells), -1, np.int32)
         sx, sy = px[on_water], py[on_water]
         for hb1 in range(N_HEADINGS):
             phi = self._angle(hb1)
             ex, ey, _ = advance(sx, sy, np.full_like(sx, phi), 0.0, speed)
-            ix, iy = np.floor(ex / cell).astype(np.int64), np.floor(ey / cell).astype(np.int64)
-            ok = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny) & ~raster.segment_blocked(sx, sy, ex, ey)
-            succ[hb1, on_water[ok]] = hb1 * n_cells + iy[ok] * self.nx + ix[ok]
-        nxt = np.stack([np.roll(succ, -turn, axis=0) for turn in TURNS_BINS], axis=1)  # (hb, action, cell)
+            clear = ~raster.segment_blocked(sx, sy, ex, ey)
+            for corner, (ox, oy) in enumerate(corners):
+                ix, iy = np.floor((ex + ox) / cell).astype(np.int64), np.floor((ey + oy) / cell).astype(np.int64)
+                ok = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny) & clear
+                succ[hb1, corner, on_water[ok]] = hb1 * n_cells + iy[ok] * self.nx + ix[ok]
+        nxt = np.stack([np.roll(succ, -turn, axis=0) for turn in TURNS_BINS], axis=1)  # (hb, action, corner, cell)
         refuge = np.tile(goal & free, N_HEADINGS)
-        flat_next = nxt.transpose(1, 0, 2).reshape(3, -1)  # (action, state)
+        flat_next = nxt.transpose(1, 2, 0, 3).reshape(3, len(corners), -1)  # (action, corner, state)
         self._free, self._refuge, self._next = np.tile(free, N_HEADINGS), refuge, flat_next
         viable = self._free.copy()
         self._steps: NDArray[np.int16] | None = None
@@ -88,8 +97,8 @@ class ViabilityTable:
         survive = np.zeros(afloat.size, np.uint8)
         for k in range(1, self.horizon + 1):
             padded = np.append(viable, False)  # index -1 -> False
-            viable = refuge | (self._free & padded[flat_next].any(axis=0))
-            afloat = self._free & np.append(afloat, False)[flat_next].any(axis=0)
+            viable = refuge | (self._free & padded[flat_next].all(axis=1).any(axis=0))
+            afloat = self._free & np.append(afloat, False)[flat_next].all(axis=1).any(axis=0)
             survive[afloat] = k
         self.table = viable.reshape(N_HEADINGS, self.ny, self.nx)
         self.survive = survive.reshape(N_HEADINGS, self.ny, self.nx)
@@ -102,7 +111,7 @@ class ViabilityTable:
         if self._steps is None:
             t = np.where(self._refuge, 0, MAX_STEPS).astype(np.int16)
             for _ in range(MAX_STEPS):
-                best = np.append(t, np.int16(MAX_STEPS))[self._next].min(axis=0) + np.int16(1)
+                best = np.append(t, np.int16(MAX_STEPS))[self._next].max(axis=1).min(axis=0) + np.int16(1)
                 new = np.where(self._refuge, 0, np.where(self._free, np.minimum(best, MAX_STEPS), MAX_STEPS))
                 new = new.astype(np.int16)
                 if np.array_equal(new, t):
@@ -149,11 +158,13 @@ class ViabilityTable:
         return out
 
     @staticmethod
-    def build(grid: OccupancyGrid, scenario: Scenario, speed: float, horizon: int, cell: float = 3.0) -> ViabilityTable:
-        """One table per (map, mission, speed, horizon, cell), shared by every core built on them; land is
+    def build(
+        grid: OccupancyGrid, scenario: Scenario, speed: float, horizon: int, cell: float = 3.0, robust: bool = False
+    ) -> ViabilityTable:
+        """One table per (map, mission, speed, horizon, cell, robust), shared by every core built on them; land is
         inflated by ``max(2, ceil(cell))`` px (a pose's offset from its cell centre, and a margin)."""
-        key = (*scenario.start, *scenario.goal, scenario.goal_half, float(speed), float(horizon), float(cell))
+        key = (*scenario.start, *scenario.goal, scenario.goal_half, float(speed), float(horizon), float(cell), robust)
         per_grid = _TABLES.setdefault(grid, {})
         if key not in per_grid:
-            per_grid[key] = ViabilityTable(grid, scenario, speed, horizon, cell, max(2, math.ceil(cell)))
+            per_grid[key] = ViabilityTable(grid, scenario, speed, horizon, cell, max(2, math.ceil(cell)), robust)
         return per_grid[key]
