@@ -55,7 +55,6 @@ class ViabilityTable:
         robust: bool = False,
     ) -> None:
         self.cell = float(cell)
-        self.robust = bool(robust)
         self.horizon = int(horizon)
         self.offset = math.remainder(scenario.start[2], math.radians(10.0))
         h, w = grid.occ.shape
