@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from usvnav.envs.gym import make_formation_core
+from usvnav.envs.shape import reform_report
 from usvnav.maps import OccupancyGrid, Scenario
 from usvnav.metrics import formation_metrics
 
@@ -29,7 +30,7 @@ def path_east(n, f2_out=(), f2_y=170.0):
 def test_an_unforced_deformation_counts_from_its_start():
     core = core_on(np.zeros((200, 400), bool))
     r = formation_metrics(path_east(12, f2_out={3, 4, 5}), core)["reform"]
-    assert r["deformations"] == [{"start": 3, "end": 5, "cause": "none", "steps_to_reform": 3}]
+    assert r["deformations"] == [{"start": 3, "end": 5, "cause": "none", "land_between": False, "steps_to_reform": 3}]
     assert r["arrives_in_shape"] and r["re_formed"]
     assert r["fraction_in_shape_outside_narrows"] == 9 / 12
     assert abs(r["max_pair_distance_px"] - np.hypot(20.0, 80.0)) < 1e-9  # follower 1 to the displaced follower 2
@@ -43,14 +44,32 @@ def test_land_between_vessels_is_a_cause_and_the_count_starts_once_it_is_behind(
     core = core_on(occ)
     r = formation_metrics(path_east(14, f2_out={6, 7, 8, 9}, f2_y=160.0), core)["reform"]
     # The cause is behind from pose 8; in shape again at pose 10: 2 steps.
-    assert r["deformations"] == [{"start": 6, "end": 9, "cause": "land between vessels", "steps_to_reform": 2}]
+    assert r["deformations"] == [
+        {"start": 6, "end": 9, "cause": "land between vessels", "land_between": True, "steps_to_reform": 2}
+    ]
     assert r["re_formed"]
+
+
+def test_a_split_inside_the_narrows_is_labelled_narrows_and_still_a_split():
+    # Fig. 14(c)/(d): the gap between two obstacles is the narrows, and the vessels pass on either side of one
+    lo, hi = np.array([20.0, 20.0, 30.0]), np.array([45.0, 45.0, 65.0])
+    path = path_east(12, f2_out={3, 4, 5, 6})
+    narrows, blocked = np.zeros(12, bool), np.zeros(12, bool)
+    narrows[2:6], blocked[4:6] = True, True
+    r = reform_report(path, lo, hi, narrows, blocked)
+    # both causes last to pose 5: behind from pose 6, in shape again at pose 7
+    assert r["deformations"] == [{"start": 3, "end": 6, "cause": "narrows", "land_between": True, "steps_to_reform": 1}]
+    blocked[:] = False
+    r = reform_report(path, lo, hi, narrows, blocked)
+    assert r["deformations"][0]["land_between"] is False and r["deformations"][0]["steps_to_reform"] == 1
 
 
 def test_a_formation_still_apart_at_the_end_never_re_formed():
     core = core_on(np.zeros((200, 400), bool))
     r = formation_metrics(path_east(10, f2_out={2, 3, 4, 5, 6, 7, 8, 9}), core)["reform"]
-    assert r["deformations"] == [{"start": 2, "end": 9, "cause": "none", "steps_to_reform": None}]
+    assert r["deformations"] == [
+        {"start": 2, "end": 9, "cause": "none", "land_between": False, "steps_to_reform": None}
+    ]
     assert not r["arrives_in_shape"] and not r["re_formed"]
 
 

@@ -61,6 +61,17 @@ def test_all_clauses_hold_matches(name):
         ("fig16", {"reform": {"keeps_together": False}}, "no pair ever further apart"),
         ("fig17b", {"reform": {"fraction_in_shape_outside_narrows": 0.7}}, "on >= 80% of the steps"),
         ("fig14c", {"reform": {"deformations": []}}, "splits around an obstacle"),
+        (
+            "fig14d",
+            {
+                "reform": {
+                    "deformations": [
+                        {"start": 3, "end": 5, "cause": "narrows", "land_between": False, "steps_to_reform": 2}
+                    ]
+                }
+            },
+            "splits around an obstacle",
+        ),  # fmt: skip
         ("fig14d", {"min_clearance_px": 1.0}, "clearance at least 3 px"),
         ("fig16", {"narrows": {"pair_min_max_inside_px": {"follower_1-follower_2": [31.0, 50.0]}}}, "shrinks"),
         ("fig16", {"narrows": {"steps_inside": 0}}, "passes the narrows"),
@@ -71,6 +82,13 @@ def test_each_failing_clause_is_named(name, change, clause):
     verdict = _verdict(name, result(**copy.deepcopy(change)), RESULTS)
     assert verdict.startswith("falls short: ") and clause in verdict
     assert verdict.count(";") == 0  # only that clause fails
+
+
+def test_a_split_in_the_narrows_counts_as_a_split():
+    narrows_split = {"start": 3, "end": 5, "cause": "narrows", "land_between": True, "steps_to_reform": 2}
+    for name in ("fig14c", "fig14d"):
+        held = dict(clauses(name, result(reform={"deformations": [narrows_split]}), RESULTS))
+        assert held["splits around an obstacle (land between vessels)"], name
 
 
 def test_no_arrival_fails_the_arrival_clause_and_fixed_dense_must_fail():

@@ -79,8 +79,11 @@ def reform_report(
     A *deformation* is a maximal run of poses out of shape. Its *cause* at a pose is the narrows, or land between
     two vessels; the cause is *behind* after the last pose of the run at which one holds (a run without a cause
     counts from its start). It *re-forms* when the formation is in shape within :data:`REFORM_STEPS` steps of that
-    (never, if the run lasts to the end). ``re_formed``: every deformation re-forms and the formation arrives in
-    shape; ``keeps_together``: no pair ever further apart than :data:`MAX_SPREAD` x D3 max."""
+    (never, if the run lasts to the end). Its ``cause`` label says "narrows" if the leader is in the narrows at
+    any of its poses, else "land between vessels" if that holds at one, else "none"; ``land_between`` whether
+    land lies between two vessels at any of its poses (a split round an obstacle, inside the narrows too).
+    ``re_formed``: every deformation re-forms and the formation arrives in shape; ``keeps_together``: no pair ever
+    further apart than :data:`MAX_SPREAD` x D3 max."""
     d = pair_distances(path[:, :, 0], path[:, :, 1])
     shape: BoolArray = np.asarray((range_error(d, lo, hi) == 0.0).all(axis=1), bool)
     events: list[dict[str, Any]] = []
@@ -95,7 +98,10 @@ def reform_report(
         if caused:
             cause = "narrows" if narrows[t0 : t1 + 1].any() else "land between vessels"
         reform_steps.append(None if back is None else back - behind)
-        events.append({"start": t0, "end": t1, "cause": cause, "steps_to_reform": reform_steps[-1]})
+        split = bool(blocked[t0 : t1 + 1].any())  # land between two vessels somewhere in it, narrows or not
+        events.append(
+            {"start": t0, "end": t1, "cause": cause, "land_between": split, "steps_to_reform": reform_steps[-1]}
+        )
     outside = ~narrows
     spread = float(d.max())
     return {

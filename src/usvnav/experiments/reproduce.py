@@ -192,9 +192,11 @@ def clauses(name: str, r: dict[str, Any], results: dict[str, dict[str, Any]]) ->
         out += [("clearance at least the fixed shape's", not fixed_ok or safer)]
     if name.startswith("fig14"):  # a paper map
         out += [(f"clearance at least {MIN_CLEARANCE_PX:g} px", m["min_clearance_px"] >= MIN_CLEARANCE_PX)]
-    causes = [e["cause"] for e in reform.get("deformations", [])]
+    # a split: land between two vessels during a deformation, whatever its label (a gap between obstacles is often
+    # also the narrows; eval.json files written before the flag existed have only the label)
+    splits = [e.get("land_between", e["cause"] == "land between vessels") for e in reform.get("deformations", [])]
     if name in ("fig14c", "fig14d"):
-        out.append(("splits around an obstacle (land between vessels)", "land between vessels" in causes))
+        out.append(("splits around an obstacle (land between vessels)", any(splits)))
         if name == "fig14d":
             out.append(("the fixed shape collides on this map", not fixed_ok))
     if name == "fig16":
