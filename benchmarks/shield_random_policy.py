@@ -8,6 +8,11 @@ narrows: :meth:`FormationCore.solves`), with the mean fraction of poses in shape
     python benchmarks/shield_random_policy.py                    # dense at 30 px/step, portsmouth at 20
     python benchmarks/shield_random_policy.py --maps simple:30 --episodes 512
     python benchmarks/shield_random_policy.py --scenarios fig14a,fig14b,fig14c,fig14d,fig16,fig17b   # own aids
+    python benchmarks/shield_random_policy.py --scenarios fig14b,fig14c --algo sac   # SAC's aids, continuous
+
+``--algo sac``: each scenario under SAC's aids (``scenario_config(name, algo="sac")``), and the random policy is
+continuous, as SAC acts: each vessel's turn uniform in its limit, passed through the continuous shield
+(``FormationCore.shield_turns``, via ``step_continuous``).
 """
 
 from __future__ import annotations
@@ -43,16 +48,20 @@ def random_shielded(map_name: str, speed: float, episodes: int, seed: int, **shi
     return random_rollouts(FormationCore, load_map(map_name), cfg, episodes, seed)
 
 
-def random_scenario(name: str, episodes: int, seed: int) -> dict[str, float]:
-    """A random policy under a named scenario's own aids (its shield, shape shield, margin, lattice)."""
-    cfg = scenario_config(name)
+def random_scenario(name: str, episodes: int, seed: int, algo: str = "dqn") -> dict[str, float]:
+    """A random policy under a named scenario's own aids (its shield, shape shield, margin, lattice) for the
+    learner ``algo`` ("sac": uniform continuous turns through the continuous shield)."""
+    cfg = scenario_config(name, algo=algo)
     core = cfg.make_core(cfg.load_grid(), episodes, evaluation=True)
     assert isinstance(core, FormationCore)
-    return random_rollouts(lambda *_args, **_kw: core, None, None, episodes, seed)
+    return random_rollouts(lambda *_args, **_kw: core, None, None, episodes, seed, continuous=algo == "sac")
 
 
-def random_rollouts(make: Any, grid: Any, cfg: Any, episodes: int, seed: int) -> dict[str, float]:
-    """Uniformly random allowed joint actions from the scenario start; every criterion of the flexible shape."""
+def random_rollouts(
+    make: Any, grid: Any, cfg: Any, episodes: int, seed: int, continuous: bool = False
+) -> dict[str, float]:
+    """Uniformly random allowed joint actions from the scenario start (``continuous``: uniform turns in the
+    limits, which the continuous shield passes or replaces); every criterion of the flexible shape."""
     t0 = time.perf_counter()
     core = make(grid, episodes, cfg, autoreset=False)
     core.reset_envs(np.arange(episodes))  # the first mask also fills the lattice's steps-to-go
@@ -64,9 +73,11 @@ def random_rollouts(make: Any, grid: Any, cfg: Any, episodes: int, seed: int) ->
     ended = np.full(episodes, core.config.max_steps)
     poses = [np.stack([core.x, core.y, core.phi], axis=-1)]
     for t in range(core.config.max_steps):
-        # argmax of uniform noise over the allowed actions = a uniform choice among them, row by row
-        actions = np.argmax(rng.random(core.mask.shape) * core.mask, axis=1)
-        out = core.step(actions)
+        if continuous:
+            out = core.step_continuous(rng.uniform(-1.0, 1.0, (episodes, core.action_dim)))
+        else:
+            # argmax of uniform noise over the allowed actions = a uniform choice among them, row by row
+            out = core.step(np.argmax(rng.random(core.mask.shape) * core.mask, axis=1))
         poses.append(np.stack([core.x, core.y, core.phi], axis=-1))
         ended[live & (out.success | out.collision)] = t + 1
         success |= live & out.success
@@ -99,10 +110,12 @@ def main() -> None:
     ap.add_argument(
         "--scenarios", default="", help="named scenarios (e.g. fig14a,fig16): each under its own aids, not --maps"
     )
+    ap.add_argument("--algo", choices=("dqn", "sac"), default="dqn", help="with --scenarios: whose aids and actions")
     ap.add_argument("--episodes", type=int, default=256)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    print(f"uniformly random allowed joint actions from the scenario start, {args.episodes} episodes, seed {args.seed}")
+    what = "continuous turns through SAC's shield" if args.algo == "sac" else "allowed joint actions"
+    print(f"uniformly random {what} from the scenario start, {args.episodes} episodes, seed {args.seed}")
     if args.scenarios:
         print(
             "| scenario | arrives collision-free | arrives in shape | in shape >= 80% outside narrows | re-forms "
@@ -111,7 +124,7 @@ def main() -> None:
         )
         print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
         for name in args.scenarios.split(","):
-            r = random_scenario(name, args.episodes, args.seed)
+            r = random_scenario(name, args.episodes, args.seed, args.algo)
             print(
                 f"| {name} | {r['success']:.1%} | {r['arrives_in_shape']:.1%} | {r['outside_80']:.1%} "
                 f"| {r['re_formed']:.1%} | {r['keeps_together']:.1%} | {r['arrived_clearance_3']:.1%} "

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from usvnav.cli import _train_config, build_parser
 from usvnav.config import (
     CONFIG_FORMAT,
     TrainConfig,
@@ -84,6 +85,23 @@ def test_every_flexible_scenario_has_the_shape_aids_and_the_paper_mdp_has_none()
     r = paper.env.rewards
     assert paper.env.observation == "paper" and not paper.env.shield
     assert r.shape_nominal == r.shape_error == r.clearance == r.arrival_in_shape == r.progress == 0.0
+
+
+def test_sac_adds_the_viability_lattice_to_every_formation_scenario_and_dqn_keeps_them():
+    # issue 17: SAC's greedy triangle ran into states the shield's lookahead cannot leave (Fig. 14(b)-(c), 12(b));
+    # DQN, whose TD target the shield masks, keeps the scenarios as they are
+    for name, sc in SCENARIOS.items():
+        if sc.kind != "formation":
+            assert scenario_config(name, algo="sac") == scenario_config(name, algo="sac", **sc.settings), name
+            continue
+        sac, dqn = scenario_config(name, algo="sac").env, scenario_config(name).env
+        assert sac.viability == sc.settings.get("viability", 25) and sac.shield >= 1, name
+        assert dqn.viability == sc.settings.get("viability", 0), name
+        if sc.mode == "flexible":
+            assert sac.shield == dqn.shield and sac.shape_shield == dqn.shape_shield, name
+    assert scenario_config("fig14b", algo="sac", viability=0).env.viability == 0  # a user's flag still wins
+    cli = _train_config(build_parser().parse_args(["train", "formation", "--scenario", "fig14b", "--algo", "sac"]))
+    assert cli == scenario_config("fig14b", algo="sac")
 
 
 def test_every_paper_map_flexible_scenario_keeps_and_asks_at_least_3_px_from_land():

@@ -140,8 +140,8 @@ def test_sac_trains_the_shielded_flexible_formation_resumes_bit_identically_and_
     from usvnav.experiments.scenarios import scenario_config
     from usvnav.train import train
 
-    cfg = scenario_config("fig14a", algo="sac", learning_starts=300, eval_every=1_000, solved_evals=0)
-    assert cfg.env.shield == 3 and cfg.env.shape_shield == "rigid"
+    cfg = scenario_config("fig14a", algo="sac", learning_starts=300, eval_every=1_000, solved_evals=0, population=1)
+    assert cfg.env.shield == 3 and cfg.env.shape_shield == "rigid" and cfg.env.viability == 25
     train(cfg, tmp_path / "a", progress=False, max_env_steps=1_920)
     train(cfg, tmp_path / "b", progress=False, max_env_steps=960)
     train(cfg, tmp_path / "b", progress=False, max_env_steps=1_920, resume=True)

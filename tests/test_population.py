@@ -57,7 +57,7 @@ def test_the_ranking_prefers_solving_then_arriving_then_fewer_steps_then_return_
 
 def test_population_defaults_and_refusals():
     assert usvnav_defaults("single", 50.0, algo="sac").population == 8
-    assert usvnav_defaults("formation", 30.0, algo="sac").population == 1
+    assert usvnav_defaults("formation", 30.0, algo="sac").population == 8
     assert usvnav_defaults("single", 50.0).population == 1
     with pytest.raises(ValueError, match="population"):
         resolve_config("single", settings={"population": 0})

@@ -442,7 +442,7 @@ def _train_config(args: argparse.Namespace) -> Any:
             raise CliError(f"scenario {args.scenario} is a {sc.kind} scenario, not {args.kind}")
         if given.get("mode", sc.mode) != sc.mode:
             raise CliError(f"scenario {args.scenario} is {sc.mode}-shape; drop --mode {given['mode']}")
-        settings = dict(sc.settings)
+        settings = sc.settings_for(given.get("algo"))
     try:
         return resolve_config(args.kind, args.preset, {**settings, **given})
     except ValueError as exc:

@@ -371,14 +371,16 @@ SAC_HIDDEN: dict[str, tuple[int, int]] = {"single": (128, 128)}
 single USV. Which route a run ends with is close to a coin flip between going through the gaps and around the
 obstacles; over the runs recorded in docs/results/sac.md, 128-128 took a route within 1.15 x the geodesic on half
 of the Fig. 10(b) and 10(c) runs (64-64: 1 of 9, 2 of 7) and a third of 10(d)'s (64-64: 4 of 6)."""
-SAC_POPULATION: dict[str, int] = {"single": 8}
+SAC_POPULATION: dict[str, int] = {"single": 8, "formation": 8}
 """SAC's population by default (``population``, :mod:`usvnav.population`), per task: eight independent learners
 of :data:`SAC_STEPS` each for a single USV, two at a time on two cores, keeping the best-ranked. One learner takes
 the geodesic's homotopy class at rate p (within 1.15 x the geodesic at 300,000 steps, 24 members of seeds 0-2 each:
 Fig. 10(b) 4, 10(c) 8, 10(d) 12, docs/results/sac.md); eight miss it with probability (1 - p)^8, about 0.23, 0.04
 and 0.004; four of 600,000 steps, in about the same time, 0.48, 0.20 and 0.06 if p is no higher at 600,000 (the
-routes found appeared early). The formation keeps one: its failures are the same on every seed
-(docs/results/sac_formation.md)."""
+routes found appeared early). The formation too, eight: with the viability lattice behind its shield (the SAC
+scenarios', :data:`usvnav.experiments.scenarios.SAC_FORMATION_AIDS`) one learner solves Fig. 14(c) in shape about
+once in three (2 of 6 runs; the others split round the obstacles and arrive out of shape), so eight miss on a seed
+with probability about 0.04 (docs/results/sac_formation.md)."""
 SAC_RANDOM_START_SHARE = 1.0
 """SAC's share of episodes from random water cells by default (``random_start_share``; 0.5 measured no better on
 Fig. 10(b), worse on 10(c), docs/results/sac.md)."""

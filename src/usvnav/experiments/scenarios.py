@@ -34,6 +34,12 @@ class NamedScenario:
         mode = self.settings.get("mode")
         return None if mode is None else str(mode)
 
+    def settings_for(self, algo: str | None) -> dict[str, Any]:
+        """The settings that make this scenario for the learner ``algo`` (None: the default, DQN): SAC on a
+        formation scenario adds :data:`SAC_FORMATION_AIDS` where the scenario has none of its own."""
+        extra = SAC_FORMATION_AIDS if algo == "sac" and self.kind == "formation" else {}
+        return {**extra, **self.settings}
+
 
 FORMATION_SPEED = 30.0
 """px/step of the formation scenarios. The paper's 50 px/step with turns of at most 10 deg/step means a turning
@@ -150,7 +156,17 @@ def scenario(name: str) -> NamedScenario:
     return SCENARIOS[name]
 
 
+SAC_FORMATION_AIDS: dict[str, Any] = {"viability": NARROW_VIABILITY}
+"""What the formation scenarios add for SAC (``algo`` "sac") where they do not have it already: the viability
+lattice behind the shield on every map, fixed shape and flexible. DQN's shield masks its TD target too, so it learns
+the values of allowed actions only and steers clear of the states from which the shield's lookahead has no safe
+continuation; SAC learns with the shield as part of the environment, and with the lookahead alone its greedy
+triangle ran into such a state and collided 5 steps from the start (Fig. 14(b)-(c) every seed, 12(b) one of three).
+With the lattice those states are not entered (docs/results/sac_formation.md)."""
+
+
 def scenario_config(name: str, preset_name: str | None = None, **settings: Any) -> TrainConfig:
-    """The resolved config of a named paper scenario, then ``settings`` (by name; None values are ignored)."""
+    """The resolved config of a named paper scenario (with :data:`SAC_FORMATION_AIDS` for SAC on a formation),
+    then ``settings`` (by name; None values are ignored)."""
     sc = scenario(name)
-    return resolve_config(sc.kind, preset_name, {**sc.settings, **settings})
+    return resolve_config(sc.kind, preset_name, {**sc.settings_for(settings.get("algo")), **settings})
