@@ -379,8 +379,8 @@ Fig. 10(b) 4, 10(c) 8, 10(d) 12, docs/results/sac.md); eight miss it with probab
 and 0.004; four of 600,000 steps, in about the same time, 0.48, 0.20 and 0.06 if p is no higher at 600,000 (the
 routes found appeared early). The formation too, eight: with the viability lattice behind its shield (the SAC
 scenarios', :data:`usvnav.experiments.scenarios.SAC_FORMATION_AIDS`) one learner solves Fig. 14(c) in shape about
-once in three (2 of 6 runs; the others split round the obstacles and arrive out of shape), so eight miss on a seed
-with probability about 0.04 (docs/results/sac_formation.md)."""
+once in three (7 of the 24 members of seeds 0-2; the others split round the obstacles and arrive out of shape), so
+eight miss on a seed with probability about 0.06; Fig. 12(a)-14(b): 24 of 24 each (docs/results/sac_formation.md)."""
 SAC_RANDOM_START_SHARE = 1.0
 """SAC's share of episodes from random water cells by default (``random_start_share``; 0.5 measured no better on
 Fig. 10(b), worse on 10(c), docs/results/sac.md)."""
