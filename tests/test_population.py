@@ -104,12 +104,16 @@ def test_a_population_keeps_its_best_ranked_member_whose_member_0_is_the_plain_r
 
 
 @pytest.mark.slow
-def test_sigterm_stops_every_member_after_its_checkpoint_and_resume_matches_an_uninterrupted_run(
-    population_run, tmp_path
-):
+def test_sigterm_stops_every_member_after_its_checkpoint_and_resume_matches_an_uninterrupted_run(tmp_path):
+    # members long enough (about 2 s each here) for the signal to land while they train: at TRAIN's 800 episodes a
+    # member takes 0.05-0.08 s on the current build machine, and the signal came after the run had finished
+    longer = [*TRAIN[:6], "8000", *TRAIN[7:]]
+    reference = tmp_path / "reference"
+    r = run_cli(*longer, "--seed", "3", "--out", str(reference))
+    assert r.returncode == 0, r.stderr
     run = tmp_path / "run"
     p = subprocess.Popen(
-        [sys.executable, "-m", "usvnav.cli", *TRAIN, "--seed", "3", "--out", str(run)],
+        [sys.executable, "-m", "usvnav.cli", *longer, "--seed", "3", "--out", str(run)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -126,9 +130,44 @@ def test_sigterm_stops_every_member_after_its_checkpoint_and_resume_matches_an_u
     assert not (run / "summary.json").exists()
     r = run_cli("train", "single", "--resume", str(run), "--quiet")
     assert r.returncode == 0, r.stderr
-    assert _policy(run) == _policy(population_run)
+    assert _policy(run) == _policy(reference)
     for k in range(2):
-        assert _policy(run / "members" / str(k)) == _policy(population_run / "members" / str(k))
+        assert _policy(run / "members" / str(k)) == _policy(reference / "members" / str(k))
+
+
+@pytest.mark.slow
+def test_a_signal_after_the_last_member_finished_interrupts_and_resume_completes(population_run, tmp_path, monkeypatch):
+    # SIGTERM while the finished members are ranked: before, the default action killed the process there (exit
+    # -15, no message); now the run stops as during training, no summary, and --resume ranks them again.
+    import os
+    import shutil
+
+    from usvnav import population as pop
+    from usvnav.runs import load_config
+    from usvnav.train import TrainingInterrupted, train
+
+    run = tmp_path / "run"
+    shutil.copytree(population_run, run)
+    for name in ("summary.json", "eval.json", "policy.safetensors"):
+        (run / name).unlink()
+    ranked = pop.best_member
+
+    def ranked_then_signalled(*args, **kwargs):
+        result = ranked(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return result
+
+    monkeypatch.setattr(pop, "best_member", ranked_then_signalled)
+    with pytest.raises(TrainingInterrupted) as stopped:
+        train(load_config(run), run, progress=False, resume=True)
+    assert stopped.value.signum == signal.SIGTERM and not (run / "summary.json").exists()
+    monkeypatch.setattr(pop, "best_member", ranked)
+    train(load_config(run), run, progress=False, resume=True)
+    assert _policy(run) == _policy(population_run)
+    assert (
+        json.loads((run / "summary.json").read_text())["member"]
+        == json.loads((population_run / "summary.json").read_text())["member"]
+    )
 
 
 @pytest.mark.slow

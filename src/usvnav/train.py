@@ -114,45 +114,61 @@ def _train_population(cfg: TrainConfig, out: Path, progress: bool, resume: bool,
     from usvnav import population as pop
     from usvnav.io import atomic_write_bytes
 
-    def read_json(path: Path) -> Any:
-        return json.loads(path.read_text(encoding="utf-8"))
-
     if resume:
         if runs.load_config(out) != cfg:  # the CLI resumes with the run's own config (episodes at most larger)
             runs.write_config(out, cfg)
     else:
         runs.write_config(out, cfg)
     state_path = out / pop.STATE
-    before = float(read_json(state_path)["wall_s"]) if resume and state_path.is_file() else 0.0
+    before = float(_read_json(state_path)["wall_s"]) if resume and state_path.is_file() else 0.0
     t0 = time.perf_counter()
 
     def report(line: str) -> None:
         if progress:
             print(f"train population: {line}", file=sys.stderr, flush=True)
 
+    # The handlers stay until the summary is written: a signal after the last member finished (while the members
+    # are ranked and the kept one copied) interrupts the run as one during training does; --resume then reuses the
+    # finished members and ranks them again. Without them the default action killed the process there.
     with StopSignals() as stop:
         try:
             signum, ranked_now = pop.train_members(cfg, out, _member_main, each, resume, stop, report)
         finally:
             atomic_write_json(state_path, {"wall_s": before + time.perf_counter() - t0})
-    if signum:
-        raise TrainingInterrupted("training interrupted; every running member wrote its checkpoint", signum)
-    best, ranked = pop.best_member(cfg, out, ranked_now)
-    src = pop.member_dir(out, best.member)
-    for name in (runs.POLICY, runs.POLICY_META, runs.METRICS):
-        atomic_write_bytes(out / name, (src / name).read_bytes())
-    sums = [read_json(pop.member_dir(out, r.member) / runs.SUMMARY) for r in ranked]
-    kept = sums[best.member]
-    wall = before + time.perf_counter() - t0
-    steps = sum(int(s["env_steps"]) for s in sums)
-    members = [{**r._asdict(), "wall_s": s["wall_s"]} for r, s in zip(ranked, sums, strict=True)]
-    summary = TrainSummary(
-        kept["solved"], kept["episodes"], steps, sum(int(s["updates"]) for s in sums), wall, steps / max(wall, 1e-9),
-        kept["replay_ratio"], kept["first_solved_env_steps"], kept["evals"], best.member, members,
-    )  # fmt: skip
-    atomic_write_json(out / runs.SUMMARY, asdict(summary))
+        if signum:
+            raise TrainingInterrupted("training interrupted; every running member wrote its checkpoint", signum)
+        best, ranked = pop.best_member(cfg, out, ranked_now)
+        if stop.requested:
+            raise TrainingInterrupted("training interrupted; every member had finished", stop.requested)
+        src = pop.member_dir(out, best.member)
+        for name in (runs.POLICY, runs.POLICY_META, runs.METRICS):
+            atomic_write_bytes(out / name, (src / name).read_bytes())
+        summary = _population_summary(out, best, ranked, kept_wall=before + time.perf_counter() - t0)
+        if stop.requested:
+            raise TrainingInterrupted("training interrupted; every member had finished", stop.requested)
+        atomic_write_json(out / runs.SUMMARY, asdict(summary))
     report(f"kept member {best.member} (seed {best.seed}) of {cfg.population}")
     return summary
+
+
+def _read_json(path: Path) -> Any:
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def _population_summary(out: Path, best: Any, ranked: list[Any], kept_wall: float) -> TrainSummary:
+    """The population run's summary: the kept member's training record, env steps and updates over every member,
+    the whole population's wall time ``kept_wall``."""
+    from usvnav import population as pop
+
+    sums = [_read_json(pop.member_dir(out, r.member) / runs.SUMMARY) for r in ranked]
+    kept = sums[best.member]
+    steps = sum(int(s["env_steps"]) for s in sums)
+    members = [{**r._asdict(), "wall_s": s["wall_s"]} for r, s in zip(ranked, sums, strict=True)]
+    return TrainSummary(
+        kept["solved"], kept["episodes"], steps, sum(int(s["updates"]) for s in sums), kept_wall,
+        steps / max(kept_wall, 1e-9), kept["replay_ratio"], kept["first_solved_env_steps"], kept["evals"], best.member,
+        members,
+    )  # fmt: skip
 
 
 def _member_main(cfg: TrainConfig, out: Path, resume: bool, queue: Any, k: int, **kwargs: Any) -> None:
