@@ -129,7 +129,8 @@ def _train_population(cfg: TrainConfig, out: Path, progress: bool, resume: bool,
 
     # The handlers stay until the summary is written: a signal after the last member finished (while the members
     # are ranked and the kept one copied) interrupts the run as one during training does; --resume then reuses the
-    # finished members and ranks them again. Without them the default action killed the process there.
+    # finished members and ranks them again (one check, before the summary that marks the run finished; the copies
+    # before it are atomic and rewritten on resume). Without them the default action killed the process there.
     with StopSignals() as stop:
         try:
             signum, ranked_now = pop.train_members(cfg, out, _member_main, each, resume, stop, report)
@@ -138,8 +139,6 @@ def _train_population(cfg: TrainConfig, out: Path, progress: bool, resume: bool,
         if signum:
             raise TrainingInterrupted("training interrupted; every running member wrote its checkpoint", signum)
         best, ranked = pop.best_member(cfg, out, ranked_now)
-        if stop.requested:
-            raise TrainingInterrupted("training interrupted; every member had finished", stop.requested)
         src = pop.member_dir(out, best.member)
         for name in (runs.POLICY, runs.POLICY_META, runs.METRICS):
             atomic_write_bytes(out / name, (src / name).read_bytes())
