@@ -356,8 +356,9 @@ def test_sac_training_resumes_bit_identically_and_its_policy_reloads(tmp_path):
     np.testing.assert_array_equal(loaded.greedy(obs), trained.greedy(obs))
 
 
-def test_a_torch_run_sets_torch_and_numpy_blas_to_its_threads(tmp_path):
-    # SAC acts in numpy: BLAS workers beyond the run's threads would spin on cores other runs use.
+def test_a_torch_run_sets_torch_to_its_threads_and_numpy_blas_to_one(tmp_path):
+    # SAC acts in numpy: BLAS workers would spin on the cores torch's threads (or other runs) compute on; at two
+    # torch threads with BLAS on two, SAC ran 3-5 x slower than at one.
     import os
     from dataclasses import replace
 
@@ -373,7 +374,7 @@ def test_a_torch_run_sets_torch_and_numpy_blas_to_its_threads(tmp_path):
                   progress=False, max_env_steps=64)  # fmt: skip
             assert torch.get_num_threads() == threads
             blas = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
-            assert blas and all(n == threads for n in blas)
+            assert blas and all(n == 1 for n in blas)
     finally:
         torch.set_num_threads(before)
 

@@ -97,8 +97,8 @@ class TrainConfig:
     device: str = "cpu"
     """Torch device of the torch learner ("cpu", "cuda", "cuda:1", ...; the numpy learner runs on the CPU)."""
     torch_threads: int = 2
-    """Threads of torch's CPU kernels and of numpy's BLAS in a torch learner's run (the machine's cores, not
-    more)."""
+    """Threads of torch's CPU kernels in a torch learner's run (the machine's cores, not more; numpy's BLAS runs
+    on one thread there, its products being small)."""
     population: int = 1
     """Learners trained independently from seeds derived from ``seed`` (member 0 takes ``seed`` itself), in
     ``RUN/members/K``, two at a time on two cores; the run keeps the member whose kept network's greedy rollout
@@ -387,9 +387,11 @@ Fig. 10(b), worse on 10(c), docs/results/sac.md)."""
 
 
 SAC_TORCH_THREADS = 1
-"""SAC's torch threads by default: its networks (64-64, 128-128) are too small to split, and the second thread's
-synchronisation costs more than it computes (a 60,000-step Fig. 10(a) run, 128-128, alone on the 2-core machine:
-12-13 s at one thread, 44-46 s at two; beside two other runs 22 s and 42 s)."""
+"""SAC's torch threads by default: one, since its default population trains two learners at a time on two cores
+(:mod:`usvnav.population`). A lone learner (``--population 1``) may take two: 30,000-step Fig. 10(a) runs,
+128-128, alone on the 2-core machine, measured 7,569-9,093 env steps/s at one thread and 8,657-11,016 at two,
+about 1.2 x (before numpy's BLAS was held to one thread in torch runs its idle workers, spinning on torch's
+cores, made two threads 3-5 x slower: 1,873 env steps/s)."""
 
 
 SAC_FIXED_SHAPE: dict[str, Any] = {"shield": 1, "shape_shield": "rigid", "shape_shield_narrows": True}

@@ -63,6 +63,7 @@ class FlatAdam:
         self.lr, self.betas, self.eps = float(lr), (float(betas[0]), float(betas[1])), float(eps)
         self.exp_avg = torch.zeros_like(flat)
         self.exp_avg_sq = torch.zeros_like(flat)
+        self._denom = torch.empty_like(flat)  # reused: a fresh buffer of this size costs a page fault per page
         self.steps = 0
 
     def tensors(self, prefix: str) -> dict[str, NDArray[Any]]:
@@ -89,7 +90,7 @@ class FlatAdam:
         self.exp_avg.lerp_(self.grad, 1.0 - b1)
         self.exp_avg_sq.mul_(b2).addcmul_(self.grad, self.grad, value=1.0 - b2)
         correction1, correction2 = 1.0 - b1**self.steps, 1.0 - b2**self.steps
-        denom = (self.exp_avg_sq.sqrt() / math.sqrt(correction2)).add_(self.eps)
+        denom = torch.sqrt(self.exp_avg_sq, out=self._denom).div_(math.sqrt(correction2)).add_(self.eps)
         self.flat.addcdiv_(self.exp_avg, denom, value=-self.lr / correction1)
 
 
