@@ -16,7 +16,9 @@ from pathlib import Path
 from usvnav.experiments.reproduce import decision_latency_s
 from usvnav.experiments.scenarios import SCENARIOS
 from usvnav.maps import named_map
-from usvnav.planners import fmm_plan, grid_plan, plan_json
+from usvnav.planners.astar import grid_plan
+from usvnav.planners.common import plan_json
+from usvnav.planners.fmm import fmm_plan
 
 
 def main() -> None:

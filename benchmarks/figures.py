@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from usvnav.evaluate import evaluate_run
-from usvnav.plots import plot_trajectory_grid
+from usvnav.evaluation.evaluate import evaluate_run
+from usvnav.evaluation.plots import plot_trajectory_grid
 
 
 def main() -> None:

@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from usvnav.evaluation.metrics import path_metrics
 from usvnav.experiments.scenarios import scenario_config
 from usvnav.experiments.sweep import parse_set
-from usvnav.metrics import path_metrics
-from usvnav.planners import formation_search
+from usvnav.planners.formation_search import formation_search
 
 FLEXIBLE = ("fig14a", "fig14b", "fig14c", "fig14d", "fig16", "fig17b")
 

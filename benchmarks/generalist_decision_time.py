@@ -14,9 +14,9 @@ from pathlib import Path
 
 import torch
 
-from usvnav.experiments.bench import _load_policy
 from usvnav.maps import named_map
-from usvnav.planners import fmm_plan
+from usvnav.planners.fmm import fmm_plan
+from usvnav.training.runs import load_generalist
 
 
 def best_time(fn, repeats: int = 20) -> float:  # type: ignore[no-untyped-def]
@@ -36,7 +36,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    agent, cfg = _load_policy(args.policy)
+    agent = load_generalist(args.policy)
+    cfg = agent.config
     core = cfg.make_core(None, args.envs, evaluation=True)
     core.reset(seed=0)
     obs = core.observe()

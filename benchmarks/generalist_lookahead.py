@@ -15,13 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
-from usvnav.evaluate import plan_missions, plan_rl_json
-from usvnav.experiments.bench import _load_policy, _missions, suite_maps
+from usvnav.evaluation.metrics import path_metrics
+from usvnav.evaluation.plots import plot_trajectory_grid
+from usvnav.experiments.bench import mission_set_with_geodesics, suite_maps
 from usvnav.maps import load_map
 from usvnav.maps.grid import Scenario
-from usvnav.metrics import path_metrics
-from usvnav.plots import plot_trajectory_grid
+from usvnav.planners.rl import plan_missions, plan_rl_json
 from usvnav.stats import wilson_interval
+from usvnav.training.runs import load_generalist
 
 FALMOUTH = (
     Scenario((263.3692863060944, 134.09329210875143, 1.7524579058067822), (462.5, 254.5), 10.0),
@@ -39,7 +40,8 @@ def main() -> None:
     ap.add_argument("--table", type=Path, default=None)
     ap.add_argument("--figure", type=Path, default=None)
     args = ap.parse_args()
-    agent, cfg = _load_policy(args.policy)
+    agent = load_generalist(args.policy)
+    cfg = agent.config
     maps = suite_maps("harbours")
     sets = [int(s) for s in args.sets.split(",")]
     lines = [
@@ -53,7 +55,7 @@ def main() -> None:
         ok, crash, ratios, decide, steps, t0 = 0, 0, [], 0.0, 0, time.perf_counter()
         for s in sets:
             for k, sm in enumerate(maps):
-                scs, geo = _missions(sm.grid, 40, s * 1000 + k, sm.speed)
+                scs, geo = mission_set_with_geodesics(sm.grid, 40, s * 1000 + k, sm.speed)
                 ro, _ = plan_missions(agent, cfg, sm.grid, scs, sm.speed, h)
                 ok, crash = ok + int(ro.success.sum()), crash + int(ro.collision.sum())
                 decide, steps = decide + ro.decision_s, steps + int(ro.steps.max()) * len(scs)

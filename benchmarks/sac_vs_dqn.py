@@ -28,7 +28,7 @@ import numpy as np
 
 def _geodesic(map_name: str) -> float:
     from usvnav.maps import load_map
-    from usvnav.planners import fmm_plan
+    from usvnav.planners.fmm import fmm_plan
 
     grid = load_map(map_name)
     return float(fmm_plan(grid, grid.scenario).geodesic_px)

@@ -123,7 +123,7 @@ def usvnav_run(
     threads: int,
     hidden: tuple[int, int] | None,
 ) -> dict[str, Any]:
-    from usvnav.train import train
+    from usvnav.training.loop import train
 
     cfg = _settings(scenario, hidden)
     from dataclasses import replace

@@ -1,6 +1,6 @@
 """Train the paper's single-USV scenarios from scratch and tabulate time-to-solve (README table).
 
-Each (scenario, seed) runs ``usvnav.train.train`` with the default budget, then the greedy evaluation of
+Each (scenario, seed) runs ``usvnav.training.loop.train`` with the default budget, then the greedy evaluation of
 ``usvnav eval``. Runs go two at a time (one per core; each run is single-threaded). Usage::
 
     python benchmarks/scenarios.py                       # Fig. 10 a-d, seed 0
@@ -22,9 +22,9 @@ from usvnav.experiments.scenarios import SCENARIOS
 
 
 def run_one(job: tuple[str, int, dict[str, Any], str]) -> dict[str, Any]:
-    from usvnav.evaluate import evaluate_run
+    from usvnav.evaluation.evaluate import evaluate_run
     from usvnav.experiments.scenarios import scenario_config
-    from usvnav.train import train
+    from usvnav.training.loop import train
 
     name, seed, overrides, root = job
     sc = SCENARIOS[name]

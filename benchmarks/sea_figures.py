@@ -21,10 +21,10 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("docs/figures"))
     ap.add_argument("--peak", type=float, default=2.5, help="tidal peak in the entrance (m/s)")
     args = ap.parse_args()
+    from usvnav.evaluation.plots import draw_current, draw_map
     from usvnav.maps import load_map, named_map
-    from usvnav.maps.currents import parse_current
-    from usvnav.planners import time_optimal_plan
-    from usvnav.plots import draw_current, draw_map
+    from usvnav.planners.time_optimal import time_optimal_plan
+    from usvnav.sea.currents import parse_current
 
     args.out.mkdir(parents=True, exist_ok=True)
     grid = load_map("portsmouth")

@@ -10,7 +10,7 @@ collision test on the track sailed, the scenario's step length):
 * ``calm time-optimal``: the same planner told the water is calm, sailed in the current;
 * ``calm fmm``: the fast-marching path (calm water), sailed in the current;
 * ``learned`` (with ``--run RUN``): the run's greedy policy from the same start and departure; with
-  ``--lookahead H`` also that policy under the rollout algorithm of :func:`usvnav.rollout.greedy_paths` (each
+  ``--lookahead H`` also that policy under the rollout algorithm of :func:`usvnav.training.rollout.greedy_paths` (each
   move tried on a branch of the env, current and tide included, and followed greedily for H - 1 steps).
 
 Reports per method the share that arrives collision-free (Wilson 95% interval) and the median (IQR) of the arrival
@@ -36,8 +36,8 @@ MARGIN_PX = 30
 
 def draw_missions(grid: Any, n: int, seed: int, region: str) -> list[tuple[float, float, float, float]]:
     """``n`` (x, y, heading, departure s) on ``grid`` (see the module docstring)."""
-    from usvnav.maps.currents import M2_PERIOD_S
     from usvnav.maps.geometry import start_pool
+    from usvnav.sea.currents import M2_PERIOD_S
 
     sc = grid.scenario
     pool, _ = start_pool(grid.occ, sc.start[:2], sc.goal, MARGIN_PX)
@@ -77,8 +77,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     from usvnav.envs.single import SingleUSVConfig
     from usvnav.maps import Scenario, load_map
-    from usvnav.maps.currents import parse_current
-    from usvnav.planners import fmm_plan, follow_routes, time_optimal_plan
+    from usvnav.planners.fmm import fmm_plan
+    from usvnav.planners.follow import follow_routes
+    from usvnav.planners.time_optimal import time_optimal_plan
+    from usvnav.sea.currents import parse_current
 
     grid = load_map(args.map)
     missions = draw_missions(grid, args.missions, args.seed, args.region)
@@ -119,13 +121,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         ro = follow_routes(core, [p.points for p in routes])
         record(name, _arrivals(core, ro, missions))
     if args.run:
-        from usvnav import runs
-        from usvnav.rollout import greedy_paths
+        from usvnav.training import runs
+        from usvnav.training.rollout import greedy_paths
 
         rcfg = runs.load_config(args.run)
         env = replace(rcfg.env, random_time=False, random_start=False)
         core = _core(grid, env, missions)
-        agent = runs.load_agent(args.run, rcfg, core.obs_dim, core.n_actions)
+        agent = runs.load_policy(args.run, rcfg)
         ro = greedy_paths(core, agent)
         record(f"learned ({Path(args.run).name})", _arrivals(core, ro, missions))
         if args.lookahead:

@@ -37,7 +37,7 @@ def sb3_run(scenario: str, seed: int, budget: int, eval_every: int, solved_evals
     import usvnav  # noqa: F401
     from usvnav.envs import FORMATION_ID, SINGLE_ID
     from usvnav.experiments.scenarios import scenario as get_scenario
-    from usvnav.presets import paper_preset_for, preset
+    from usvnav.training.presets import paper_preset_for, preset
 
     torch.set_num_threads(1)
     sc = get_scenario(scenario)
@@ -121,12 +121,12 @@ def usvnav_run(
 ) -> dict[str, Any]:
     from usvnav.experiments.scenarios import scenario as get_scenario
     from usvnav.experiments.scenarios import scenario_config
-    from usvnav.train import train
+    from usvnav.training.loop import train
 
     sc = get_scenario(scenario)
     common = {"seed": seed, "eval_every": eval_every, "solved_evals": solved_evals}
     if variant == "paper":
-        from usvnav.presets import paper_preset_for
+        from usvnav.training.presets import paper_preset_for
 
         name = paper_preset_for(sc.kind, sc.speed, sc.mode or "flexible")
         cfg = scenario_config(scenario, name, loss="huber", max_steps=150, **common)

@@ -2,16 +2,19 @@
 
 The layers, lowest first (a module may import its own layer and those below, never one above):
 
-    io, validate, stats                             small shared helpers
-    maps                                            grids, files, generation, coastlines, geometry, geodesic,
-                                                    ray casting, procedural maps, missions
-    envs                                            kinematics, rewards, the batched cores, Gymnasium/PettingZoo
-    dqn, sac                                        the learners: network, replay, agents
-    presets, config, learners, rollout, metrics,    where the task and the learner meet
-    runs, checkpoint, train, population
-    evaluate, planners, plots, export               what reads trained runs and maps
-    experiments                                     the paper's scenarios and the reproduction report
-    flags, cli                                      the command line
+    io, validate, stats, registration   small shared helpers; the Gymnasium ids
+    maps                                grids, files, generation, coastlines, geometry, geodesic, ray casting,
+                                        procedural maps, missions
+    sea                                 the paper's kinematics, vessel models, current fields
+    envs                                rewards, the batched cores and their shields, Gymnasium/PettingZoo
+    learners                            the Learner protocol; DQN and SAC; what they share (network, replay)
+    training                            config schema, defaults, presets, migration; the loop, rollouts,
+                                        populations, run directories, checkpoints
+    evaluation, planners                what reads trained runs and maps: metrics, eval JSON, figures, export;
+                                        the classical and time-optimal planners
+    experiments                         the paper's scenarios, the report, benches, sweeps
+    api                                 the public Python API (``usvnav.plan``, ``usvnav.train``, ...)
+    cli                                 the command line, a thin layer over the API
 
 Imports inside functions count as much as those at the top of a file.
 """
@@ -26,14 +29,16 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "usvnav"
 
 LAYERS: list[set[str]] = [
-    {"io", "validate", "stats"},
+    {"io", "validate", "stats", "registration"},
     {"maps"},
+    {"sea"},
     {"envs"},
-    {"dqn", "sac"},
-    {"presets", "config", "learners", "rollout", "metrics", "runs", "checkpoint", "train", "population"},
-    {"evaluate", "planners", "plots", "export"},
+    {"learners"},
+    {"training"},
+    {"evaluation", "planners"},
     {"experiments"},
-    {"flags", "cli"},
+    {"api"},
+    {"cli"},
 ]
 
 
@@ -140,15 +145,92 @@ def test_the_cycle_finder_finds_cycles(graph, has_cycle):
     assert (find_cycle(graph) is not None) == has_cycle
 
 
-def test_no_function_is_longer_than_a_screen():
-    # About 80 lines (the issue that set the shape of the code); an exception must be named here with its reason.
-    allowed: set[tuple[str, str]] = set()  # (file, function) pairs that read better whole; none today
+ROOT = SRC.parents[1]
+PYTHON_FILES = sorted(
+    [
+        *SRC.rglob("*.py"),
+        *(ROOT / "tests").rglob("*.py"),
+        *(ROOT / "benchmarks").rglob("*.py"),
+        *(ROOT / "docs").glob("*.py"),
+    ]
+)
+LONG_FUNCTIONS = {
+    ("maps/raycast.py", "_cast_group"): "a numba kernel: the ray march of one group of rays, one loop nest",
+    ("maps/raycast.py", "sense_fans"): "a numba parallel kernel: prange over the vessels round _cast_group",
+    ("planners/time_optimal.py", "_search_kernel"): "the numba time-dependent Dijkstra, compiled once as a closure",
+}
+"""Functions over 60 lines, each with why it reads better whole (compiled kernels: a split costs a call per ray
+or per heap pop inside the loop that dominates, and the loop nest is the algorithm)."""
+PROBE_ALLOWED = {
+    ("experiments/sweep.py", "dashboard_url"): "Ray's RayContext: has a dashboard only on some clusters",
+}
+"""``getattr(x, name, default)`` / ``hasattr`` on objects of other libraries whose attributes vary by version."""
+
+
+def test_no_function_is_longer_than_60_lines():
     long = []
     for path in SRC.rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 n = node.end_lineno - node.lineno + 1  # type: ignore[operator]
-                key = (str(path.relative_to(SRC)), node.name)
-                if n > 80 and key not in allowed:
+                key = (path.relative_to(SRC).as_posix(), node.name)
+                if n > 60 and key not in LONG_FUNCTIONS:
                     long.append(f"{key[0]}:{node.lineno} {node.name} ({n} lines)")
     assert not long, "\n".join(long)
+
+
+def test_the_long_function_exceptions_still_exist():
+    found = set()
+    for path in SRC.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                found.add((path.relative_to(SRC).as_posix(), node.name))
+    assert set(LONG_FUNCTIONS) <= found, sorted(set(LONG_FUNCTIONS) - found)
+
+
+def private_imports(source: str) -> list[str]:
+    """``from X import _y`` (another module's private name) in ``source``, as ``X._y``."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom):
+            out += [f"{node.module}.{a.name}" for a in node.names if a.name.startswith("_") and a.name != "__version__"]
+    return out
+
+
+def test_the_private_import_finder_finds_them():
+    assert private_imports("from usvnav.x import _y, z\nfrom a import b") == ["usvnav.x._y"]
+    assert private_imports("from __future__ import annotations\nimport usvnav._x") == []
+
+
+def test_no_module_imports_a_private_name_of_another():
+    found = [f"{p.relative_to(ROOT)}: {name}" for p in PYTHON_FILES for name in private_imports(p.read_text())]
+    assert not found, "\n".join(found)
+
+
+def capability_probes(source: str) -> list[tuple[int, str]]:
+    """``hasattr(x, "a")`` and ``getattr(x, "a", default)`` calls: (line, the attribute name)."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+            probe = node.func.id == "hasattr" or (node.func.id == "getattr" and len(node.args) == 3)
+            if probe:
+                name = node.args[1]
+                out.append((node.lineno, name.value if isinstance(name, ast.Constant) else ast.unparse(name)))
+    return out
+
+
+def test_the_probe_finder_finds_them():
+    src = "hasattr(a, 'x')\ngetattr(a, 'y', None)\ngetattr(a, 'z')\nvars(a).get('w')"
+    assert capability_probes(src) == [(1, "x"), (2, "y")]
+
+
+def test_no_capability_is_probed_with_getattr_or_hasattr():
+    # Capabilities are declared on the type (BatchedCore.last_track, Learner.continuous, ClassVars of the
+    # configs) and read directly; isinstance() picks a type's own fields.
+    found = []
+    for path in SRC.rglob("*.py"):
+        rel = path.relative_to(SRC).as_posix()
+        for line, name in capability_probes(path.read_text()):
+            if (rel, name) not in PROBE_ALLOWED:
+                found.append(f"{rel}:{line} probes {name!r}")
+    assert not found, "\n".join(found)

@@ -11,7 +11,7 @@ import pytest
 from safetensors.numpy import load_file
 
 from usvnav.cli import main
-from usvnav.runs import load_agent, load_config
+from usvnav.training.runs import load_agent, load_config
 
 
 def run_cli(*args):
@@ -118,9 +118,9 @@ def test_train_eval_plot_round_trip(tmp_path):
     assert r3.returncode in (0, 1), r3.stderr
 
     # save/load reproduces the actions exactly
-    agent = load_agent(run, cfg, 3, 13)
+    agent = load_agent(run, cfg)
     obs = np.random.default_rng(0).random((256, 3), dtype=np.float32)
-    from usvnav.dqn import MLP
+    from usvnav.learners.dqn import MLP
 
     twin = MLP(agent.online.sizes)
     twin.load_state_dict(tensors)
@@ -261,7 +261,7 @@ def test_init_from_checks_the_network_shape(tmp_path):
 
 
 def test_formation_clearance_is_the_closest_vessels_in_px_and_m(tmp_path):
-    from usvnav.evaluate import evaluate_run
+    from usvnav.evaluation.evaluate import evaluate_run
 
     run = tmp_path / "f"
     r = run_cli(
@@ -272,3 +272,44 @@ def test_formation_clearance_is_the_closest_vessels_in_px_and_m(tmp_path):
     m = ev["metrics"]
     assert m["min_clearance_px"] == min(v["min_clearance_px"] for v in m["vessels"].values())
     assert m["min_clearance_m"] == pytest.approx(m["min_clearance_px"] * grid.metres_per_px)
+
+
+@pytest.mark.parametrize(
+    "argv, flag",
+    [
+        (["plan", "rl", "--map", "simple", "--margin", "3"], "--margin"),
+        (["plan", "fmm", "--map", "simple", "--current", "uniform:1,0"], "--current"),
+        (["plan", "astar", "--map", "simple", "--lookahead", "4"], "--lookahead"),
+        (["plan", "rl", "--map", "simple", "--vessel", "otter"], "--vessel"),
+    ],
+)
+def test_plan_refuses_an_option_its_method_does_not_use(argv, flag, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"usvnav: error: {flag}: not an option of {argv[1]} planning"
+
+
+def test_only_the_chosen_command_is_built_and_every_one_has_its_summary():
+    from usvnav.cli import COMMANDS, build_parser
+    from usvnav.cli.common import SUMMARIES
+
+    assert set(SUMMARIES) == set(COMMANDS)
+    full = build_parser()
+    sub = next(a for a in full._actions if a.dest == "command")
+    assert [c.dest for c in sub._choices_actions] == list(COMMANDS)
+    assert {c.dest: c.help for c in sub._choices_actions} == SUMMARIES
+    r = run_cli("--help")
+    assert r.returncode == 0 and all(f"    {name}" in r.stdout for name in COMMANDS)
+    probe = (
+        "import sys\nfrom usvnav.cli import build_parser\nbuild_parser('plan')\n"
+        "print(sorted(m for m in ('torch', 'usvnav.training.config', 'usvnav.envs') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"  # `usvnav plan ...` parses without importing training, the envs or torch
+
+
+def test_the_vessel_choices_of_the_command_line_are_the_models():
+    from usvnav.cli.common import VESSEL_CHOICES
+    from usvnav.sea.vessel import VESSELS
+
+    assert VESSEL_CHOICES == tuple(VESSELS)

@@ -10,18 +10,21 @@ from pathlib import Path
 
 import pytest
 
-from usvnav.cli import _train_config, build_parser
-from usvnav.config import (
+from usvnav.cli import build_parser
+from usvnav.cli.flags import field_docs
+from usvnav.cli.train import config_of
+from usvnav.envs import ENV_CONFIGS
+from usvnav.experiments.scenarios import SCENARIOS, scenario_config
+from usvnav.training.config import (
     CONFIG_FORMAT,
+    TASK_DEFAULT,
     TrainConfig,
     apply_settings,
+    learner_env,
     resolve_config,
     setting_paths,
     train_leaves,
 )
-from usvnav.envs import ENV_CONFIGS
-from usvnav.experiments.scenarios import SCENARIOS, scenario_config
-from usvnav.flags import field_docs
 
 
 @pytest.mark.parametrize("kind", sorted(ENV_CONFIGS))
@@ -31,6 +34,40 @@ def test_setting_names_are_unique_and_documented(kind):
     assert len(paths) == len(leaves)  # no name stands for two fields
     undocumented = [path for path, f, owner in leaves if not field_docs(owner).get(f.name)]
     assert not undocumented, undocumented
+
+
+@pytest.mark.parametrize("kind", sorted(ENV_CONFIGS))
+def test_the_dataclass_defaults_are_what_the_command_line_trains(kind):
+    # One meaning of "default": the config built in Python with no arguments is the run `usvnav train KIND`
+    # resolves with no flags (the paper's values are presets).
+    cli = config_of(build_parser().parse_args(["train", kind]))
+    assert TrainConfig(env=ENV_CONFIGS[kind]()) == cli
+    assert not [f.name for f in dataclasses.fields(cli) if getattr(cli, f.name) is TASK_DEFAULT]
+    if kind == "single":
+        assert TrainConfig() == cli
+        from usvnav.learners.dqn import DQNConfig
+
+        assert cli.dqn == DQNConfig() and (cli.dqn.lr, cli.dqn.double_dqn, cli.dqn.target_update) == (1e-2, True, 500)
+
+
+@pytest.mark.parametrize("kind", ["single", "formation"])
+def test_the_sac_defaults_are_what_the_command_line_trains(kind):
+    cli = config_of(build_parser().parse_args(["train", kind, "--algo", "sac"]))
+    assert TrainConfig(env=learner_env(ENV_CONFIGS[kind](), "sac"), algo="sac") == cli
+    assert cli.updates_per_step == 1 and cli.keep_best and cli.population == 8 and cli.env.random_start
+
+
+def test_the_paper_presets_are_the_papers_tables_not_the_defaults():
+    paper = resolve_config("single", "table1-50px")
+    assert (paper.dqn.lr, paper.dqn.double_dqn, paper.dqn.target_update, paper.num_envs) == (0.007, False, 3000, 1)
+    assert resolve_config("single", "table1-30px").dqn.hidden == (12, 13)
+    assert TrainConfig(env=ENV_CONFIGS["single"](speed=30.0)).dqn.hidden == (12, 13)  # Table 1's network for 30 px
+
+
+def test_an_explicit_value_wins_over_the_task_default():
+    cfg = TrainConfig(env=ENV_CONFIGS["formation"](), memory=20_000, episodes=7)
+    assert (cfg.memory, cfg.episodes, cfg.num_envs) == (20_000, 7, 32)
+    assert TrainConfig(env=ENV_CONFIGS["formation"]()).memory == 100_000
 
 
 @pytest.mark.parametrize("kind", sorted(ENV_CONFIGS))
@@ -100,7 +137,7 @@ def test_sac_adds_the_viability_lattice_to_every_formation_scenario_and_dqn_keep
         if sc.mode == "flexible":
             assert sac.shield == dqn.shield and sac.shape_shield == dqn.shape_shield, name
     assert scenario_config("fig14b", algo="sac", viability=0).env.viability == 0  # a user's flag still wins
-    cli = _train_config(build_parser().parse_args(["train", "formation", "--scenario", "fig14b", "--algo", "sac"]))
+    cli = config_of(build_parser().parse_args(["train", "formation", "--scenario", "fig14b", "--algo", "sac"]))
     assert cli == scenario_config("fig14b", algo="sac")
 
 

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from test_formation import GOAL, water
-from test_shape_shield import _spread, _summed_range_error
-from usvnav.config import resolve_config
+from test_shape_shield import heading_spread, summed_range_error
 from usvnav.envs.formation import JOINT_TABLE, VESSEL_ACTIONS_DEG
 from usvnav.envs.gym import make_formation_core
 from usvnav.maps import load_map
 from usvnav.maps.geometry import segment_hits_box
+from usvnav.training.config import resolve_config
 
 LATTICE = np.deg2rad(VESSEL_ACTIONS_DEG)
 
@@ -52,15 +52,15 @@ def _reference_turns(core, x, y, phi, proposal, k, shape):
         clear = not core.raster.segment_blocked(x, y, nx, ny).any()
         arrives = segment_hits_box(np.array(x[0]), np.array(y[0]), np.array(nx[0]), np.array(ny[0]), gx, gy, h)
         finishes.append(bool(apart and clear and arrives))
-        after.append(_summed_range_error(core, nx, ny))
-        spread.append(_spread(ph))
+        after.append(summed_range_error(core, nx, ny))
+        spread.append(heading_spread(ph))
     n_safe, after, spread = np.array(n_safe), np.array(after), np.array(spread)
     allowed = (n_safe == n_safe.max()) | np.array(finishes)
     if shape != "off":  # the formation is in the open here (not in the narrows): the shape shield applies
-        now = _summed_range_error(core, x, y)
+        now = summed_range_error(core, x, y)
         kept = allowed & (after <= max(after[allowed].min(), now - cfg.shape_reform_px) + 1e-9)
         if shape == "rigid" and now == 0:
-            steady = kept & (spread <= _spread(phi) + 1e-9)
+            steady = kept & (spread <= heading_spread(phi) + 1e-9)
             kept = steady if steady.any() else kept
         allowed = kept
     if allowed[27]:
@@ -138,7 +138,7 @@ def test_sac_trains_the_shielded_flexible_formation_resumes_bit_identically_and_
 
     from cli_helpers import run_cli
     from usvnav.experiments.scenarios import scenario_config
-    from usvnav.train import train
+    from usvnav.training.loop import train
 
     cfg = scenario_config("fig14a", algo="sac", learning_starts=300, eval_every=1_000, solved_evals=0, population=1)
     assert cfg.env.shield == 3 and cfg.env.shape_shield == "rigid" and cfg.env.viability == 25

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from usvnav.checkpoint import read_checkpoint
 from usvnav.cli import EXIT_DIVERGED, main
-from usvnav.config import resolve_config
-from usvnav.dqn.agent import DQNAgent
-from usvnav.dqn.torch_agent import TorchDQNAgent
-from usvnav.train import TrainingDiverged, train
+from usvnav.learners.dqn.agent import DQNAgent
+from usvnav.learners.dqn.torch_agent import TorchDQNAgent
+from usvnav.training.checkpoint import read_checkpoint
+from usvnav.training.config import resolve_config
+from usvnav.training.loop import TrainingDiverged, train
 
 
 def blow_up_after(monkeypatch, cls, n_updates: int) -> None:

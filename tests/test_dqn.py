@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from usvnav.dqn import MLP, Batch, DQNAgent, DQNConfig, ReplayMemory, td_target, to_torch
+from usvnav.learners.dqn import MLP, Batch, DQNAgent, DQNConfig, ReplayMemory, td_target, to_torch
 
 
 def test_td_target_terminal_and_truncated_hand_computed():
@@ -40,7 +40,7 @@ def random_batch(rng, n=64, d=3, k=13):
 @pytest.mark.parametrize("clip", [None, 0.5])
 def test_update_matches_torch_autograd_and_rmsprop(loss, clip):
     rng = np.random.default_rng(0)
-    agent = DQNAgent(3, 13, DQNConfig(hidden=(12, 13), lr=0.01, loss=loss, max_grad_norm=clip), rng)
+    agent = DQNAgent(3, 13, DQNConfig(hidden=(12, 13), lr=0.01, loss=loss, max_grad_norm=clip, double_dqn=False), rng)
     net, tgt = to_torch(agent.online), to_torch(agent.target)
     opt = torch.optim.RMSprop(net.parameters(), lr=0.01, alpha=0.99, eps=1e-8)
     for _ in range(15):

@@ -289,7 +289,7 @@ def test_exploring_starts_with_a_lattice_are_states_the_coupled_shield_can_keep(
     assert len(np.unique(np.round(core.phi[:, 0], 6))) > 3  # the heading spread is still used
 
 
-def _shield_reference(core, x, y, phi, k):
+def shield_reference(core, x, y, phi, k):
     """Brute force of the shield: enumerate every vessel's 3^k heading sequences one segment at a time."""
     import itertools
 
@@ -344,7 +344,7 @@ def test_shield_mask_matches_brute_force(k):
     x, y, phi = x[on_water], y[on_water], phi[on_water]
     assert len(x) >= 20
     got = shielded.shield_mask(x, y, phi)
-    want = np.stack([_shield_reference(shielded, x[i], y[i], phi[i], k) for i in range(len(x))])
+    want = np.stack([shield_reference(shielded, x[i], y[i], phi[i], k) for i in range(len(x))])
     np.testing.assert_array_equal(got, want)
     assert 0 < got.mean() < 1  # the sample holds both allowed and masked actions
 
@@ -532,7 +532,7 @@ def test_trajectory_grid_figure(tmp_path):
     # Two formation rollouts side by side (the README's fixed-vs-flexible panels) on the Agg backend.
     from PIL import Image
 
-    from usvnav.plots import plot_trajectory_grid
+    from usvnav.evaluation.plots import plot_trajectory_grid
 
     grid = named_map("simple")
     s = grid.scenario
@@ -596,8 +596,8 @@ def test_a_robust_lattice_keeps_its_promise_for_every_pose_of_a_cell_not_only_it
     # The coupled shield needs: a pose the table rates k steps afloat has a turn whose real next pose is rated at
     # least k - 1. Poses drawn anywhere in their cells on `dense` (20 px/step, 3 px cells): the centre-only table
     # breaks it (what let shielded formations collide, docs/results/shield_invariant.md), the robust one never.
-    from usvnav.envs.kinematics import advance
     from usvnav.envs.viability import TURNS_BINS, ViabilityTable
+    from usvnav.sea.kinematics import advance
 
     grid = named_map("dense")
     rng = np.random.default_rng(3)

@@ -11,7 +11,7 @@ from usvnav.envs import make_core
 from usvnav.envs.formation import JOINT_TABLE, VESSEL_ACTIONS_RAD
 from usvnav.experiments.scenarios import scenario_config
 from usvnav.maps import load_map
-from usvnav.planners import formation_search
+from usvnav.planners.formation_search import formation_search
 
 
 def _scenario_core(name: str, **env: object):

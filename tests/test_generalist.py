@@ -10,13 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
-from usvnav.envs.kinematics import advance
 from usvnav.envs.single import SINGLE_ACTIONS_RAD
 from usvnav.maps import named_map
 from usvnav.maps.geometry import CollisionRaster, reachable_mask
 from usvnav.maps.grid import OccupancyGrid
 from usvnav.maps.missions import build_pool, tile_maps
 from usvnav.maps.procedural import FAMILIES, MARGIN_PX, generated_map
+from usvnav.sea.kinematics import advance
 
 
 def bisected_ranges(raster, x, y, phi, max_range, iters=60):
@@ -312,7 +312,7 @@ def test_shield_keeps_its_clearance_where_it_can():
 
 
 def test_configs_written_before_the_lookahead_read_as_they_were_trained():
-    from usvnav.config import TrainConfig, resolve_config
+    from usvnav.training.config import TrainConfig, resolve_config
 
     d = resolve_config("generalist").to_json()
     d["env"]["shield"] = True

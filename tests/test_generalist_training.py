@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 from safetensors.numpy import load_file
 
-from usvnav.config import resolve_config
-from usvnav.dqn import Batch, DQNConfig, make_agent
 from usvnav.envs.generalist import sailable
 from usvnav.experiments.bench import START_LOOKAHEAD, missions
+from usvnav.learners.dqn import Batch, DQNConfig, make_agent
 from usvnav.maps import named_map
 from usvnav.maps.geometry import CollisionRaster
-from usvnav.train import train
+from usvnav.training.config import resolve_config
+from usvnav.training.loop import train
 
 SMALL = {
     "train_maps": 4,
@@ -130,11 +130,12 @@ def test_a_generalist_keeps_its_final_network_not_the_last_that_passed(tmp_path)
 def test_plan_rl_reports_the_clearance_on_the_map_itself():
     """The clearance of a planned path is measured on the map (the core's own raster is an atlas with a margin
     of land around the map, offset from it): brute force over the land squares along the path."""
-    from usvnav.evaluate import plan_rl_json
-    from usvnav.experiments.bench import _load_policy
+    from usvnav.planners.rl import plan_rl_json
+    from usvnav.training.runs import load_generalist
 
     grid = named_map("complex")
-    agent, cfg = _load_policy(None)
+    agent = load_generalist(None)
+    cfg = agent.config
     mission = missions(grid, 1, seed=2, speed=30.0)[0]
     result = plan_rl_json(agent, cfg, grid, mission, "complex", 30.0)
     path = np.array(result["vessels"][0]["path"])[:, :2]

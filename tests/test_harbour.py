@@ -10,11 +10,12 @@ import sys
 import numpy as np
 import pytest
 
-from usvnav.export import add_lat_lon, export, geojson, qgc_wpl
+from usvnav.evaluation.export import add_lat_lon, export, geojson, qgc_wpl
 from usvnav.maps import load_map, load_png
 from usvnav.maps.grid import MapError
 from usvnav.maps.harbour import HARBOUR_PRESETS, Georef, build_harbour
-from usvnav.planners import fmm_plan, plan_json
+from usvnav.planners.common import plan_json
+from usvnav.planners.fmm import fmm_plan
 
 HAS_LANDMASK = importlib.util.find_spec("roaring_landmask") is not None
 needs_landmask = pytest.mark.skipif(not HAS_LANDMASK, reason="needs the harbour extra (roaring-landmask)")
@@ -209,7 +210,7 @@ def test_the_mission_carries_each_waypoint_course_and_the_speed_command(tmp_path
 
     from pymavlink import mavwp
 
-    from usvnav.export import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT
+    from usvnav.evaluation.export import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT
 
     (tmp_path / "m.waypoints").write_text(
         qgc_wpl([[50.0, -1.0], [50.001, -1.0], [50.001, -0.999]], [0.0, math.pi / 2, 0.0], speed_mps=2.5)

@@ -6,9 +6,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-import usvnav.train as train_mod
-from usvnav.checkpoint import LoopState
-from usvnav.train import GreedyEvaluator
+import usvnav.training.loop as train_mod
+from usvnav.training.checkpoint import LoopState
+from usvnav.training.loop import GreedyEvaluator
 
 
 class FakeCore:

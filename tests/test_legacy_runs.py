@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from safetensors.numpy import load_file
 
-from usvnav.runs import load_config
+from usvnav.training.runs import load_config
 
 DATA = Path(__file__).parent / "data" / "legacy_runs"
 RUNS = {"single-fig10a": ("single", 300), "formation-fig14a": ("formation", 240)}

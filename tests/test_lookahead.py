@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 
 from usvnav.envs.generalist import GeneralistCore, sailable
-from usvnav.evaluate import plan_missions
-from usvnav.experiments.bench import START_LOOKAHEAD, _load_policy, missions
+from usvnav.experiments.bench import START_LOOKAHEAD, missions
 from usvnav.maps import load_map, named_map
 from usvnav.maps.geometry import CollisionRaster
 from usvnav.maps.grid import Scenario
 from usvnav.maps.missions import mission_pool
+from usvnav.planners.rl import plan_missions
+from usvnav.training.runs import load_generalist
 
 CREEK = Scenario((263.3692863060944, 134.09329210875143, 1.7524579058067822), (462.5, 254.5), 10.0)
 """A Falmouth mission the shipped policy loses (bench harbours, mission set 0)."""
@@ -24,7 +25,8 @@ CREEK = Scenario((263.3692863060944, 134.09329210875143, 1.7524579058067822), (4
 
 @pytest.fixture(scope="module")
 def shipped():
-    return _load_policy(None)
+    policy = load_generalist(None)
+    return policy, policy.config
 
 
 def test_a_branch_steps_as_its_envs_would_and_leaves_them_alone(shipped):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from cli_helpers import run_cli
-from usvnav.config import resolve_config
+from usvnav.training.config import resolve_config
 
 
 @pytest.mark.parametrize(

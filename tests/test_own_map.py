@@ -14,7 +14,7 @@ from cli_helpers import one_line, run_cli
 from usvnav.cli import main
 from usvnav.maps import load_map, named_map, save_npy
 from usvnav.maps.grid import OccupancyGrid
-from usvnav.runs import load_config
+from usvnav.training.runs import load_config
 
 
 def test_an_exported_named_map_loads_back_with_its_mission(tmp_path):
@@ -110,7 +110,7 @@ def test_gymnasium_takes_a_numpy_grid():
 
 
 def test_export_csv_of_a_map_without_a_georeference_has_no_empty_or_false_columns(tmp_path):
-    from usvnav.export import path_csv
+    from usvnav.evaluation.export import path_csv
 
     result = {"vessels": [{"name": "usv", "path": [[1.0, 2.0, 0.5], [3.0, 4.0, 0.25]]}]}
     rows = path_csv(result, 1.0).splitlines()
@@ -125,7 +125,7 @@ def test_export_csv_gives_the_autopilot_the_heading_of_every_step_with_its_time(
     import io
     import math
 
-    from usvnav.export import path_csv
+    from usvnav.evaluation.export import path_csv
 
     # East 10 px, then north 10 px (a 90 deg turn to port), then 45 deg to starboard; 5 m/px at 2 m/s.
     path = [

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from usvnav.maps import OccupancyGrid, Scenario, load_map, named_map, random_map
-from usvnav.planners import feasibility, fmm_plan, grid_plan, plan_json, polyline_collides, resample
+from usvnav.planners.astar import grid_plan
+from usvnav.planners.common import feasibility, plan_json, polyline_collides, resample
+from usvnav.planners.fmm import fmm_plan
 
 
 def length(points):
@@ -93,7 +95,7 @@ def test_plan_json_has_the_eval_shape(tmp_path):
 
 def test_apf_is_trapped_where_the_obstacle_blocks_the_straight_line_and_arrives_around_a_side_one():
     from usvnav.maps.grid import OccupancyGrid, Scenario
-    from usvnav.planners import apf_plan
+    from usvnav.planners.apf import apf_plan
 
     occ = np.zeros((200, 200), bool)
     occ[90:110, 90:110] = True  # a square island on the line from start to goal

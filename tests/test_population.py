@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 from cli_helpers import one_line, run_cli
-from usvnav.config import resolve_config, usvnav_defaults
-from usvnav.population import Ranked, member_config, member_seed
+from usvnav.training.config import resolve_config, usvnav_defaults
+from usvnav.training.population import Ranked, member_config, member_seed
 
 # DQN members on a short budget: the mechanism is the learner's, and the numpy DQN starts in a moment.
 TRAIN = [
@@ -142,9 +142,9 @@ def test_a_signal_after_the_last_member_finished_interrupts_and_resume_completes
     import os
     import shutil
 
-    from usvnav import population as pop
-    from usvnav.runs import load_config
-    from usvnav.train import TrainingInterrupted, train
+    from usvnav.training import population as pop
+    from usvnav.training.loop import TrainingInterrupted, train
+    from usvnav.training.runs import load_config
 
     run = tmp_path / "run"
     shutil.copytree(population_run, run)

@@ -7,8 +7,8 @@ import numpy as np
 
 from usvnav.envs.gym import make_formation_core
 from usvnav.envs.shape import reform_report
+from usvnav.evaluation.metrics import formation_metrics
 from usvnav.maps import OccupancyGrid, Scenario
-from usvnav.metrics import formation_metrics
 
 
 def core_on(occ):

@@ -15,11 +15,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from safetensors.numpy import load_file
 
-from usvnav.checkpoint import CheckpointError, read_checkpoint
-from usvnav.config import TrainConfig
 from usvnav.maps import MapError, load_npy, load_png
 from usvnav.maps.io import read_sidecar
-from usvnav.runs import RunError, load_agent, load_config
+from usvnav.training.checkpoint import CheckpointError, read_checkpoint
+from usvnav.training.config import TrainConfig
+from usvnav.training.runs import RunError, load_agent, load_config
 
 TRAIN = ["train", "single", "--scenario", "fig10d", "--seed", "3", "--quiet"]
 
@@ -163,7 +163,7 @@ def test_loaders_fed_random_bytes_fail_cleanly(tmp_path, data):
         load_config(run)
     (run / "policy.safetensors").write_bytes(data)
     with pytest.raises(RunError):
-        load_agent(run, TrainConfig(), 3, 13)
+        load_agent(run, TrainConfig())
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -212,7 +212,7 @@ def test_shielded_formation_resume_matches_an_uninterrupted_run(tmp_path):
     from safetensors.numpy import load_file
 
     from usvnav.experiments.scenarios import scenario_config
-    from usvnav.train import train
+    from usvnav.training.loop import train
 
     cfg = scenario_config(
         "fig14c", episodes=100_000, learning_starts=200, eval_every=1_000, shield=2, viability=4, n_step=3

@@ -11,7 +11,7 @@ import time
 import pytest
 
 from cli_helpers import run_cli
-from usvnav.runs import LOCK, RunError, writer_lock
+from usvnav.training.runs import LOCK, RunError, writer_lock
 
 TRAIN = ["train", "single", "--scenario", "fig10d", "--seed", "3", "--quiet"]
 
@@ -79,7 +79,8 @@ def test_out_into_a_folder_of_other_files_is_refused_and_left_alone(tmp_path):
 def test_the_lock_is_exclusive_across_processes_and_released_after(tmp_path):
     run = tmp_path / "run"
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time; from pathlib import Path; from usvnav.runs import writer_lock\n"
+        [sys.executable, "-c", "import sys, time; from pathlib import Path\n"
+         "from usvnav.training.runs import writer_lock\n"
          f"with writer_lock(Path({str(run)!r}), new=True):\n    print('held', flush=True); time.sleep(30)"],
         stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -107,9 +108,9 @@ def test_a_full_disk_during_a_checkpoint_is_one_line_and_keeps_the_last_one(tmp_
     stay as written, and the run resumes from there."""
     import errno
 
-    from usvnav import checkpoint
-    from usvnav.checkpoint import read_checkpoint
     from usvnav.cli import main
+    from usvnav.training import checkpoint
+    from usvnav.training.checkpoint import read_checkpoint
 
     run = tmp_path / "run"
     real, calls = checkpoint.atomic_write_bytes, {"n": 0}

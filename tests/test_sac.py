@@ -12,13 +12,11 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from usvnav.dqn.replay import Batch, ReplayMemory
-from usvnav.dqn.torch_agent import batch_tensors
-from usvnav.envs.kinematics import wrap_angle
 from usvnav.envs.single import SINGLE_ACTIONS_DEG, SingleUSVConfig, SingleUSVCore
-from usvnav.maps import load_map
-from usvnav.sac import SACAgent, SACConfig, squashed_log_prob
-from usvnav.sac.gradients import (
+from usvnav.learners.common.replay import Batch, ReplayMemory
+from usvnav.learners.common.tensors import batch_tensors
+from usvnav.learners.sac import SACAgent, SACConfig, squashed_log_prob
+from usvnav.learners.sac.gradients import (
     FlatAdam,
     Workspace,
     alpha_gradient,
@@ -26,6 +24,8 @@ from usvnav.sac.gradients import (
     reference_losses,
     sac_gradients,
 )
+from usvnav.maps import load_map
+from usvnav.sea.kinematics import wrap_angle
 
 
 def _agent(obs_dim: int = 3, action_dim: int = 1, seed: int = 0, **kw: object) -> SACAgent:
@@ -253,7 +253,7 @@ def test_continuous_actions_never_turn_beyond_the_limit(values):
 def test_the_policy_acts_within_minus_one_and_one():
     agent = _agent(action_dim=3, obs_dim=9)
     obs = np.random.default_rng(0).normal(scale=100.0, size=(512, 9)).astype(np.float32)
-    for a in (agent.act(obs, np.random.default_rng(1)), agent.greedy(obs)):
+    for a in (agent.act(obs, 0.0, np.random.default_rng(1)), agent.greedy(obs)):
         assert a.shape == (512, 3) and np.abs(a).max() <= 1.0
 
 
@@ -271,7 +271,7 @@ def test_numpy_acting_is_the_torch_actors_policy_as_the_weights_change():
             agent.load_tensors(other.tensors())
         draws = np.random.default_rng(step).standard_normal((32, 2)).astype(np.float32)
         want, _ = agent.actor.sample(torch.as_tensor(obs), torch.as_tensor(draws))
-        got = agent.act(obs, np.random.default_rng(step))
+        got = agent.act(obs, 0.0, np.random.default_rng(step))
         np.testing.assert_allclose(got, want.detach().numpy(), atol=1e-6)
         mean, _ = agent.actor(torch.as_tensor(obs))
         np.testing.assert_allclose(agent.greedy(obs), torch.tanh(mean).detach().numpy(), atol=1e-6)
@@ -336,8 +336,8 @@ def _sac_config(**kw: object):
 def test_sac_training_resumes_bit_identically_and_its_policy_reloads(tmp_path):
     from safetensors.numpy import load_file
 
-    from usvnav import runs
-    from usvnav.train import train
+    from usvnav.training import runs
+    from usvnav.training.loop import train
 
     cfg = _sac_config(solved_evals=0, n_step=2)
     train(cfg, tmp_path / "a", progress=False, max_env_steps=2_560)
@@ -349,7 +349,7 @@ def test_sac_training_resumes_bit_identically_and_its_policy_reloads(tmp_path):
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     # The policy file reloads into an agent that acts exactly as the trained one.
-    loaded = runs.load_agent(tmp_path / "a", cfg, 3, 13)
+    loaded = runs.load_agent(tmp_path / "a", cfg)
     trained = SACAgent(3, 1, cfg.sac, np.random.default_rng(5))
     trained.load_tensors(a)
     obs = np.random.default_rng(0).random((64, 3), dtype=np.float32)
@@ -365,7 +365,7 @@ def test_a_torch_run_sets_torch_to_its_threads_and_numpy_blas_to_one(tmp_path):
     import torch
     from threadpoolctl import threadpool_info
 
-    from usvnav.train import train
+    from usvnav.training.loop import train
 
     before = torch.get_num_threads()
     try:

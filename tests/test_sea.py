@@ -13,11 +13,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from usvnav.envs.kinematics import advance
 from usvnav.envs.single import SingleUSVConfig, SingleUSVCore
-from usvnav.envs.vessel import VESSELS, sail
 from usvnav.maps import OccupancyGrid, Scenario, load_map, named_map
-from usvnav.maps.currents import (
+from usvnav.planners.time_optimal import time_optimal_plan
+from usvnav.sea.currents import (
     M2_PERIOD_S,
     CurrentError,
     RankineVortices,
@@ -25,8 +24,10 @@ from usvnav.maps.currents import (
     Uniform,
     load_gridded,
     parse_current,
+    zermelo_uniform,
 )
-from usvnav.planners import time_optimal_plan, zermelo_uniform
+from usvnav.sea.kinematics import advance
+from usvnav.sea.vessel import VESSELS, sail
 
 
 def _channel(widths: list[tuple[int, int]], height: int = 60) -> OccupancyGrid:
@@ -399,7 +400,7 @@ def test_time_optimal_planner_goes_round_land_and_is_faster_with_the_tide():
     ebb = time_optimal_plan(grid, grid.scenario, parse_current("tidal:2.5,ebb", grid), 3.0)
     assert calm.success and flood.success and ebb.success
     assert flood.arrival_s < calm.arrival_s < ebb.arrival_s
-    from usvnav.planners import polyline_collides
+    from usvnav.planners.common import polyline_collides
 
     assert not any(polyline_collides(grid, p.points) for p in (calm, flood, ebb))
 
@@ -484,7 +485,7 @@ def test_cli_bad_sea_input_is_one_line_and_exit_2(tmp_path, args):
 
 
 def test_a_planned_route_sailed_through_the_env_arrives_when_the_planner_says():
-    from usvnav.planners import follow_routes
+    from usvnav.planners.follow import follow_routes
 
     grid = named_map("empty")
     sc = Scenario((40.5, 40.5, 0.0), (400.5, 300.5), 10.0)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from test_formation import GOAL, _shield_reference, water
+from test_formation import GOAL, shield_reference, water
 from usvnav.envs.formation import JOINT_TABLE, VESSEL_ACTIONS_DEG, FormationConfig
 from usvnav.envs.gym import make_formation_core
 from usvnav.maps import OccupancyGrid
@@ -14,7 +14,7 @@ from usvnav.maps import OccupancyGrid
 SETTINGS = {"speed": 30.0, "shield": 1, "shape_shield": "ranges"}
 
 
-def _summed_range_error(core, x, y):
+def summed_range_error(core, x, y):
     """Sum over the three pairs of how far (px) each distance lies outside its range, one pair at a time."""
     lo, hi = core.pair_ranges
     total = 0.0
@@ -24,7 +24,7 @@ def _summed_range_error(core, x, y):
     return total
 
 
-def _spread(phi):
+def heading_spread(phi):
     """Largest pairwise heading difference (rad), pair by pair."""
     return max(abs((phi[i] - phi[j] + np.pi) % (2 * np.pi) - np.pi) for i, j in ((0, 1), (0, 2), (1, 2)))
 
@@ -34,7 +34,7 @@ def _shape_reference(core, x, y, phi, k, reform_px, rigid):
     (exact rays abeam, port + starboard < D3 max), those whose summed range error after the step is at most
     max(least allowed, now - reform_px); with ``rigid``, in shape, of those the ones whose heading spread does
     not grow, if any."""
-    allowed = _shield_reference(core, x, y, phi, k)
+    allowed = shield_reference(core, x, y, phi, k)
     cap = 2 * 65.0
     abeam = [core.raster.exact_ray_ranges(x[:1], y[:1], phi[:1] + side, cap)[0] for side in (np.pi / 2, -np.pi / 2)]
     if sum(abeam) < 65.0:
@@ -43,12 +43,12 @@ def _shape_reference(core, x, y, phi, k, reform_px, rigid):
     after, spread = np.empty(27), np.empty(27)
     for j, turns in enumerate(JOINT_TABLE):
         ph = phi + np.deg2rad(VESSEL_ACTIONS_DEG[turns])
-        after[j] = _summed_range_error(core, x + speed * np.cos(ph), y + speed * np.sin(ph))
-        spread[j] = _spread(ph)
-    now = _summed_range_error(core, x, y)
+        after[j] = summed_range_error(core, x + speed * np.cos(ph), y + speed * np.sin(ph))
+        spread[j] = heading_spread(ph)
+    now = summed_range_error(core, x, y)
     kept = allowed & (after <= max(after[allowed].min(), now - reform_px) + 1e-9)
     if rigid and now == 0:
-        steady = kept & (spread <= _spread(phi) + 1e-9)
+        steady = kept & (spread <= heading_spread(phi) + 1e-9)
         kept = steady if steady.any() else kept
     return kept
 
@@ -72,7 +72,7 @@ def test_shape_shield_matches_brute_force(k, mode):
     want = np.stack([_shape_reference(shielded, x[i], y[i], phi[i], k, 5.0, mode == "rigid") for i in range(len(x))])
     np.testing.assert_array_equal(got, want)
     assert got.any(axis=1).all()  # never empty
-    in_shape = np.array([_summed_range_error(shielded, x[i], y[i]) == 0 for i in range(len(x))])
+    in_shape = np.array([summed_range_error(shielded, x[i], y[i]) == 0 for i in range(len(x))])
     assert 0 < in_shape.mean() < 1  # both kinds of state are in the sample
     plain = make_formation_core(1, map="dense", speed=30.0, autoreset=False)
     object.__setattr__(plain, "config", FormationConfig(speed=30.0, shield=k))
@@ -97,7 +97,7 @@ def test_an_in_shape_formation_in_open_water_is_only_offered_moves_that_keep_it(
     for j in np.flatnonzero(mask):
         ph = core.phi[0] + np.deg2rad(VESSEL_ACTIONS_DEG[JOINT_TABLE[j]])
         nx, ny = core.x[0] + 30.0 * np.cos(ph), core.y[0] + 30.0 * np.sin(ph)
-        assert _summed_range_error(core, nx, ny) == 0.0
+        assert summed_range_error(core, nx, ny) == 0.0
 
 
 def test_out_of_shape_the_shield_asks_for_the_reform_pace():
@@ -108,13 +108,13 @@ def test_out_of_shape_the_shield_asks_for_the_reform_pace():
     x = np.array([[100.0, 70.0, 75.0]])
     y = np.array([[150.0, 140.0, 210.0]])
     phi = np.zeros((1, 3))
-    now = _summed_range_error(core, x[0], y[0])
+    now = summed_range_error(core, x[0], y[0])
     assert now > 10
     mask = core.shield_mask(x, y, phi)[0]
     after = np.empty(27)
     for j, turns in enumerate(JOINT_TABLE):
         ph = phi[0] + np.deg2rad(VESSEL_ACTIONS_DEG[turns])
-        after[j] = _summed_range_error(core, x[0] + 30.0 * np.cos(ph), y[0] + 30.0 * np.sin(ph))
+        after[j] = summed_range_error(core, x[0] + 30.0 * np.cos(ph), y[0] + 30.0 * np.sin(ph))
     assert (after[mask] <= max(after.min(), now - 5.0) + 1e-9).all()
     assert mask.sum() >= 1 and not mask.all()
 

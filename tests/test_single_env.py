@@ -12,8 +12,8 @@ from gymnasium.utils.env_checker import check_env
 import usvnav  # noqa: F401  (registers the ids)
 from usvnav.envs import SINGLE_ID, SingleRewardConfig
 from usvnav.envs.gym import SingleUSVEnv, make_single_core
-from usvnav.envs.kinematics import advance, wrap_angle
 from usvnav.maps import MapError, OccupancyGrid
+from usvnav.sea.kinematics import advance, wrap_angle
 
 
 def open_water(h=200, w=500, wall_col=None):

@@ -18,7 +18,7 @@ import pytest
 
 from usvnav.experiments.sweep import SweepConfig, SweepError, parse_seeds, parse_set, sweep, trial_pid
 from usvnav.stats import iqm, iqm_interval
-from usvnav.train import train
+from usvnav.training.loop import train
 
 ray = pytest.importorskip("ray")
 BIN = Path(sys.executable).parent
@@ -251,14 +251,14 @@ def test_a_two_node_cluster_loses_a_worker_and_the_sweep_still_completes(tmp_pat
 
 
 def test_a_running_trial_is_one_line_read_off_its_metrics(tmp_path):
-    from usvnav.experiments.sweep import Trial, _running_line
+    from usvnav.experiments.sweep import Trial, running_line
 
     t = Trial("fig10c", (("lr", 0.001),), 4)
-    assert _running_line(t, tmp_path) is None  # nothing written yet
+    assert running_line(t, tmp_path) is None  # nothing written yet
     rows = [f"{i},5,1.0,{int(i > 150)},0,0.01" for i in range(1, 201)]  # the last 100: 50 arrived
     (tmp_path / "metrics.csv").write_text("episode,steps,return,success,collision,wall_s\n" + "\n".join(rows) + "\n")
-    assert _running_line(t, tmp_path) == "  fig10c lr=0.001 seed 4: 200 episodes, success 50%"
+    assert running_line(t, tmp_path) == "  fig10c lr=0.001 seed 4: 200 episodes, success 50%"
     # read while the trial appends: a row cut short is not counted (it used to raise and stop the sweep)
     with (tmp_path / "metrics.csv").open("a") as f:
         f.write("201,5")
-    assert _running_line(t, tmp_path) == "  fig10c lr=0.001 seed 4: 200 episodes, success 50%"
+    assert running_line(t, tmp_path) == "  fig10c lr=0.001 seed 4: 200 episodes, success 50%"

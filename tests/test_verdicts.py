@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 
-from usvnav.experiments.reproduce import _verdict, clauses
+from usvnav.experiments.reproduce import clauses, verdict
 
 
 def result(**metrics: Any) -> dict[str, Any]:
@@ -46,8 +46,8 @@ RESULTS = {"fig12a": FIXED, "fig12b": FIXED, "fig12c": FIXED, "fig12d": {**FIXED
 
 @pytest.mark.parametrize("name", ["fig14a", "fig14b", "fig14c", "fig14d", "fig16", "fig17b"])
 def test_all_clauses_hold_matches(name):
-    verdict = _verdict(name, result(), RESULTS)
-    assert verdict.startswith("matches (") and "arrives in shape" in verdict
+    said = verdict(name, result(), RESULTS)
+    assert said.startswith("matches (") and "arrives in shape" in said
 
 
 @pytest.mark.parametrize(
@@ -79,9 +79,9 @@ def test_all_clauses_hold_matches(name):
     ],
 )
 def test_each_failing_clause_is_named(name, change, clause):
-    verdict = _verdict(name, result(**copy.deepcopy(change)), RESULTS)
-    assert verdict.startswith("falls short: ") and clause in verdict
-    assert verdict.count(";") == 0  # only that clause fails
+    said = verdict(name, result(**copy.deepcopy(change)), RESULTS)
+    assert said.startswith("falls short: ") and clause in said
+    assert said.count(";") == 0  # only that clause fails
 
 
 def test_a_split_in_the_narrows_counts_as_a_split():
@@ -94,10 +94,10 @@ def test_a_split_in_the_narrows_counts_as_a_split():
 def test_no_arrival_fails_the_arrival_clause_and_fixed_dense_must_fail():
     r = result()
     r["success"] = False
-    assert "arrives collision-free" in _verdict("fig14a", r, RESULTS)
-    assert _verdict("fig14d", result(), {**RESULTS, "fig12d": FIXED}).startswith("falls short: the fixed shape")
-    assert _verdict("fig12d", {"success": False, "metrics": {"solved": False}}, {}).startswith("matches")
-    assert _verdict("fig12d", {"success": True, "metrics": {"solved": True}}, {}).startswith("falls short")
+    assert "arrives collision-free" in verdict("fig14a", r, RESULTS)
+    assert verdict("fig14d", result(), {**RESULTS, "fig12d": FIXED}).startswith("falls short: the fixed shape")
+    assert verdict("fig12d", {"success": False, "metrics": {"solved": False}}, {}).startswith("matches")
+    assert verdict("fig12d", {"success": True, "metrics": {"solved": True}}, {}).startswith("falls short")
 
 
 def test_fig14d_reports_but_does_not_require_the_in_shape_fraction():

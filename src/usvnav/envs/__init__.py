@@ -2,17 +2,13 @@
 
 from __future__ import annotations
 
-import gymnasium as gym
-
 from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.envs.formation import FormationConfig, FormationCore, FormationRewardConfig
 from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
 from usvnav.envs.rewards import SingleRewardConfig
 from usvnav.envs.single import SINGLE_ACTIONS_DEG, SingleUSVConfig, SingleUSVCore
 from usvnav.maps.grid import OccupancyGrid, Scenario
-
-SINGLE_ID = "usvnav/SingleUSV-v0"
-FORMATION_ID = "usvnav/FormationUSV-v0"
+from usvnav.registration import FORMATION_ID, GENERALIST_ID, SINGLE_ID, register_envs
 
 EnvConfig = SingleUSVConfig | FormationConfig | GeneralistConfig
 """The config of one task: what defines it besides the map."""
@@ -30,6 +26,8 @@ _CORES: dict[str, type[BatchedCore]] = {
 
 ACTION_DIMS: dict[str, int] = {kind: core.action_dim for kind, core in _CORES.items()}
 """Task name -> dimensions of its continuous action (0: discrete actions only)."""
+N_ACTIONS: dict[str, int] = {kind: core.n_actions for kind, core in _CORES.items()}
+"""Task name -> its discrete actions (the formation's 27 joint actions)."""
 
 
 def make_core(
@@ -45,28 +43,14 @@ def make_core(
     return _CORES[config.kind].build(config, grid, num_envs, scenario, autoreset, evaluation)
 
 
-def register_envs() -> None:
-    """Register the usvnav environments with Gymnasium (idempotent)."""
-    if SINGLE_ID not in gym.registry:
-        gym.register(
-            id=SINGLE_ID,
-            entry_point="usvnav.envs.gym:SingleUSVEnv",
-            vector_entry_point="usvnav.envs.gym:SingleUSVVectorEnv",
-        )
-    if FORMATION_ID not in gym.registry:
-        gym.register(
-            id=FORMATION_ID,
-            entry_point="usvnav.envs.gym:FormationUSVEnv",
-            vector_entry_point="usvnav.envs.gym:FormationUSVVectorEnv",
-        )
-
-
 register_envs()
 
 __all__ = [
     "ACTION_DIMS",
     "ENV_CONFIGS",
+    "N_ACTIONS",
     "FORMATION_ID",
+    "GENERALIST_ID",
     "SINGLE_ACTIONS_DEG",
     "SINGLE_ID",
     "BatchedCore",

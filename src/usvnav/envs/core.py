@@ -58,6 +58,9 @@ class BatchedCore:
     phi: FloatArray
     raster: CollisionRaster
     """The map's exact collision raster, shared by the physics, the shield and the metrics."""
+    last_track: tuple[FloatArray, FloatArray] | None = None
+    """The ground track (xs, ys), each (K + 1, N), of the last step where a step is not one straight segment (a
+    vessel model or a current); None: the step was straight."""
 
     def __init__(
         self, grid: OccupancyGrid, num_envs: int, config: Any, scenario: Scenario | None, autoreset: bool
@@ -149,7 +152,7 @@ class BatchedCore:
 
     def branch(self, rows: NDArray[np.intp]) -> BatchedCore:
         """A core whose envs are copies of this one's envs ``rows``, for simulating ahead (the lookahead of
-        :func:`usvnav.rollout.greedy_paths`); cores that cannot branch say so."""
+        :func:`usvnav.training.rollout.greedy_paths`); cores that cannot branch say so."""
         raise NotImplementedError(f"a lookahead needs a core that branches (the generalist's), not {self.kind!r}")
 
     def _branched(self, rows: NDArray[np.intp], per_env: tuple[str, ...]) -> Any:

@@ -1,5 +1,5 @@
-"""The batched three-USV formation MDP (paper III-C): N formations x 3 vessels in arrays (README, "The paper,
-module by module").
+"""The batched three-USV formation MDP (paper III-C): N formations x 3 vessels in arrays
+(docs/paper/index.md).
 
 Vessel 0 is the leader, 1 follower 1, 2 follower 2; one centralised controller picks a joint action. The physics
 (kinematics and the exact segment test) is the single-USV one, applied to all 3N vessels in one call.
@@ -20,7 +20,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.envs.core import BatchedCore, StepBatch
-from usvnav.envs.kinematics import advance, wrap_angle
 from usvnav.envs.shape import (
     NARROWS_CAP,
     PAIRS,
@@ -36,6 +35,7 @@ from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
 from usvnav.maps.geodesic import cell_values, geodesic_lookup
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box, start_pool
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+from usvnav.sea.kinematics import advance, wrap_angle
 from usvnav.validate import MAX_EPISODE_STEPS, check_literals, check_rewards, positive_int, step_length
 
 FloatArray = NDArray[np.float64]
@@ -79,7 +79,7 @@ class FormationRewardConfig:
     obstacle penalty (20 per vessel) exceeds the discounted sum of the shape penalties a formation meets in
     practice (one or two broken pairs or rules per step: 0.6-1.2, 6-12 over the ``1 / (1 - 0.9)`` horizon); at
     their theoretical worst (every pair and rule broken, 2.5 per step) it does not; a penalty large enough for
-    that worst case trained markedly worse (README, "Formation defaults").
+    that worst case trained markedly worse (docs/measurements/formation.md).
     """
 
     terminal: float = 20.0
@@ -171,7 +171,8 @@ class FormationConfig:
     min_separation: float = 8.0
     """Vessels closer than this (px) after a step count as a collision."""
     position_rules: tuple[str, ...] = ("f2_above_leader", "f2_above_f1", "leader_right_of_f1")
-    """Relative-position rules of eq. (15) as the README resolves them; any subset of :data:`POSITION_RULES`."""
+    """Relative-position rules of eq. (15) as docs/paper/formation.md resolves them; any subset of
+    :data:`POSITION_RULES`."""
     position_frame: Literal["map", "leader"] = "map"
     """Where the position rules are read: "map" the paper's (y up and x right of the map), which hold the start
     triangle of a formation heading east but break it turned (heading south-east beyond -55 deg follower 2 falls
@@ -234,7 +235,7 @@ class FormationConfig:
     worst of up to 2 x 2), not only the cell its centre reaches, so the shield's condition holds for real poses, not
     only cell centres: from a pose that meets it some joint action keeps it. Off (the default): centres only, which
     in narrow water lets a pose the table rated 25 steps afloat reach one with no clear step (a shielded random
-    policy on dense arrives 12 of 256 times, with this 189; docs/results/shield_invariant.md). More conservative: at
+    policy on the dense map arrives far more often with it: docs/results/shield_invariant.md). More conservative: at
     ``viability_cell`` 3 it closes the Portsmouth entrance (1.5 keeps it open)."""
     random_start: bool = False
     """Exploring starts: each episode puts the leader on a random water cell 10 px clear of land and connected to
@@ -300,8 +301,8 @@ class FormationConfig:
 
 
 POSITION_RULES = ("f2_above_leader", "f2_above_f1", "leader_right_of_f1")
-"""Eq. (15) as the README resolves it: follower 2 has greater y than the leader and than follower 1; the leader
-has greater x than follower 1 (the paper prints the three cases with inconsistent indices; this set is the
+"""Eq. (15) as docs/paper/formation.md resolves it: follower 2 has greater y than the leader and than follower 1;
+the leader has greater x than follower 1 (the paper prints the three cases with inconsistent indices; this set is the
 resolution). See ``FormationConfig.position_frame`` for the same rules in the leader's frame."""
 
 
@@ -493,7 +494,7 @@ class FormationCore(BatchedCore):
     def branch(self, rows: NDArray[np.intp]) -> FormationCore:
         """A core whose envs are copies of this one's envs ``rows`` (repeats allowed), in the same states and masks
         (the map, rasters, lattice and fields are shared, not copied; no auto-reset): what a search simulates ahead
-        on without touching the episodes themselves (:func:`usvnav.planners.formation_search`)."""
+        on without touching the episodes themselves (:func:`usvnav.planners.formation_search.formation_search`)."""
         sim: FormationCore = self._branched(rows, ("x", "y", "phi", "steps", "mask"))
         return sim
 
@@ -694,7 +695,6 @@ class FormationCore(BatchedCore):
         """
         cfg = self.config
         n, k = x.shape[0], first.shape[2]
-        dphi = VESSEL_ACTIONS_RAD
         gx, gy, gh = self.scenario.goal[0], self.scenario.goal[1], self.scenario.goal_half
         vx, vy, vphi = x.ravel(), y.ravel(), phi.ravel()  # (3n,) vessel poses, leader first in each formation
         leader = np.arange(vx.size) % 3 == 0
@@ -708,21 +708,7 @@ class FormationCore(BatchedCore):
         safe = clear1.copy()  # (3n, first action); deeper levels below for vessels near land
         near = np.flatnonzero(raster.clearance(vx, vy) <= cfg.shield * cfg.speed + 2.0)
         if cfg.shield > 1 and near.size:
-            px, py, ph = qx1[near], qy1[near], ph1[near]  # (m, leaves)
-            alive = clear1[near]
-            done = goal1[near] & alive  # the leader has reached the goal on this branch
-            near_leader = leader[near][:, None]
-            for _ in range(cfg.shield - 1):
-                sx, sy = np.repeat(px, 3, axis=-1), np.repeat(py, 3, axis=-1)
-                px, py, ph = (
-                    v.reshape(near.size, -1)
-                    for v in advance(px[..., None], py[..., None], ph[..., None], dphi, cfg.speed)
-                )
-                hit = raster.move_checks(sx.ravel(), sy.ravel(), px.ravel(), py.ravel())[0].reshape(px.shape)
-                alive, done = np.repeat(alive, 3, axis=-1), np.repeat(done, 3, axis=-1)
-                alive &= done | ~hit
-                arrive = segment_hits_box(sx.ravel(), sy.ravel(), px.ravel(), py.ravel(), gx, gy, gh)
-                done |= alive & arrive.reshape(px.shape) & near_leader
+            alive = self._lookahead_alive(qx1[near], qy1[near], ph1[near], clear1[near], goal1[near], leader[near])
             safe[near] = alive.reshape(near.size, k, -1).any(axis=-1)
         safe3, clear3 = safe.reshape(n, 3, k), clear1.reshape(n, 3, k)  # (n, vessel, first action)
         leader_goal = goal1.reshape(n, 3, k)[:, 0] & clear3[:, 0]  # (n, first action of the leader)
@@ -734,16 +720,7 @@ class FormationCore(BatchedCore):
             apart &= np.hypot(nx[..., i] - nx[..., j], ny[..., i] - ny[..., j]) >= cfg.min_separation
         joint_safe = safe3[:, vessels, table]  # (n, J, vessel)
         if self._viability is not None:
-            # The leader must keep the goal area within reach of its turning radius, and each follower must have
-            # clear water for as long as the leader still needs (capped at the horizon), both on the lattice.
-            # From a state that satisfies this, a joint action that keeps it exists (on the lattice): the leader
-            # gains a step, each follower loses at most one.
-            ph = ph1.reshape(n, 3, k)
-            reachable, need = self._viability.leader_needs(qx[:, 0], qy[:, 0], ph[:, 0])  # (n, leader action)
-            afloat = self._viability.survival(qx[:, 1:], qy[:, 1:], ph[:, 1:])  # (n, follower, its action)
-            joint_safe[..., 0] &= reachable[:, table[:, 0]]
-            for f in (1, 2):
-                joint_safe[..., f] &= afloat[:, f - 1, table[:, f]] >= need[:, table[:, 0]]
+            self._keep_viable(joint_safe, qx, qy, ph1.reshape(n, 3, k), table)
         n_safe = joint_safe.sum(axis=-1) + 3 * apart  # (n, J): 6 = every vessel safe and apart
         finishes = leader_goal[:, table[:, 0]] & clear3[:, vessels, table].all(axis=-1) & apart
         # Where no joint action is safe for all three, keep those that are safe for the most vessels.
@@ -751,6 +728,45 @@ class FormationCore(BatchedCore):
         if cfg.shape_shield != "off":
             mask = self._shape_shielded(mask, x, y, phi, (nx, ny), first[:, vessels, table])
         return mask
+
+    def _lookahead_alive(
+        self, px: FloatArray, py: FloatArray, ph: FloatArray, alive: BoolArray, goal: BoolArray, leader: BoolArray
+    ) -> BoolArray:
+        """(m, k 3^(shield-1)) which branches of the vessels' heading trees stay clear for the shield's lookahead:
+        from their first-step poses ``px, py, ph`` (m, k), ``alive`` those first steps clear, ``goal`` those that
+        bring a leader (``leader`` (m,)) into the goal area, safe from there on."""
+        cfg, raster = self.config, self._shield_raster
+        gx, gy, gh = self.scenario.goal[0], self.scenario.goal[1], self.scenario.goal_half
+        m = px.shape[0]
+        done = goal & alive  # the leader has reached the goal on this branch
+        near_leader = leader[:, None]
+        for _ in range(cfg.shield - 1):
+            sx, sy = np.repeat(px, 3, axis=-1), np.repeat(py, 3, axis=-1)
+            px, py, ph = (
+                v.reshape(m, -1)
+                for v in advance(px[..., None], py[..., None], ph[..., None], VESSEL_ACTIONS_RAD, cfg.speed)
+            )
+            hit = raster.move_checks(sx.ravel(), sy.ravel(), px.ravel(), py.ravel())[0].reshape(px.shape)
+            alive, done = np.repeat(alive, 3, axis=-1), np.repeat(done, 3, axis=-1)
+            alive &= done | ~hit
+            arrive = segment_hits_box(sx.ravel(), sy.ravel(), px.ravel(), py.ravel(), gx, gy, gh)
+            done |= alive & arrive.reshape(px.shape) & near_leader
+        return alive
+
+    def _keep_viable(
+        self, joint_safe: BoolArray, qx: FloatArray, qy: FloatArray, ph: FloatArray, table: NDArray[np.intp]
+    ) -> None:
+        """Clear, in ``joint_safe`` (n, J, vessel), the joint steps that leave the viability lattice's safe set: the
+        leader must keep the goal area within reach of its turning radius, and each follower must have clear water
+        for as long as the leader still needs (capped at the horizon), both on the lattice. From a state that
+        satisfies this, a joint action that keeps it exists (on the lattice): the leader gains a step, each
+        follower loses at most one. ``qx, qy, ph`` (n, vessel, first action): the first-step poses."""
+        assert self._viability is not None
+        reachable, need = self._viability.leader_needs(qx[:, 0], qy[:, 0], ph[:, 0])  # (n, leader action)
+        afloat = self._viability.survival(qx[:, 1:], qy[:, 1:], ph[:, 1:])  # (n, follower, its action)
+        joint_safe[..., 0] &= reachable[:, table[:, 0]]
+        for f in (1, 2):
+            joint_safe[..., f] &= afloat[:, f - 1, table[:, f]] >= need[:, table[:, 0]]
 
     def _shape_shielded(
         self, mask: BoolArray, x: FloatArray, y: FloatArray, phi: FloatArray, nxt: tuple[FloatArray, FloatArray],

@@ -16,7 +16,7 @@ Vessels on many maps step in one array call: the maps are tiled into one :class:
 with land between them, so the exact segment test and the rays of one raster serve every map. Each episode
 draws a mission from a :class:`usvnav.maps.missions.MissionPool` (a goal with its geodesic field and a start
 connected to it through navigable water). The actions and kinematics are the paper's single USV (13 heading
-changes of -60..+60 deg, constant speed; :func:`usvnav.envs.kinematics.advance`).
+changes of -60..+60 deg, constant speed; :func:`usvnav.sea.kinematics.advance`).
 
 Rewards: ``terminal`` on entering the goal area, ``collision`` on touching land or leaving the map (both end
 the episode), ``progress`` per step length gained on the geodesic distance to go (potential-based shaping,
@@ -33,12 +33,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.envs.core import BatchedCore, StepBatch
-from usvnav.envs.kinematics import advance, wrap_angle
 from usvnav.envs.single import SINGLE_ACTIONS_DEG, SINGLE_ACTIONS_RAD
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box
 from usvnav.maps.grid import OccupancyGrid
 from usvnav.maps.missions import Atlas, MissionPool, build_pool, tile_maps
 from usvnav.maps.procedural import generated_map
+from usvnav.sea.kinematics import advance, wrap_angle
 from usvnav.validate import MAX_EPISODE_STEPS, MAX_STEP_PX, check_literals, check_rewards, positive_int
 
 FloatArray = NDArray[np.float64]
@@ -120,7 +120,7 @@ class GeneralistConfig:
     ria_maps: int = 0
     """Ria maps trained on besides (drowned valleys with dead-end creeks, :mod:`usvnav.maps.procedural`): seeds
     ``map_seed`` .. ``map_seed + ria_maps - 1`` of the ``ria`` family. 48 measured on one seed: the harbours and
-    Falmouth's creeks as without, the generated and paper suites 0.2-0.8 points higher (README)."""
+    Falmouth's creeks as without, the generated and paper suites a little higher (docs/measurements/generalist.md)."""
     map_size: int = 256
     """Side (px) of the generated maps."""
     map_seed: int = 0

@@ -1,5 +1,6 @@
-"""Gymnasium wrappers over the batched cores: ``usvnav/SingleUSV-v0``, ``usvnav/FormationUSV-v0`` and their
-native vector envs. The physics lives in the cores; these classes only translate the API."""
+"""Gymnasium wrappers over the batched cores: ``usvnav/SingleUSV-v0``, ``usvnav/FormationUSV-v0``,
+``usvnav/Generalist-v0`` and their native vector envs. The physics lives in the cores; these classes only
+translate the API."""
 
 from __future__ import annotations
 
@@ -16,9 +17,11 @@ from numpy.typing import NDArray
 from usvnav.envs import ENV_CONFIGS, make_core
 from usvnav.envs.core import BatchedCore
 from usvnav.envs.formation import FormationCore
+from usvnav.envs.generalist import GeneralistCore
 from usvnav.envs.single import OBS_DIM, SingleUSVCore
 from usvnav.maps import DEFAULT_MAP, OccupancyGrid, Scenario, load_map
 from usvnav.maps.io import grid_from_array
+from usvnav.maps.missions import mission_pool
 from usvnav.validate import from_mapping
 
 
@@ -86,7 +89,7 @@ def make_formation_core(num_envs: int, autoreset: bool = True, **kwargs: Any) ->
     return core
 
 
-def _spaces(core: BatchedCore, continuous: bool = False) -> tuple[spaces.Box, spaces.Discrete | spaces.Box]:
+def core_spaces(core: BatchedCore, continuous: bool = False) -> tuple[spaces.Box, spaces.Discrete | spaces.Box]:
     """The core's observation box and its discrete actions, or (``continuous``) its box of heading changes in
     [-1, 1] per vessel (fractions of the turn limit)."""
     lo, hi = core.observation_bounds()
@@ -113,7 +116,7 @@ class _CoreEnv(gym.Env[NDArray[np.float32], np.int64]):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.core = self._make(1, False, **kwargs)
         self.continuous = bool(continuous)
-        self.observation_space, self.action_space = _spaces(self.core, self.continuous)  # type: ignore[assignment]
+        self.observation_space, self.action_space = core_spaces(self.core, self.continuous)  # type: ignore[assignment]
         self.render_mode = render_mode
         self._trail: list[np.ndarray] = []
 
@@ -288,6 +291,110 @@ class FormationUSVEnv(_CoreEnv):
     _make = staticmethod(lambda num_envs, autoreset, **kw: make_formation_core(num_envs, autoreset, **kw))
 
 
+def make_generalist_core(
+    num_envs: int,
+    autoreset: bool = True,
+    map: str | Path | OccupancyGrid | NDArray[Any] | None = None,
+    missions: list[Scenario] | None = None,
+    **settings: Any,
+) -> GeneralistCore:
+    """The generalist's core: on its generated training maps (``map`` None: the training distribution of
+    ``usvnav train generalist``), or on one map with missions drawn from that map's own pool, or given
+    ``missions`` on it. ``speed`` may be one number (px per step) or the (least, most) of
+    :class:`usvnav.envs.generalist.GeneralistConfig`."""
+    if isinstance(settings.get("speed"), int | float):
+        settings["speed"] = (float(settings["speed"]), float(settings["speed"]))
+    config = task_config("generalist", settings)
+    if map is None:
+        if missions:
+            raise ValueError("missions are given on a map: give map=... as well")
+        return GeneralistCore.build(config, None, num_envs, autoreset=autoreset)
+    grid = _resolve_map(map)
+    pool = mission_pool(grid, missions) if missions else None
+    return GeneralistCore([grid], num_envs, config, autoreset, pool=pool)
+
+
+class GeneralistEnv(_CoreEnv):
+    """One USV on any map and mission, sensing its surroundings (the policy ``usvnav plan rl`` ships).
+
+    ## Description
+    The single USV of ``usvnav/SingleUSV-v0`` with the observation of a vessel that does not know the map in
+    advance: range readings around it, its goal, its speed and (``chart=True``) what its chart says about the
+    way to the goal. Each episode is a new mission: on the generated training maps by default, or on one
+    ``map`` (missions from its own pool, or the one of ``start`` and ``goal``).
+
+    ## Action Space
+    ``Discrete(13)``: heading change ``-60 + 10 * a`` degrees, as the single USV.
+
+    ## Observation Space
+    ``Box(obs_dim,)`` float32 (:attr:`usvnav.envs.generalist.GeneralistConfig.obs_dim`: 32 with the defaults): the
+    ``n_rays`` range readings over the sensor range, the goal's bearing and distance, the speed, the previous
+    action and the chart's descent direction and distance to go; bounds from the core.
+
+    ## Rewards
+    :class:`usvnav.envs.generalist.GeneralistRewardConfig`: arrival, collision, progress along the geodesic,
+    a step cost; each term in ``info["reward_terms"]``.
+
+    ## Starting State
+    A mission drawn from the pool (a start with geodesic length in ``mission_px``, heading within 90 deg of
+    the goal's bearing), or the fixed ``start`` on ``map``.
+
+    ## Episode End
+    ### Termination
+    Entering the goal area (``info["success"]``) or a collision (``info["collision"]``).
+    ### Truncation
+    After ``max_episode_steps`` steps (default 200).
+
+    ## Action Masks
+    With ``shield=K`` (default 2) ``info["action_mask"]`` and :meth:`action_masks` hold the heading changes
+    after which some sequence of ``K - 1`` further moves stays clear.
+
+    ## Arguments
+    ``map`` (None: the generated training maps; a name, file, :class:`OccupancyGrid` or bool array), ``start``,
+    ``goal``, ``goal_half`` (a fixed mission on ``map``), and any field of
+    :class:`usvnav.envs.generalist.GeneralistConfig` by name (``speed`` also as one number, ``train_maps``,
+    ``shield``, ``n_rays``, ...). Without a ``map`` the env builds the training run's generated maps and their
+    mission pools (``train_maps``, 192 by default: slow to build; pass fewer for a quick env). No rendering.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": [], "render_fps": 4}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        map: str | Path | OccupancyGrid | NDArray[Any] | None = None,
+        start: tuple[float, float, float] | None = None,
+        goal: tuple[float, float] | None = None,
+        goal_half: float | None = None,
+        **settings: Any,
+    ) -> None:
+        self._mission: Scenario | None = None
+        if start is not None or goal is not None:
+            if map is None:
+                raise ValueError("a start and a goal are a mission on a map: give map=... as well")
+            grid = _resolve_map(map)
+            map, self._mission = grid, _scenario(grid, start, goal, goal_half)
+        missions = [self._mission] if self._mission is not None else None
+        super().__init__(render_mode, map=map, missions=missions, **settings)
+
+    _make = staticmethod(lambda num_envs, autoreset, **kw: make_generalist_core(num_envs, autoreset, **kw))
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        obs, info = super().reset(seed=seed, options=options)
+        if self._mission is None:
+            return obs, info
+        core = self.core
+        assert isinstance(core, GeneralistCore)
+        core.set_missions(np.zeros(1, np.int64), np.array([self._mission.start]), core.speed[:1])
+        self._trail = [self._poses()]
+        return core.observe()[0], {"action_mask": self.action_masks().astype(np.int8)}
+
+
 class _CoreVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[np.float32]]):
     """A batched core behind Gymnasium's ``VectorEnv`` API (same-step auto-reset).
 
@@ -308,7 +415,7 @@ class _CoreVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.int64], NDArray[n
         self.core = type(self)._make(num_envs, True, **kwargs)
         self.num_envs = num_envs
         self.continuous = bool(continuous)
-        self.single_observation_space, self.single_action_space = _spaces(self.core, self.continuous)
+        self.single_observation_space, self.single_action_space = core_spaces(self.core, self.continuous)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
 
@@ -362,13 +469,22 @@ class FormationUSVVectorEnv(_CoreVectorEnv):
     _make = FormationUSVEnv._make
 
 
+class GeneralistVectorEnv(_CoreVectorEnv):
+    """The native batched vector env of ``usvnav/Generalist-v0`` (missions drawn from the pool)."""
+
+    _make = staticmethod(lambda num_envs, autoreset, **kw: make_generalist_core(num_envs, autoreset, **kw))
+
+
 __all__ = [
     "OBS_DIM",
     "FormationUSVEnv",
     "FormationUSVVectorEnv",
+    "GeneralistEnv",
+    "GeneralistVectorEnv",
     "SingleUSVEnv",
     "SingleUSVVectorEnv",
     "make_formation_core",
+    "make_generalist_core",
     "make_single_core",
     "make_task_core",
 ]

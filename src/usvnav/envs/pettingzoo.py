@@ -18,7 +18,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from usvnav.envs.formation import JOINT_TABLE, VESSEL_NAMES, joint_action
-from usvnav.envs.gym import _spaces, make_formation_core
+from usvnav.envs.gym import core_spaces, make_formation_core
 
 
 class FormationParallelEnv(ParallelEnv[str, np.ndarray, int]):
@@ -33,7 +33,7 @@ class FormationParallelEnv(ParallelEnv[str, np.ndarray, int]):
         self.core = make_formation_core(1, autoreset=False, **kwargs)
         self.possible_agents = list(VESSEL_NAMES)
         self.agents: list[str] = []
-        obs_space, _ = _spaces(self.core)
+        obs_space, _ = core_spaces(self.core)
         self._obs_space = obs_space
         self._act_space = spaces.Discrete(3)
         self._rng = np.random.default_rng()

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from usvnav.envs.kinematics import wrap_angle
+from usvnav.sea.kinematics import wrap_angle
 from usvnav.validate import check_rewards
 
 FloatArray = NDArray[np.float64]

@@ -1,5 +1,5 @@
-"""The batched single-USV MDP (paper III-B): N independent vessels advanced in one array step (README, "The paper,
-module by module").
+"""The batched single-USV MDP (paper III-B): N independent vessels advanced in one array step
+(docs/paper/index.md).
 
 This is the only implementation of the physics and rewards; the Gymnasium env, its vector env and the trainers
 are thin wrappers over :class:`SingleUSVCore`.
@@ -17,13 +17,13 @@ from numpy.typing import NDArray
 
 from usvnav.envs import rewards as R
 from usvnav.envs.core import BatchedCore, StepBatch
-from usvnav.envs.kinematics import advance, wrap_angle
-from usvnav.envs.vessel import VESSELS, sail
-from usvnav.maps.currents import M2_PERIOD_S, CurrentError, CurrentField, Uniform, parse_current, zermelo_uniform
 from usvnav.maps.generate import SAFETY_MARGIN_PX, check_scenario
 from usvnav.maps.geodesic import cell_values, geodesic_lookup
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box, start_pool
 from usvnav.maps.grid import OccupancyGrid, Scenario
+from usvnav.sea.currents import M2_PERIOD_S, CurrentError, CurrentField, Uniform, parse_current, zermelo_uniform
+from usvnav.sea.kinematics import advance, wrap_angle
+from usvnav.sea.vessel import VESSELS, sail
 from usvnav.validate import MAX_EPISODE_STEPS, MAX_STEP_PX, positive_int, step_length
 
 FloatArray = NDArray[np.float64]
@@ -66,10 +66,10 @@ class SingleUSVConfig:
     """With ``random_start``, the share of episodes that start at random; the others start at the scenario start."""
 
     vessel: Literal["paper", "otter"] = "paper"
-    """Vessel model (:mod:`usvnav.envs.vessel`): ``paper`` turns at once and sails straight (the paper's
+    """Vessel model (:mod:`usvnav.sea.vessel`): ``paper`` turns at once and sails straight (the paper's
     kinematics), ``otter`` is the Otter USV's heading response (Nomoto T = 1 s, yaw rate <= 10 deg/s)."""
     current: str | None = field(default=None, metadata={"metavar": "SPEC"})
-    """Sea current field (:mod:`usvnav.maps.currents`): uniform:SPEED,DIR | vortices:N,SEED[,EDGE] |
+    """Sea current field (:mod:`usvnav.sea.currents`): uniform:SPEED,DIR | vortices:N,SEED[,EDGE] |
     tidal:PEAK,flood|ebb|HOURS | file:PATH; m/s, degrees true it flows to. None: calm water."""
     wind: str | None = field(default=None, metadata={"metavar": "SPEED,DIR"})
     """Wind as SPEED,DIR (m/s, degrees true it blows from): a leeway drift of 3% of its speed, downwind."""
@@ -329,7 +329,7 @@ class SingleUSVCore(BatchedCore):
 
     def branch(self, rows: NDArray[np.intp]) -> SingleUSVCore:
         """A core whose envs are copies of this one's envs ``rows`` (repeats allowed) in the same states, on the
-        same map, current and tidal clock (no auto-reset): the lookahead of :func:`usvnav.rollout.greedy_paths`
+        same map, current and tidal clock (no auto-reset): the lookahead of :func:`usvnav.training.rollout.greedy_paths`
         simulates ahead on it. Scoring reads :attr:`to_go`, so a lookahead needs the chart or the progress term."""
         sim = copy.copy(self)
         sim.num_envs, sim.autoreset, sim.rng, sim.env_rngs = int(rows.size), False, np.random.default_rng(0), None
@@ -344,7 +344,7 @@ class SingleUSVCore(BatchedCore):
         return cell_values(self._geodesic, x, y)
 
     def _sail(self, dphi: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray, BoolArray, BoolArray]:
-        """One step through :func:`usvnav.envs.vessel.sail`: the end poses, and collision (any ground-track
+        """One step through :func:`usvnav.sea.vessel.sail`: the end poses, and collision (any ground-track
         segment blocked), unsafe (at the end point) and goal entered (by any segment)."""
         cfg = self.config
         track = sail(
@@ -373,7 +373,7 @@ class SingleUSVCore(BatchedCore):
 
 def _check_reachable(current: CurrentField, speed_mps: float, scenario: Scenario, grid: OccupancyGrid) -> None:
     """A uniform current at least the vessel's speed that sets away from the goal makes it unreachable (no heading
-    of :func:`usvnav.maps.currents.zermelo_uniform` makes way along the line to it): refuse it in one line (other
+    of :func:`usvnav.sea.currents.zermelo_uniform` makes way along the line to it): refuse it in one line (other
     fields are judged by the rollout: an episode that cannot arrive is truncated)."""
     if not isinstance(current, Uniform):
         return

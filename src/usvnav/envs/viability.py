@@ -28,9 +28,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from usvnav.envs.kinematics import advance
 from usvnav.maps.geometry import CollisionRaster, in_box
 from usvnav.maps.grid import OccupancyGrid, Scenario
+from usvnav.sea.kinematics import advance
 
 N_HEADINGS = 36
 MAX_STEPS = 200

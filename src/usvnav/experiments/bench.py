@@ -3,19 +3,19 @@
 Suites: ``generated`` (procedural maps from seeds far from any training or evaluation seed), ``paper`` (the five
 named maps of the paper), ``harbours`` (the shipped real-harbour presets and any map files given). A mission is a
 start pose and a goal area connected through water kept 2 px from land (fast marching); the mission set of a suite
-is a function of its seed and size only (tested). Methods: ``rl`` (a trained generalist, greedy, all missions of
-a map in one batch), ``rl-lookahead`` (the same policy trying every move :data:`usvnav.rollout.LOOKAHEAD` steps
-ahead before it decides: the rollout algorithm), ``fmm`` (gradient descent on the fast-marching field),
-``astar`` (8-connected grid shortest path) and ``apf`` (the artificial potential field of the paper's ref. 4).
-Per method: arrival collision-free, collision, timeout, path length over the geodesic, minimum clearance, and the
+is a function of its seed and size only (tested). Methods: ``rl`` (a trained generalist, greedy, all missions of a
+map in one batch), ``rl-lookahead`` (the same policy trying every move :data:`usvnav.planners.LOOKAHEAD`
+steps ahead before it decides: the rollout algorithm), ``fmm`` (gradient descent on the fast-marching field),
+``astar`` (8-connected grid shortest path) and ``apf`` (the artificial potential field of the paper's ref. 4). Per
+method: arrival collision-free, collision, timeout, path length over the geodesic, minimum clearance, and the
 decision time per vessel-step (rl) or the planning time per mission (planners).
 
 In a current (:class:`Sea`: ``--current``, ``--wind``, ``--vessel``) every plan is sailed through the single USV's
 physics (the vessel model, the current on the track sailed, the exact collision test) by the crabbing autopilot of
-:func:`usvnav.planners.follow_routes`, departing at time 0, and judged on what it sailed; ``time-optimal`` plans
-with the current (:func:`usvnav.planners.time_optimal_plan`), and its plan's arrival time ``T*`` is every method's
-reference (``time_ratio``: arrival time over ``T*``). The ``rl`` methods need a generalist that observes the
-current, which does not exist yet: refused in a current.
+:func:`usvnav.planners.follow.follow_routes`, departing at time 0, and judged on what it sailed; ``time-optimal``
+plans with the current (:func:`usvnav.planners.time_optimal.time_optimal_plan`), and its plan's arrival time ``T*``
+is every method's reference (``time_ratio``: arrival time over ``T*``). The ``rl`` methods need a generalist that
+observes the current, which does not exist yet: refused in a current.
 """
 
 from __future__ import annotations
@@ -28,14 +28,15 @@ from typing import Any
 
 import numpy as np
 
-from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
 from usvnav.io import atomic_write_json
 from usvnav.maps import NAMED_MAPS, load_map, named_map
 from usvnav.maps.geometry import CollisionRaster
 from usvnav.maps.grid import OccupancyGrid, Scenario
 from usvnav.maps.missions import build_pool
 from usvnav.maps.procedural import generated_map
+from usvnav.planners.rl import START_LOOKAHEAD
 from usvnav.stats import wilson_interval
+from usvnav.training.runs import SHIPPED_GENERALIST, load_generalist
 
 SUITES = ("generated", "paper", "harbours")
 METHODS = ("rl", "rl-lookahead", "fmm", "astar", "apf", "time-optimal")
@@ -55,11 +56,11 @@ class Sea:
     """The sea a bench sails its missions in (see the module docstring)."""
 
     current: str | None = None
-    """A current spec of :func:`usvnav.maps.currents.parse_current` (None: calm water)."""
+    """A current spec of :func:`usvnav.sea.currents.parse_current` (None: calm water)."""
     wind: str | None = None
     """SPEED,DIR of the wind (its leeway drift)."""
     vessel: str = "otter"
-    """The vessel model (:data:`usvnav.envs.vessel.VESSELS`)."""
+    """The vessel model (:data:`usvnav.sea.vessel.VESSELS`)."""
 
     @property
     def active(self) -> bool:
@@ -90,17 +91,15 @@ def missions(
 ) -> list[Scenario]:
     """``n`` missions on one map from ``seed``: goals drawn with their fast-marching fields, starts among the
     cells connected to them within ``min_px``..``max_px`` of geodesic, headings within 90 deg of the goal and
-    sailable at ``speed`` (see :func:`_missions`)."""
-    return _missions(grid, n, seed, speed, min_px, max_px)[0]
+    sailable at ``speed`` (see :func:`mission_set_with_geodesics`)."""
+    return mission_set_with_geodesics(grid, n, seed, speed, min_px, max_px)[0]
 
 
-START_LOOKAHEAD = 12
-"""A start pose from which every sequence of this many moves hits land is no mission (see :func:`_missions`)."""
 HEADING_DRAWS = 16
 START_DRAWS = 64
 
 
-def _missions(
+def mission_set_with_geodesics(
     grid: OccupancyGrid, n: int, seed: int, speed: float, min_px: float = 60.0, max_px: float = 700.0
 ) -> tuple[list[Scenario], list[float]]:
     """:func:`missions` and the geodesic distance (px) of each start, read from the pool's own fields.
@@ -153,7 +152,7 @@ def bench(
 ) -> dict[str, Any]:
     """Run a suite and write ``out/results.json``, ``out/RESULTS.md`` and ``out/bench.png``; returns the summary.
     ``sea``: sail every plan in that current (the module docstring)."""
-    from usvnav.plots import plot_bench
+    from usvnav.evaluation.plots import plot_bench
 
     sea = sea if sea is not None and sea.active else None
     if sea is not None and {"rl", "rl-lookahead"} & set(methods):
@@ -164,11 +163,12 @@ def bench(
     maps = suite_maps(suite, extra_maps)
     counts = [n // len(maps) + (1 if k < n % len(maps) else 0) for k in range(len(maps))]
     rows: list[dict[str, Any]] = []
-    agent, cfg = _load_policy(policy) if {"rl", "rl-lookahead"} & set(methods) else (None, None)
+    agent = load_generalist(policy) if {"rl", "rl-lookahead"} & set(methods) else None
+    cfg = agent.config if agent is not None else None
     for k, (sm, count) in enumerate(zip(maps, counts)):
         if count == 0:
             continue
-        mission_set, geodesic = _missions(sm.grid, count, seed * 1000 + k, sm.speed)
+        mission_set, geodesic = mission_set_with_geodesics(sm.grid, count, seed * 1000 + k, sm.speed)
         reference = _time_optimal(sm, mission_set, sea) if sea is not None else None
         for method in methods:
             t0 = time.perf_counter()
@@ -194,34 +194,19 @@ def bench(
     return summary
 
 
-SHIPPED_POLICY = Path(__file__).resolve().parents[1] / "policies" / "generalist"
-"""The generalist that ships with the package (a run directory: config, policy, provenance)."""
-
-
-def _load_policy(policy: Path | None) -> tuple[Any, Any]:
-    """A generalist run's greedy agent and config; ``None``: the shipped policy."""
-    from usvnav import runs
-
-    if policy is None:
-        if not (SHIPPED_POLICY / runs.POLICY).is_file():
-            raise ValueError("no shipped generalist policy in this install: give --policy RUN")
-        policy = SHIPPED_POLICY
-    cfg = runs.load_config(policy)
-    if cfg.kind != "generalist":
-        raise ValueError(f"--policy {policy}: a {cfg.kind} run, not a generalist")
-    assert isinstance(cfg.env, GeneralistConfig)
-    return runs.load_agent(policy, cfg, cfg.env.obs_dim, GeneralistCore.n_actions), cfg
+SHIPPED_POLICY = SHIPPED_GENERALIST
+"""The generalist that ships with the package (:data:`usvnav.training.runs.SHIPPED_GENERALIST`)."""
 
 
 def _run(
     method: str, sm: SuiteMap, mission_set: list[Scenario], geodesic: list[float], agent: Any, cfg: Any
 ) -> list[dict[str, Any]]:
-    from usvnav.metrics import path_metrics
+    from usvnav.evaluation.metrics import path_metrics
 
     rows = []
     if method in ("rl", "rl-lookahead"):
-        from usvnav.evaluate import plan_missions
-        from usvnav.rollout import LOOKAHEAD
+        from usvnav.planners import LOOKAHEAD
+        from usvnav.planners.rl import plan_missions
 
         lookahead = LOOKAHEAD if method == "rl-lookahead" else 0
         ro, core = plan_missions(agent, cfg, sm.grid, mission_set, sm.speed, lookahead)
@@ -231,7 +216,10 @@ def _run(
             m = path_metrics(sm.grid, path) if not ro.collision[i] else {}  # map frame, not the atlas's
             rows.append(_row(sm, method, sc, bool(ro.success[i]), bool(ro.collision[i]), m, geodesic[i], per_step))
         return rows
-    from usvnav.planners import apf_plan, fmm_plan, grid_plan, with_headings
+    from usvnav.planners.apf import apf_plan
+    from usvnav.planners.astar import grid_plan
+    from usvnav.planners.common import with_headings
+    from usvnav.planners.fmm import fmm_plan
 
     planner = {"fmm": fmm_plan, "astar": grid_plan, "apf": apf_plan}[method]
     for sc, g in zip(mission_set, geodesic):
@@ -243,9 +231,9 @@ def _run(
 
 def _time_optimal(sm: SuiteMap, mission_set: list[Scenario], sea: Sea) -> list[Any]:
     """The time-optimal plan of each mission in the sea (departing at time 0): the sea bench's reference."""
-    from usvnav.envs.vessel import VESSELS
-    from usvnav.maps.currents import parse_current
-    from usvnav.planners import time_optimal_plan
+    from usvnav.planners.time_optimal import time_optimal_plan
+    from usvnav.sea.currents import parse_current
+    from usvnav.sea.vessel import VESSELS
 
     field = parse_current(sea.current, sm.grid, sea.wind)
     return [time_optimal_plan(sm.grid, sc, field, VESSELS[sea.vessel].speed_mps, 0.0) for sc in mission_set]
@@ -255,8 +243,10 @@ def _run_sea(
     method: str, sm: SuiteMap, mission_set: list[Scenario], geodesic: list[float], sea: Sea, reference: list[Any]
 ) -> list[dict[str, Any]]:
     """Each mission's ``method`` plan sailed in the sea (a plan that fails is not sailed), rows with its time."""
-    from usvnav.metrics import path_metrics
-    from usvnav.planners import apf_plan, fmm_plan, grid_plan
+    from usvnav.evaluation.metrics import path_metrics
+    from usvnav.planners.apf import apf_plan
+    from usvnav.planners.astar import grid_plan
+    from usvnav.planners.fmm import fmm_plan
 
     if method == "time-optimal":
         plans: list[Any] = reference
@@ -268,7 +258,7 @@ def _run_sea(
     for sc, g, plan, ref, got in zip(mission_set, geodesic, plans, reference, sailed):
         t_star = ref.arrival_s if ref.success else float("nan")
         if got is None:  # the planner found no route
-            row = _row(sm, method, sc, False, bool(getattr(plan, "collision", False)), {}, g, plan.planning_s)
+            row = _row(sm, method, sc, False, plan.collision, {}, g, plan.planning_s)
             row.update(arrival_s=float("nan"), t_star_s=t_star, time_ratio=float("nan"))
             rows.append(row)
             continue
@@ -287,7 +277,7 @@ def _sail(
     """Sail each route (None: none) from its mission's start in the sea, one core per goal: (success,
     collision, arrival s, the poses sailed) per mission."""
     from usvnav.envs.single import SingleUSVConfig, SingleUSVCore
-    from usvnav.planners import follow_routes
+    from usvnav.planners.follow import follow_routes
 
     cfg = SingleUSVConfig(speed=sm.speed, vessel=sea.vessel, current=sea.current, wind=sea.wind)  # type: ignore[arg-type]
     out: list[tuple[bool, bool, float, Any] | None] = [None] * len(mission_set)

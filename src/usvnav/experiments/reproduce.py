@@ -17,14 +17,16 @@ from typing import Any
 
 import numpy as np
 
-from usvnav import runs
 from usvnav.envs import ENV_CONFIGS
+from usvnav.evaluation.plots import plot_trajectories
 from usvnav.experiments.runner import has_checkpoint, is_finished, train_or_resume
 from usvnav.experiments.scenarios import SCENARIOS, scenario_config
 from usvnav.io import atomic_write_bytes
 from usvnav.maps import load_map
-from usvnav.planners import fmm_plan, grid_plan, plan_json
-from usvnav.plots import plot_trajectories
+from usvnav.planners.astar import grid_plan
+from usvnav.planners.common import plan_json
+from usvnav.planners.fmm import fmm_plan
+from usvnav.training import runs
 
 
 @dataclass(frozen=True)
@@ -117,7 +119,7 @@ def decision_latency_s(run: Path) -> float:
     """Seconds per greedy decision of a trained policy (one observation, one forward pass)."""
     cfg = runs.load_config(run)
     core = cfg.make_core(cfg.load_grid(), 1, evaluation=True)
-    agent = runs.load_agent(run, cfg, core.obs_dim, core.n_actions)
+    agent = runs.load_policy(run, cfg)
     obs = core.observe()
     for _ in range(50):
         agent.greedy(obs)
@@ -212,7 +214,7 @@ def clauses(name: str, r: dict[str, Any], results: dict[str, dict[str, Any]]) ->
     return out
 
 
-def _verdict(name: str, r: dict[str, Any], results: dict[str, dict[str, Any]]) -> str:
+def verdict(name: str, r: dict[str, Any], results: dict[str, dict[str, Any]]) -> str:
     """Does usvnav show what the paper reports for this scenario? "matches" only when every clause holds, else
     "falls short: " and the clauses that do not."""
     held = clauses(name, r, results)
@@ -226,6 +228,43 @@ def _scenarios() -> list[str]:
     return [c.scenario for _, (_, claims) in FIGURES.items() for c in claims]
 
 
+def _seeds_row(c: Any, kind: str, out: Path, evals: list[dict[str, Any]], summaries: list[dict[str, Any]]) -> str:
+    """The report's row of one claim over the seeds: what was measured, each clause's count, the verdict, the
+    share of seeds on which all clauses hold (Wilson 95%), and the planners' baselines."""
+    from usvnav.stats import wilson_interval
+
+    seeds = len(evals)
+    sc = SCENARIOS[c.scenario]
+    base = baseline(sc.map, sc.speed, ENV_CONFIGS[kind].max_turn_deg, out)
+    geodesic = base["fmm"]["metrics"]["geodesic_px"]
+    held = [dict(clauses(c.scenario, evals[s][c.scenario], evals[s])) for s in range(seeds)]
+    names_of = list(held[0])
+    counts = {k: sum(h[k] for h in held) for k in names_of}
+    every = sum(all(h.values()) for h in held)
+    low, high = wilson_interval(every, seeds)
+    failed = [f"{k} ({counts[k]}/{seeds})" for k in names_of if counts[k] < seeds]
+    said = "falls short: " + "; ".join(failed) if failed else "matches on every seed"
+    rs = [evals[s][c.scenario] for s in range(seeds)]
+    arrived = sum(bool(r["success"]) for r in rs)
+    path = np.median([r["metrics"]["path_length_px"] for r in rs])
+    clear = np.median([r["metrics"]["min_clearance_px"] for r in rs])
+    wall = np.median([summaries[s][c.scenario]["wall_s"] for s in range(seeds)])
+    measured = (
+        f"arrived collision-free on {arrived}/{seeds}; median path {path:.0f} px ({path / geodesic:.2f} x "
+        f"geodesic), median clearance {clear:.1f} px; median training {wall:.0f} s"
+    )
+    cells = [
+        f"{'success' if base[m]['success'] else 'fail'}, {base[m]['metrics']['path_length_px']:.0f} px"
+        for m in ("fmm", "astar")
+    ]
+    return (
+        f"| {sc.figure} | {sc.map} | {c.paper} | {measured} | "
+        + "; ".join(f"{k}: {counts[k]}/{seeds}" for k in names_of)
+        + f" | {said} | {every}/{seeds} ({low:.0%}-{high:.0%}) | {cells[0]} | {cells[1]} | "
+        f"[png](figures/{c.scenario}.png) |"
+    )
+
+
 def reproduce_over_seeds(
     out: Path, seeds: int, full: bool = False, address: str | None = None, log: Any = print
 ) -> Path:
@@ -234,7 +273,6 @@ def reproduce_over_seeds(
     holds on every seed; otherwise "falls short:" and each failing clause with the seeds it held on. Beside it,
     the share of seeds on which all clauses hold, with its Wilson 95% interval."""
     from usvnav.experiments.sweep import SweepConfig, sweep
-    from usvnav.stats import wilson_interval
 
     names = _scenarios()
     budgets = tuple((n, _budget(SCENARIOS[n].kind, SCENARIOS[n].mode, full)) for n in names)
@@ -267,36 +305,8 @@ def reproduce_over_seeds(
             "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for c in claims:
-            sc = SCENARIOS[c.scenario]
-            base = baseline(sc.map, sc.speed, ENV_CONFIGS[kind].max_turn_deg, out)
-            geodesic = base["fmm"]["metrics"]["geodesic_px"]
-            held = [dict(clauses(c.scenario, evals[s][c.scenario], evals[s])) for s in range(seeds)]
-            names_of = list(held[0])
-            counts = {k: sum(h[k] for h in held) for k in names_of}
-            every = sum(all(h.values()) for h in held)
-            low, high = wilson_interval(every, seeds)
-            failed = [f"{k} ({counts[k]}/{seeds})" for k in names_of if counts[k] < seeds]
-            verdict = "falls short: " + "; ".join(failed) if failed else "matches on every seed"
-            rs = [evals[s][c.scenario] for s in range(seeds)]
-            arrived = sum(bool(r["success"]) for r in rs)
-            path = np.median([r["metrics"]["path_length_px"] for r in rs])
-            clear = np.median([r["metrics"]["min_clearance_px"] for r in rs])
-            wall = np.median([summaries[s][c.scenario]["wall_s"] for s in range(seeds)])
-            measured = (
-                f"arrived collision-free on {arrived}/{seeds}; median path {path:.0f} px ({path / geodesic:.2f} x "
-                f"geodesic), median clearance {clear:.1f} px; median training {wall:.0f} s"
-            )
-            cells = [
-                f"{'success' if base[m]['success'] else 'fail'}, {base[m]['metrics']['path_length_px']:.0f} px"
-                for m in ("fmm", "astar")
-            ]
             shutil.copyfile(trial[c.scenario, 0] / "trajectory.png", out / "figures" / f"{c.scenario}.png")
-            lines.append(
-                f"| {sc.figure} | {sc.map} | {c.paper} | {measured} | "
-                + "; ".join(f"{k}: {counts[k]}/{seeds}" for k in names_of)
-                + f" | {verdict} | {every}/{seeds} ({low:.0%}-{high:.0%}) | {cells[0]} | {cells[1]} | "
-                f"[png](figures/{c.scenario}.png) |"
-            )
+            lines.append(_seeds_row(c, kind, out, evals, summaries))
         lines.append("")
     trained = sum(s["wall_s"] for per_seed in summaries for s in per_seed.values())
     return _write_report(out, lines, len(names) * seeds, trained, t0)
@@ -314,9 +324,9 @@ def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) ->
         "Each row: what the paper reports, what usvnav measured (greedy rollout from the scenario start after "
         "training from scratch), and the classical planners on the same map (fast marching with land inflated "
         "by 2 px; the 8-connected grid shortest path). Geodesic = the fast-marching distance from the start to "
-        'the goal area. Formation scenarios run at 30 px/step (see the README). A verdict says "matches" only when '
-        'every clause of the paper\'s sentence for that figure holds (listed), else "falls short:" and the clauses '
-        "that do not (`usvnav.experiments.reproduce.clauses`).",
+        "the goal area. Formation scenarios run at 30 px/step (usvnav's documentation, The formation). A verdict "
+        'says "matches" only when every clause of the paper\'s sentence for that figure holds (listed), else '
+        '"falls short:" and the clauses that do not (`usvnav.experiments.reproduce.clauses`).',
         "",
     ]
     results: dict[str, dict[str, Any]] = {}
@@ -352,7 +362,7 @@ def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) ->
             measured = _fmt_run(r, summary, geodesic, decision_latency_s(out / "runs" / c.scenario))
             lines.append(
                 f"| {sc.figure} | {sc.map} | {c.paper} | {measured} | "
-                f"{_verdict(c.scenario, r, results)} | {cells[0]} | {cells[1]} | {links} |"
+                f"{verdict(c.scenario, r, results)} | {cells[0]} | {cells[1]} | {links} |"
             )
         lines.append("")
     trained = sum(json.loads((out / "runs" / n / "summary.json").read_text())["wall_s"] for n in results)

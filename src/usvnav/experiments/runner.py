@@ -9,10 +9,10 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from usvnav import checkpoint, runs
-from usvnav.config import TrainConfig
-from usvnav.evaluate import finish_run
-from usvnav.train import train
+from usvnav.evaluation.evaluate import finish_run
+from usvnav.training import checkpoint, runs
+from usvnav.training.config import TrainConfig
+from usvnav.training.loop import train
 
 
 def is_finished(run: Path) -> bool:

@@ -6,12 +6,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from usvnav.config import TrainConfig, resolve_config
+from usvnav.training.config import TrainConfig, resolve_config
 
 
 @dataclass(frozen=True)
 class NamedScenario:
-    """One paper experiment: the task and the settings (of :class:`usvnav.config.TrainConfig`, by name) that
+    """One paper experiment: the task and the settings (of :class:`usvnav.training.config.TrainConfig`, by name) that
     make it, over the task's defaults."""
 
     name: str
@@ -113,7 +113,7 @@ def _formation(fig: int, letter: str, map_name: str, mode: str) -> NamedScenario
 
 
 # Real harbours (20 px = 260-320 m per step): from the scenario start alone the formations collide, so these
-# train from exploring starts (README, docs/results/random_start_formation_runs.md).
+# train from exploring starts (docs/results/random_start_formation_runs.md).
 _HARBOUR = {"speed": 20.0, "random_start": True}
 
 SCENARIOS: dict[str, NamedScenario] = {

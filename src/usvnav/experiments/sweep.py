@@ -25,10 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from usvnav import runs
 from usvnav.experiments.scenarios import SCENARIOS, scenario_config
 from usvnav.io import atomic_write_bytes, atomic_write_json
 from usvnav.stats import iqm, iqm_interval, wilson_interval
+from usvnav.training import runs
 
 SWEEP_FILE = "sweep.json"
 RESULTS = "results.csv"
@@ -302,32 +302,9 @@ def sweep(
     if todo:
         started = not ray.is_initialized()
         if started:
-            context = ray.init(
-                address=address,
-                num_cpus=None if address else os.cpu_count(),
-                include_dashboard=False if address is None else None,
-                log_to_driver=False,
-                configure_logging=False,
-            )
-            if getattr(context, "dashboard_url", None):  # a cluster's own dashboard
-                log(f"sweep: Ray dashboard at http://{context.dashboard_url}")
+            _init_ray(ray, address, log)
         try:
-            task = ray.remote(num_cpus=config.cpus_per_trial, max_retries=config.retries)(run_trial)
-            args = (str(out), config.cpus_per_trial, config.checkpoint_every_s)
-            pending = {task.remote(t, *args): t for t in todo}
-            with _Progress(len(todo), progress) as bar:
-                while pending:
-                    done, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
-                    if not done:
-                        bar.show_running([(t, out / "trials" / t.path) for t in pending.values()])
-                        continue
-                    t = pending.pop(done[0])
-                    row = ray.get(done[0])
-                    rows[t] = row
-                    write_results(out, _ordered(rows, trials))
-                    bar.advance(
-                        t, f"{t.scenario} {t.label} seed {t.seed}: {'solved' if row['solved'] else 'not solved'}"
-                    )
+            _run_trials(ray, config, out, trials, todo, rows, progress)
         finally:
             if started:
                 ray.shutdown()
@@ -335,6 +312,45 @@ def sweep(
     write_results(out, ordered)
     summarise(ordered, out)
     return ordered
+
+
+def _init_ray(ray: Any, address: str | None, log: Callable[[str], None]) -> None:
+    """A local Ray of this machine's CPUs without a dashboard (``address`` None), or the cluster at ``address``."""
+    context = ray.init(
+        address=address,
+        num_cpus=None if address else os.cpu_count(),
+        include_dashboard=False if address is None else None,
+        log_to_driver=False,
+        configure_logging=False,
+    )
+    if getattr(context, "dashboard_url", None):  # a cluster's own dashboard
+        log(f"sweep: Ray dashboard at http://{context.dashboard_url}")
+
+
+def _run_trials(
+    ray: Any,
+    config: SweepConfig,
+    out: Path,
+    trials: list[Trial],
+    todo: list[Trial],
+    rows: dict[Trial, dict[str, Any]],
+    progress: bool,
+) -> None:
+    """Every trial of ``todo`` as a Ray task; ``rows`` and ``out/results.csv`` gain each row as it finishes."""
+    task = ray.remote(num_cpus=config.cpus_per_trial, max_retries=config.retries)(run_trial)
+    args = (str(out), config.cpus_per_trial, config.checkpoint_every_s)
+    pending = {task.remote(t, *args): t for t in todo}
+    with _Progress(len(todo), progress) as bar:
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
+            if not done:
+                bar.show_running([(t, out / "trials" / t.path) for t in pending.values()])
+                continue
+            t = pending.pop(done[0])
+            row = ray.get(done[0])
+            rows[t] = row
+            write_results(out, _ordered(rows, trials))
+            bar.advance(t, f"{t.scenario} {t.label} seed {t.seed}: {'solved' if row['solved'] else 'not solved'}")
 
 
 def _claim(out: Path, config: SweepConfig) -> None:
@@ -387,7 +403,7 @@ class _Progress:
         if self._progress is None:
             return
         for t, run in trials:
-            line = _running_line(t, run)
+            line = running_line(t, run)
             if line is None:
                 continue
             if t not in self._running:
@@ -407,7 +423,7 @@ class _Progress:
             self._progress.stop()
 
 
-def _running_line(trial: Trial, run: Path) -> str | None:
+def running_line(trial: Trial, run: Path) -> str | None:
     """``scenario settings seed S: N episodes, success P%`` (over the last 100 rows of its metrics), or None
     before the trial has written any. The file is read while the trial appends to it: only whole rows count (a
     row cut short by the read would have raised and stopped the sweep)."""
@@ -432,7 +448,7 @@ def summarise(rows: list[dict[str, Any]], out: Path) -> Path:
     """``summary.md`` and ``profiles.png``: per scenario and settings, over seeds, the share solved and the
     greedy success with Wilson 95% intervals, and the IQM of env steps and wall time to solve (over the seeds
     that solved) with percentile-bootstrap 95% intervals; performance profiles of env steps to solve."""
-    from usvnav.plots import plot_performance_profiles
+    from usvnav.evaluation.plots import plot_performance_profiles
 
     def flag(v: Any) -> bool:
         return v is True or str(v).lower() == "true"

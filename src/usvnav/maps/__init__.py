@@ -6,7 +6,7 @@ from pathlib import Path
 
 from usvnav.maps.generate import DEFAULT_MAP, NAMED_MAPS, check_scenario, named_map, random_map
 from usvnav.maps.geometry import CollisionRaster, in_box, segment_hits_box
-from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+from usvnav.maps.grid import LatLon, MapError, OccupancyGrid, Scenario
 from usvnav.maps.harbour import HARBOUR_PRESETS
 from usvnav.maps.io import load_map_file, load_npy, load_png, save_npy, save_png
 
@@ -25,22 +25,42 @@ def harbour_map(name: str) -> OccupancyGrid:
     return _HARBOUR_CACHE[name]
 
 
-def load_map(name_or_path: str | Path) -> OccupancyGrid:
-    """A named map (``usvnav maps list``), a harbour preset, or a ``.png`` / ``.npy`` file."""
+def load_map(
+    name_or_path: str | Path,
+    bbox: tuple[float, float, float, float] | None = None,
+    size: int = 500,
+    licence: str | None = None,
+) -> OccupancyGrid:
+    """A named map (``usvnav maps list``), a harbour preset, a ``.png`` / ``.npy`` file (with its sidecar
+    ``NAME.json``, if any), or a chart of land polygons (GeoJSON, GeoPackage, Shapefile, ...; the chart extra)
+    rasterised on a ``size`` x ``size`` UTM grid over ``bbox`` = ``(lat_min, lat_max, lon_min, lon_max)``
+    (default: the chart's extent)."""
+    from usvnav.maps.chart import CHART_SUFFIXES
+
     text = str(name_or_path)
     if text in NAMED_MAPS:
         return named_map(text)
     if text in HARBOUR_NAMES:
         return harbour_map(text)
+    if text.lower().endswith(CHART_SUFFIXES):
+        from usvnav.maps.chart import chart_bbox
+        from usvnav.maps.harbour import BBox, build_harbour
+
+        path = Path(text)
+        box = BBox(*(bbox if bbox is not None else chart_bbox(path)))
+        return build_harbour(path.stem, box, size, str(path), licence)
+    if bbox is not None:
+        raise MapError(f"map {text!r}: a bbox applies to a chart file of land polygons only")
     if text.lower().endswith((".png", ".npy")) or Path(text).exists():
         return load_map_file(text)
     known = ", ".join([*NAMED_MAPS, *HARBOUR_NAMES])
-    raise MapError(f"unknown map {text!r}: not a named map ({known}) nor a .png/.npy file")
+    raise MapError(f"unknown map {text!r}: not a named map ({known}), a .png/.npy file nor a chart of land polygons")
 
 
 __all__ = [
     "DEFAULT_MAP",
     "HARBOUR_NAMES",
+    "LatLon",
     "NAMED_MAPS",
     "CollisionRaster",
     "MapError",

@@ -63,6 +63,31 @@ def read_land(path: Path, epsg: int) -> Any:
     return land
 
 
+CHART_SUFFIXES = (".geojson", ".json", ".gpkg", ".shp", ".kml", ".gml", ".fgb", ".sqlite")
+"""File suffixes read as charts of land polygons (anything else GDAL reads works through ``build_harbour``)."""
+
+
+def chart_bbox(path: Path, pad: float = 0.02) -> tuple[float, float, float, float]:
+    """``(lat_min, lat_max, lon_min, lon_max)`` of the file's features, widened by ``pad`` of each side's span:
+    the extent of a map built from the chart when none is given."""
+    pyogrio, _ = _require()
+    import pyproj
+
+    if not path.is_file():
+        raise MapError(f"chart file not found: {path}")
+    try:
+        info = pyogrio.read_info(path)
+    except Exception as exc:  # GDAL's errors come in many types; each is one line about this file
+        raise MapError(f"{path}: not a readable chart ({str(exc).splitlines()[0] if str(exc) else exc})") from None
+    if not info.get("crs"):
+        raise MapError(f"{path}: no coordinate reference system; give the file one (e.g. ogr2ogr -a_srs EPSG:4326)")
+    x0, y0, x1, y1 = (float(v) for v in info["total_bounds"])
+    to_geo = pyproj.Transformer.from_crs(info["crs"], 4326, always_xy=True)
+    lon0, lat0, lon1, lat1 = to_geo.transform_bounds(x0, y0, x1, y1)
+    dlat, dlon = (lat1 - lat0) * pad, (lon1 - lon0) * pad
+    return lat0 - dlat, lat1 + dlat, lon0 - dlon, lon1 + dlon
+
+
 def chart_land(path: Path, epsg: int, transform: list[float], size: int) -> NDArray[np.bool_]:
     """(size, size) land at the pixel centres of the grid ``transform`` (GDAL order, row 0 = north); MapError
     when no land polygon meets the grid (a wrong CRS or box)."""

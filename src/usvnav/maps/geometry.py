@@ -140,7 +140,7 @@ class CollisionRaster:
         return iy
 
     def point_blocked(self, x: FloatArray, y: FloatArray) -> BoolArray:
-        """True where the point is in an obstacle cell or off the map (half-open cells; README, "Frames and maps")."""
+        """True where the point is in an obstacle cell or off the map (half-open cells; docs/guide/maps.md)."""
         x = np.asarray(x, np.float64)
         y = np.asarray(y, np.float64)
         iy, ix = self._cell(np.nan_to_num(x, nan=-1.0), np.nan_to_num(y, nan=-1.0))

@@ -1,6 +1,6 @@
 """The occupancy-grid type.
 
-Frame (README, "Frames and maps"): world coordinates ``(x, y)`` in pixels, origin at the map's south-west corner,
+Frame (docs/guide/maps.md): world coordinates ``(x, y)`` in pixels, origin at the map's south-west corner,
 x east, y north.
 The grid is ``occ[iy, ix]`` with ``iy = floor(y)``, ``ix = floor(x)``; row 0 is the *southern* edge and
 ``True`` means obstacle (land, shallow water). Image files store row 0 = north; the flip happens in
@@ -10,7 +10,7 @@ The grid is ``occ[iy, ix]`` with ``iy = floor(y)``, ``ix = floor(x)``; row 0 is 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,6 +18,15 @@ from numpy.typing import NDArray
 
 class MapError(ValueError):
     """A map, or a start/goal on it, that cannot be used. The message is one line naming the problem."""
+
+
+class LatLon(NamedTuple):
+    """A position in WGS84 latitude and longitude (degrees), with an optional bearing (degrees clockwise from
+    north) for a start: how a mission is given on a georeferenced map (plain tuples are px)."""
+
+    lat: float
+    lon: float
+    bearing_deg: float | None = None
 
 
 @dataclass(frozen=True)
@@ -67,6 +76,12 @@ class OccupancyGrid:
         occ = np.ascontiguousarray(occ)
         occ.setflags(write=False)
         object.__setattr__(self, "occ", occ)
+
+    @property
+    def has_scale(self) -> bool:
+        """Whether the map has a ground scale (a georeference or a ``metres_per_px`` other than 1): lengths in
+        metres mean something only then."""
+        return self.georef is not None or self.metres_per_px != 1.0
 
     @property
     def height(self) -> int:

@@ -3,7 +3,7 @@
 The grid is the UTM zone of the bounding box's centre (``pyproj``); its square covers the requested latitude /
 longitude box (the longer side sets the extent) with ``size`` x ``size`` pixels, and every pixel centre is asked
 "land?" of GSHHG full resolution (default) or of the OpenStreetMap land polygons that roaring-landmask also
-ships. The sidecar JSON carries the georeference (README, "Frames and maps"): ``crs``, ``transform`` (GDAL
+ships. The sidecar JSON carries the georeference (docs/guide/maps.md): ``crs``, ``transform`` (GDAL
 order, for the PNG's pixel corners, row 0 = north), ``metres_per_px``, ``bbox``, ``source``.
 
 Needs the optional extra: ``pip install "usvnav[harbour]"`` (roaring-landmask, about 100 MB, and pyproj). Shipped

@@ -1,6 +1,6 @@
 """Reading and writing maps: PNG (black = obstacle, row 0 = north) and ``.npy`` (``occ[iy, ix]``, row 0 = south).
 
-The north-up / south-up flip happens here and nowhere else (README, "Frames and maps"). A map file ``NAME.png``
+The north-up / south-up flip happens here and nowhere else (docs/guide/maps.md). A map file ``NAME.png``
 or ``NAME.npy`` may carry a sidecar ``NAME.json``: the georeference (``crs``, ``transform``, ``metres_per_px``,
 ``bbox``, ``source``) and/or the mission (``scenario``: ``start`` x, y, heading in rad; ``goal``; ``goal_half``).
 Every problem a user's file can have raises :class:`MapError` with one line naming the file and the problem.

@@ -9,14 +9,16 @@ mission of a pool is connected through navigable water by construction (tested).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.maps.geodesic import geodesic_field
 from usvnav.maps.geometry import reachable_mask
-from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+from usvnav.maps.grid import LatLon, MapError, OccupancyGrid, Scenario
 
 
 @dataclass(frozen=True)
@@ -161,3 +163,77 @@ def tile_maps(grids: list[OccupancyGrid], gap: int = 4) -> Atlas:
         occ[oy : oy + h, ox : ox + w] = g.occ
         origins[m] = (ox, oy)
     return Atlas(OccupancyGrid(occ, f"atlas-{len(grids)}"), origins)
+
+
+DEFAULT_GOAL_HALF_PX = 10.0
+"""Half-size (px) of a goal area given without one."""
+
+
+def mission_on(
+    grid: OccupancyGrid,
+    start: Sequence[float] | LatLon | None = None,
+    goal: Sequence[float] | LatLon | None = None,
+    goal_half: float | None = None,
+    margin: int = 2,
+) -> Scenario:
+    """The mission a user asks for on ``grid``, checked (start and goal on water, connected through water kept
+    ``margin`` px from land: :func:`usvnav.maps.generate.check_scenario`).
+
+    ``start`` and ``goal`` are px (``(x, y[, heading_deg])``, heading counter-clockwise from east) or, on a
+    georeferenced map, :class:`LatLon` (bearing clockwise from north); neither: the map's own mission. A start
+    without a heading faces the goal. ``goal_half``: the goal area's half-size, px (metres for a LatLon goal);
+    default the map's own, else 10 px."""
+    from usvnav.maps.generate import check_scenario
+
+    if (start is None) != (goal is None):
+        raise MapError("give both a start and a goal, or neither (the map's own mission)")
+    if start is None or goal is None:
+        if grid.scenario is None:
+            raise MapError(f"map {grid.name!r} has no mission of its own: give a start (x, y, heading) and a goal")
+        mission = grid.scenario if goal_half is None else replace(grid.scenario, goal_half=float(goal_half))
+    elif isinstance(start, LatLon) or isinstance(goal, LatLon):
+        mission = _geo_mission(grid, start, goal, goal_half)
+    else:
+        mission = _px_mission(start, goal, DEFAULT_GOAL_HALF_PX if goal_half is None else goal_half)
+    check_scenario(grid, mission, margin=margin)
+    return mission
+
+
+def _px_mission(start: Sequence[float], goal: Sequence[float], goal_half: float) -> Scenario:
+    if len(goal) != 2 or len(start) not in (2, 3):
+        raise MapError(
+            f"a start is (x, y[, heading_deg]) and a goal (x, y) in px; got {tuple(start)} and {tuple(goal)}"
+        )
+    x, y = float(start[0]), float(start[1])
+    gx, gy = float(goal[0]), float(goal[1])
+    phi = math.radians(float(start[2])) if len(start) == 3 else math.atan2(gy - y, gx - x)
+    return Scenario((x, y, phi), (gx, gy), float(goal_half))
+
+
+def _geo_mission(
+    grid: OccupancyGrid, start: Sequence[float] | LatLon, goal: Sequence[float] | LatLon, goal_half_m: float | None
+) -> Scenario:
+    from usvnav.maps.harbour import geo_scenario
+
+    if not (isinstance(start, LatLon) and isinstance(goal, LatLon)):
+        raise MapError("give the start and the goal both in px or both as LatLon, not one of each")
+    if grid.georef is None or "transform" not in grid.georef:
+        raise MapError(f"map {grid.name!r} has no georeference: give the start and the goal in px")
+    box = grid.georef.get("bbox")
+    for what, p in (("start", start), ("goal", goal)):
+        if not (-90.0 <= p.lat <= 90.0 and -180.0 <= p.lon <= 360.0):
+            raise MapError(f"{what} latitude {p.lat:g}, longitude {p.lon:g} is not a WGS84 position (lat, lon)")
+        if box and not (box["lat_min"] <= p.lat <= box["lat_max"] and box["lon_min"] <= p.lon <= box["lon_max"]):
+            swapped = box["lat_min"] <= p.lon <= box["lat_max"] and box["lon_min"] <= p.lat <= box["lon_max"]
+            raise MapError(
+                f"{what} latitude {p.lat:g}, longitude {p.lon:g} is outside map {grid.name!r} (latitude "
+                f"{box['lat_min']:g} to {box['lat_max']:g}, longitude {box['lon_min']:g} to {box['lon_max']:g})"
+                + ("; latitude and longitude swapped?" if swapped else "")
+            )
+    half_m = DEFAULT_GOAL_HALF_PX * grid.metres_per_px if goal_half_m is None else float(goal_half_m)
+    bearing = start.bearing_deg
+    if bearing is None:  # face the goal: the bearing of the straight line on the map's grid
+        probe = geo_scenario(grid, (start.lat, start.lon, 0.0), (goal.lat, goal.lon), half_m)
+        (x, y, _), (gx, gy) = probe.start, probe.goal
+        bearing = 90.0 - math.degrees(math.atan2(gy - y, gx - x))
+    return geo_scenario(grid, (start.lat, start.lon, float(bearing)), (goal.lat, goal.lon), half_m)

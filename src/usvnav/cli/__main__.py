@@ -1,0 +1,5 @@
+"""``python -m usvnav.cli``."""
+
+from usvnav.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,113 @@
+"""The commands that read a run directory: ``usvnav eval``, ``usvnav plot`` and ``usvnav export``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from usvnav.cli.common import SUMMARIES, CliError, add_sea_flags, positive_float, positive_int
+
+
+def add_eval_parser(sub: Any) -> None:
+    e = sub.add_parser("eval", help=SUMMARIES["eval"])
+    e.add_argument("run", type=Path, help="run directory (from usvnav train)")
+    e.add_argument("--json", type=Path, help="write the rollout JSON here (default RUN/eval.json)")
+    e.add_argument("--plot", type=Path, help="write the trajectory figure here (default RUN/trajectory.png)")
+    add_sea_flags(e, "evaluate in another sea than the run's (a run trained in calm water has no input for a current)",
+                  vessel_default=None)  # fmt: skip
+
+
+def add_plot_parser(sub: Any) -> None:
+    pl = sub.add_parser("plot", help=SUMMARIES["plot"])
+    pl.add_argument("run", type=Path, help="run directory (from usvnav train)")
+    pl.add_argument("--window", type=positive_int, default=1000, help="moving-average window (episodes)")
+
+
+def add_export_parser(sub: Any) -> None:
+    ex = sub.add_parser("export", help=SUMMARIES["export"])
+    ex.add_argument("run", type=Path, help="run directory (from usvnav train)")
+    ex.add_argument("--geojson", type=Path, help="write the route as GeoJSON (lon/lat; georeferenced maps)")
+    ex.add_argument("--waypoints", type=Path, help="ArduPilot / QGroundControl mission (QGC WPL 110)")
+    ex.add_argument("--csv", type=Path, help="write the route as CSV (px, and lat/lon and metres where georeferenced)"
+                    " with the heading command of every step")  # fmt: skip
+    ex.add_argument("--speed-mps", type=positive_float, metavar="M/S",
+                    help="the vessel's speed: times in the CSV, a speed command in the mission")  # fmt: skip
+
+
+def describe(result: dict[str, Any]) -> str:
+    """One line of an evaluation: held-out success rates (a generalist), else the rollout's outcome and shape."""
+    if "success_rate" in result:
+        return (
+            f"{result['success_rate']:.1%} of {result['missions']} held-out missions arrive collision-free, "
+            f"{result['collision_rate']:.1%} collide, {result['mean_steps']:.1f} steps on average"
+        )
+    m = result["metrics"]
+    outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
+    metres = f" ({m['path_length_m']:.1f} m)" if result.get("metres_per_px", 1.0) != 1.0 else ""
+    text = (
+        f"{outcome} in {result['steps']} steps, leader path {m['path_length_px']:.1f} px{metres}, "
+        f"min clearance {m['min_clearance_px']:.1f} px"
+    )
+    if result.get("kind") == "formation":
+        text += _describe_formation(m, result["success"])
+    return text
+
+
+def _describe_formation(m: dict[str, Any], success: bool) -> str:
+    text = (
+        f", all pairs in range on {m['fraction_steps_all_pairs_in_range']:.0%} of steps, "
+        f"min vessel gap {m['min_inter_vessel_distance_px']:.1f} px"
+    )
+    if "reform" in m:  # eval JSONs written before the re-forming metrics lack it
+        r = m["reform"]
+        text += (
+            f", {len(r['deformations'])} deformations, "
+            f"{'re-formed' if r['re_formed'] else 'not re-formed'}"
+            f"{', arrives in shape' if r['arrives_in_shape'] else ', arrives out of shape'}"
+        )
+    return text + f"; {'solves' if m.get('solved', success) else 'does not solve'} the task"
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    from usvnav.evaluation.evaluate import write_eval
+
+    sea = {"vessel": args.vessel, "current": args.current, "wind": args.wind}
+    if any(sea.values()) and args.json is None:
+        raise CliError("evaluating in another sea than the run's: give --json F (RUN/eval.json keeps the run's own)")
+    if any(sea.values()) and args.plot is None:
+        args.plot = args.json.with_suffix(".png")
+    result = write_eval(args.run, args.json, args.plot, sea)
+    print(describe(result))
+    print(f"wrote {args.json or args.run / 'eval.json'} and {args.plot or args.run / 'trajectory.png'}")
+    solved = result["metrics"]["solved"] if "metrics" in result else result["success_rate"] >= 0.97
+    return 0 if solved else 1
+
+
+def run_plot(args: argparse.Namespace) -> int:
+    from usvnav.evaluation.plots import plot_training_curve
+    from usvnav.training import runs
+
+    runs.load_config(args.run)
+    metrics = args.run / runs.METRICS
+    if not metrics.is_file():
+        raise CliError(f"{metrics} not found")
+    plot_training_curve(metrics, args.run / "training_curve.png", window=args.window)
+    print(f"wrote {args.run / 'training_curve.png'}")
+    if (args.run / runs.POLICY).is_file():
+        run_eval(argparse.Namespace(run=args.run, json=None, plot=None, vessel=None, current=None, wind=None))
+    return 0
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from usvnav.evaluation.evaluate import evaluate_run
+    from usvnav.evaluation.export import export
+
+    if not (args.geojson or args.waypoints or args.csv):
+        raise CliError("nothing to export: give --geojson, --waypoints and/or --csv")
+    result, grid = evaluate_run(args.run)
+    if args.speed_mps is not None and not grid.has_scale:
+        raise CliError(f"--speed-mps needs a map with a scale in metres; {result['map']!r} has none")
+    for path in export(result, grid.metres_per_px, args.geojson, args.waypoints, args.csv, args.speed_mps):
+        print(f"wrote {path}")
+    return 0
