@@ -134,7 +134,7 @@ def test_a_seed_draws_the_families_it_drew_before_the_ria():
 
 def test_ria_maps_join_the_training_maps():
     cfg = GeneralistConfig(train_maps=2, ria_maps=2, map_size=128, goals_per_map=1, map_seed=5, mission_px=(10.0, 90.0))
-    names = [m.name for m in GeneralistCore.build(cfg, None, 2).maps]
+    names = [m.name for m in GeneralistCore.from_config(cfg, None, 2).maps]
     assert names[2:] == ["gen-ria-5", "gen-ria-6"] and not any("ria" in n for n in names[:2])
     with pytest.raises(ValueError, match="ria_maps"):
         GeneralistConfig(ria_maps=-1)

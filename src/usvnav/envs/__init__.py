@@ -40,7 +40,7 @@ def make_core(
 ) -> BatchedCore:
     """The batched core of the task ``config`` on ``grid`` (the map's own start and goal unless ``scenario``;
     the generalist makes its own maps and missions)."""
-    return _CORES[config.kind].build(config, grid, num_envs, scenario, autoreset, evaluation)
+    return _CORES[config.kind].from_config(config, grid, num_envs, scenario, autoreset, evaluation)
 
 
 register_envs()

@@ -168,7 +168,7 @@ class BatchedCore:
         return sim
 
     @classmethod
-    def build(
+    def from_config(
         cls,
         config: Any,
         grid: OccupancyGrid | None,

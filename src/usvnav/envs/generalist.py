@@ -284,7 +284,7 @@ class GeneralistCore(BatchedCore):
         """The ``x, y, phi, speed, entry`` at which each env was last sensed."""
 
     @classmethod
-    def build(
+    def from_config(
         cls,
         config: GeneralistConfig,
         grid: OccupancyGrid | None,

@@ -308,7 +308,7 @@ def make_generalist_core(
     if map is None:
         if missions:
             raise ValueError("missions are given on a map: give map=... as well")
-        return GeneralistCore.build(config, None, num_envs, autoreset=autoreset)
+        return GeneralistCore.from_config(config, None, num_envs, autoreset=autoreset)
     grid = _resolve_map(map)
     pool = mission_pool(grid, missions) if missions else None
     return GeneralistCore([grid], num_envs, config, autoreset, pool=pool)
