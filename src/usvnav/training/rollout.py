@@ -2,13 +2,32 @@
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+import functools
+from collections.abc import Callable
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.learners.base import Actor
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def one_blas_thread(fn: F) -> F:
+    """Run ``fn`` with numpy's BLAS on one thread: a policy's products in a rollout are small (tens of rows), and
+    on more threads OpenBLAS's workers spin between them against the ray caster's threads (measured in
+    docs/measurements/generalist.md, "Decision time")."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(1, user_api="blas"):
+            return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 def apply_actions(core: BatchedCore, agent: Any, actions: NDArray[Any]) -> StepBatch:
@@ -36,6 +55,7 @@ class Rollout(NamedTuple):
     current, whose steps are not straight), start first; None: the straight steps of ``path``."""
 
 
+@one_blas_thread
 def greedy_rollout(core: BatchedCore, agent: Actor) -> Rollout:
     """Greedy episode from the scenario start on a 1-env core (no auto-reset), among the allowed actions."""
     core.reset_envs(np.arange(1), start=core.scenario.start)
@@ -81,6 +101,7 @@ class MissionRollouts(NamedTuple):
 _BEST = 1e9
 
 
+@one_blas_thread
 def greedy_paths(core: BatchedCore, agent: Actor, lookahead: int = 0) -> MissionRollouts:
     """Greedy episodes of all N envs at once from their current state (no auto-reset), with their paths.
 
