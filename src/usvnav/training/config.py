@@ -393,38 +393,23 @@ def _replace_paths(obj: Any, values: Mapping[str, Any]) -> Any:
 
 
 SAC_STEPS: dict[str, int] = {"single": 300_000, "formation": 300_000}
-"""SAC's env-step budget by default, per task (per member of a population): about 40-50 s for a single USV and
-80-160 s for a formation, one core each. A single learner needed 600,000 (at 300,000 two of three Fig. 10(c) seeds
-never had a greedy rollout that arrived); in a population of eight a member that does not arrive costs nothing, and
-the routes within 1.15 x the geodesic appeared by 245,000 steps in every member of seeds 0-2 that found one
-(docs/results/sac.md). On the formation 1,000,000 left Fig. 14(c) seed 0 colliding as at 300,000
-(docs/results/sac_formation.md)."""
+"""SAC's env-step budget by default, per task (per member of a population). Why this budget, measured:
+docs/measurements/sac.md, "Why SAC's defaults"."""
 SAC_HIDDEN: dict[str, tuple[int, int]] = {"single": (128, 128)}
 """SAC's hidden layers by default where they differ from ``SACConfig.sac_hidden`` (64-64), per task: 128-128 for a
-single USV. Which route a run ends with is close to a coin flip between going through the gaps and around the
-obstacles; over the runs recorded in docs/results/sac.md, 128-128 took a route within 1.15 x the geodesic on half
-of the Fig. 10(b) and 10(c) runs (64-64: 1 of 9, 2 of 7) and a third of 10(d)'s (64-64: 4 of 6)."""
+single USV (docs/measurements/sac.md, "Why SAC's defaults")."""
 SAC_POPULATION: dict[str, int] = {"single": 8, "formation": 8}
-"""SAC's population by default (``population``, :mod:`usvnav.training.population`), per task: eight independent learners
-of :data:`SAC_STEPS` each for a single USV, two at a time on two cores, keeping the best-ranked. One learner takes
-the geodesic's homotopy class at rate p (within 1.15 x the geodesic at 300,000 steps, 24 members of seeds 0-2 each:
-Fig. 10(b) 4, 10(c) 8, 10(d) 12, docs/results/sac.md); eight miss it with probability (1 - p)^8, about 0.23, 0.04
-and 0.004; four of 600,000 steps, in about the same time, 0.48, 0.20 and 0.06 if p is no higher at 600,000 (the
-routes found appeared early). The formation too, eight: with the viability lattice behind its shield (the SAC
-scenarios', :data:`usvnav.experiments.scenarios.SAC_FORMATION_AIDS`) one learner solves Fig. 14(c) in shape about
-once in three (7 of the 24 members of seeds 0-2; the others split round the obstacles and arrive out of shape), so
-eight miss on a seed with probability about 0.06; Fig. 12(a)-14(b): 24 of 24 each (docs/results/sac_formation.md)."""
+"""SAC's population by default (``population``, :mod:`usvnav.training.population`), per task: eight independent
+learners of :data:`SAC_STEPS` each, two at a time on two cores, keeping the best-ranked. One learner takes the
+geodesic's homotopy class (or, for the formation, solves in shape) at some rate p; eight miss it with probability
+(1 - p)^8 (docs/measurements/sac.md, "Why SAC's defaults")."""
 SAC_RANDOM_START_SHARE = 1.0
-"""SAC's share of episodes from random water cells by default (``random_start_share``; 0.5 measured no better on
-Fig. 10(b), worse on 10(c), docs/results/sac.md)."""
+"""SAC's share of episodes from random water cells by default (``random_start_share``)."""
 
 
 SAC_TORCH_THREADS = 1
 """SAC's torch threads by default: one, since its default population trains two learners at a time on two cores
-(:mod:`usvnav.training.population`). A lone learner (``--population 1``) may take two: 30,000-step Fig. 10(a) runs,
-128-128, alone on the 2-core machine, measured 7,569-9,093 env steps/s at one thread and 8,657-11,016 at two,
-about 1.2 x (before numpy's BLAS was held to one thread in torch runs its idle workers, spinning on torch's
-cores, made two threads 3-5 x slower: 1,873 env steps/s)."""
+(:mod:`usvnav.training.population`); a lone learner (``--population 1``) may take two."""
 
 
 SAC_FIXED_SHAPE: dict[str, Any] = {"shield": 1, "shape_shield": "rigid", "shape_shield_narrows": True}

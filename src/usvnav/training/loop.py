@@ -261,8 +261,8 @@ class Session:
 
             torch.set_num_threads(cfg.torch_threads)
             # numpy's BLAS on one thread whatever torch's: its products here (SAC's acting, 32 rows) are too small
-            # to split, and its idle workers spin on the cores torch's threads compute on (SAC on Fig. 10(a) with
-            # two torch threads: 1,873 env steps/s with numpy's BLAS on two threads, 8,657-11,016 on one)
+            # to split, and its idle workers spin on the cores torch's threads compute on (measured in
+            # docs/measurements/sac.md, "Why SAC's defaults")
             threadpool_limits(1, user_api="blas")
         self.agent = make_learner(cfg, self.core.obs_dim, self.core.n_actions, rng_agent, cfg.device)
         self.continuous = self.agent.continuous

@@ -91,8 +91,8 @@ class GeneralistConfig:
     draws from)."""
     ria_maps: int = 0
     """Ria maps trained on besides (drowned valleys with dead-end creeks, :mod:`usvnav.maps.procedural`): seeds
-    ``map_seed`` .. ``map_seed + ria_maps - 1`` of the ``ria`` family. 48 measured on one seed: the harbours and
-    Falmouth's creeks as without, the generated and paper suites a little higher (docs/measurements/generalist.md)."""
+    ``map_seed`` .. ``map_seed + ria_maps - 1`` of the ``ria`` family (measured: docs/measurements/generalist.md,
+    "Ria maps")."""
     map_size: int = 256
     """Side (px) of the generated maps."""
     map_seed: int = 0

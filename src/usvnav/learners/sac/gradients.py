@@ -99,8 +99,8 @@ class Workspace:
 
     Why: a fresh tensor of 128 KiB or more is a fresh mapping from the C allocator, and touching its pages again
     costs a page fault each; the critics' activations of a 256-batch are 256 KiB each, and allocating them anew
-    every update took about a quarter of the update (measured in one process: 2.1 ms with the allocator told to
-    keep big blocks, 2.3-3.2 ms without). Each name is one buffer; a pass never reuses a name it still needs."""
+    every update took a large share of the update (docs/measurements/sac.md). Each name is one buffer; a pass never
+    reuses a name it still needs."""
 
     def __init__(self) -> None:
         self._buffers: dict[str, torch.Tensor] = {}
