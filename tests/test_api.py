@@ -154,3 +154,39 @@ def test_the_generalist_id_builds_its_training_distribution_by_default():
     env = gym.make("usvnav/Generalist-v0")
     check_env(env.unwrapped, skip_render_check=True)
     assert len(env.unwrapped.core.maps) == 192
+
+
+def test_a_route_that_does_not_arrive_is_no_mission():
+    route = usvnav.plan("poole", method="apf")  # the potential field stalls in Poole's channels
+    assert not route.success and route.outcome == "no path" and route.summary().startswith("apf: no path (")
+    with pytest.raises(MapError, match="does not arrive .*no mission to hand to a vehicle"):
+        route.to_qgc_wpl()
+    ok = usvnav.plan("poole", method="fmm")
+    with pytest.raises(MapError, match="positive number of m/s"):
+        ok.to_qgc_wpl(speed_mps=-2.0)
+
+
+def test_a_later_departure_keeps_times_from_departure():
+    now = usvnav.plan("portsmouth", method="time-optimal")
+    later = usvnav.plan("portsmouth", method="time-optimal", depart_h=3)  # calm water: the same passage
+    m = later.metrics
+    assert later.times_s[0] == 0.0 and later.times_s[-1] == pytest.approx(now.times_s[-1])
+    assert m["depart_s"] == 3 * 3600.0 and m["arrival_time_s"] - m["depart_s"] == pytest.approx(m["duration_s"])
+    assert later.summary().startswith(f"time-optimal: arrives after {now.times_s[-1] / 60:.1f} min")
+    rows = list(csv.DictReader(io.StringIO(later.to_csv())))  # the planner's own times, from departure
+    assert [float(r["time_s"]) for r in rows] == pytest.approx(list(later.times_s), abs=0.01)
+    with pytest.raises(ValueError, match="does not use speed"):
+        usvnav.plan("portsmouth", method="time-optimal", speed=5)
+
+
+def test_maps_and_settings_are_refused_or_applied_never_ignored(tmp_path):
+    with pytest.raises(MapError, match="apply to a chart file of land polygons only"):
+        usvnav.load_map("poole", size=100)
+    route = usvnav.plan(np.zeros((100, 100), bool), (10.0, 10.0, 0.0), (80.0, 80.0), method="fmm")
+    assert route.success and route.grid.name == "array"
+    cfg = usvnav.train_config("single", "fig10a")
+    run = usvnav.train(cfg, tmp_path / "r", episodes=40, seed=3)
+    assert (run.config.episodes, run.config.seed) == (40, 3) and run.summary["episodes"] <= 40
+    with pytest.raises(ValueError, match="already resolved"):
+        usvnav.train(cfg, tmp_path / "r2", scenario="fig10a")
+    assert usvnav.envs.make_core.__name__ == "make_core" and "envs" in dir(usvnav) and "Any" not in dir(usvnav)

@@ -313,3 +313,14 @@ def test_the_vessel_choices_of_the_command_line_are_the_models():
     from usvnav.sea.vessel import VESSELS
 
     assert VESSEL_CHOICES == tuple(VESSELS)
+
+
+def test_plan_takes_the_goal_area_in_metres_or_px(tmp_path):
+    from usvnav.maps import load_map
+
+    out = tmp_path / "p.json"
+    assert main(["plan", "fmm", "--map", "plymouth", "--goal-half-m", "300", "--json", str(out)]) == 0
+    mpp = load_map("plymouth").metres_per_px
+    assert json.loads(out.read_text())["goal_half"] == pytest.approx(300.0 / mpp)
+    assert main(["plan", "fmm", "--map", "simple", "--goal-half-m", "30"]) == 2  # no scale: px only
+    assert main(["plan", "fmm", "--map", "plymouth", "--goal-half", "5", "--goal-half-m", "30"]) == 2

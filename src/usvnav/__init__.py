@@ -67,17 +67,25 @@ if TYPE_CHECKING:  # pragma: no cover
     from usvnav.training.runs import RunError
 
 
+SUBPACKAGES = ("api", "cli", "envs", "evaluation", "experiments", "io", "learners", "maps", "planners", "sea",
+               "stats", "training", "validate")  # fmt: skip
+"""The package's modules reachable as attributes (``usvnav.envs.make_core``), each imported on first use."""
+
+
 def __getattr__(name: str) -> Any:
-    """PEP 562: import the module behind a public name when it is first used."""
+    """PEP 562: import the module behind a public name, or a subpackage, when it is first used."""
     if name in _EXPORTS:
         value = getattr(import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'usvnav' has no attribute {name!r}")
+    elif name in SUBPACKAGES:
+        value = import_module(f"usvnav.{name}")
+    else:
+        raise AttributeError(f"module 'usvnav' has no attribute {name!r}")
+    globals()[name] = value
+    return value
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_EXPORTS})
+    return sorted({*__all__, *SUBPACKAGES, "__version__"})
 
 
 register_envs()

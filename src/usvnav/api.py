@@ -20,6 +20,7 @@ from usvnav.maps.grid import Scenario
 from usvnav.planners import LOOKAHEAD, METHOD_OPTIONS, METHODS
 from usvnav.planners.route import Route
 from usvnav.training.config import TrainConfig
+from usvnav.validate import MAX_STEP_PX
 
 RL_SPEED_PX = 25.0
 """The generalist's step length (px) when none is given: inside the 15-35 px range it was trained on."""
@@ -36,10 +37,16 @@ def load_policy(path: str | Path | None = None) -> Any:
     return load(path)
 
 
-def _resolve_map(map: str | Path | OccupancyGrid) -> tuple[OccupancyGrid, str, float | None, str]:
-    """(grid, name, the scenario's speed or None, the scenario's task) of a map, a map name or a scenario name."""
+def _resolve_map(map: str | Path | OccupancyGrid | Any) -> tuple[OccupancyGrid, str, float | None, str]:
+    """(grid, name, the scenario's speed or None, the scenario's task) of a map, an occupancy array (True = land,
+    row 0 the south edge), a map name or a scenario name."""
     if isinstance(map, OccupancyGrid):
         return map, map.name, None, "single"
+    if not isinstance(map, str | Path):
+        import numpy as np
+
+        grid = OccupancyGrid(np.asarray(map, bool), "array")
+        return grid, grid.name, None, "single"
     from usvnav.experiments.scenarios import SCENARIOS
 
     if str(map) in SCENARIOS:
@@ -49,7 +56,7 @@ def _resolve_map(map: str | Path | OccupancyGrid) -> tuple[OccupancyGrid, str, f
 
 
 def plan(
-    map: str | Path | OccupancyGrid = DEFAULT_MAP,
+    map: str | Path | OccupancyGrid | Any = DEFAULT_MAP,
     start: Point | None = None,
     goal: Point | None = None,
     method: str = "rl",
@@ -73,8 +80,9 @@ def plan(
     run directory or a loaded policy; ``lookahead`` steps simulated ahead per decision, default
     :data:`usvnav.planners.LOOKAHEAD`), ``fmm``, ``astar``, ``apf`` (land grown by ``margin`` px,
     default 2), or ``time-optimal`` (the fastest route for ``vessel`` in ``current`` and ``wind``, departing
-    ``depart_h`` hours into the field's time). ``speed``: px per step (the policy's step for rl; the step of the
-    turn-feasibility count for the planners).
+    ``depart_h`` hours into the field's time; its speed is the vessel's). ``speed``: px per step (the policy's
+    step for rl; the step of the turn-feasibility count for fmm, astar and apf). ``margin`` also sets how far from
+    land the start and goal must be connected through water.
 
     An option the method does not use is an error, as is a mission that cannot be sailed (:class:`MapError`).
     """
@@ -85,14 +93,16 @@ def plan(
     given = {"policy": policy, "lookahead": lookahead, "margin": margin, "current": current, "wind": wind,
              "vessel": vessel, "depart_h": depart_h}  # fmt: skip
     unused = sorted(k for k, v in given.items() if v is not None and k not in METHOD_OPTIONS[method])
+    if speed is not None and method == "time-optimal":
+        unused.insert(0, "speed (the vessel's own)")
     if unused:
         raise ValueError(f"{method} planning does not use {', '.join(unused)}")
-    if speed is not None and not 0.1 <= speed <= 10_000:
-        raise ValueError(f"speed must be a step length of 0.1 to 10000 px, got {speed}")
-    if margin is not None and margin < 0:
-        raise ValueError(f"margin must be >= 0 px, got {margin}")
+    if speed is not None and not 0.1 <= speed <= MAX_STEP_PX:
+        raise ValueError(f"speed must be a step length of 0.1 to {MAX_STEP_PX} px, got {speed}")
+    if margin is not None and not 0 <= margin <= 1000:
+        raise ValueError(f"margin must be 0 to 1000 px, got {margin}")
     grid, name, scenario_speed, task = _resolve_map(map)
-    mission = mission_on(grid, start, goal, goal_half)
+    mission = mission_on(grid, start, goal, goal_half, margin=2 if margin is None else int(margin))
     speed = speed or scenario_speed
     if method == "rl":
         return _plan_rl(grid, mission, name, speed or RL_SPEED_PX, policy, lookahead)
@@ -264,7 +274,14 @@ def train(
 
             cfg = replace(cfg, episodes=int(settings["episodes"]))
     else:
-        cfg = task if isinstance(task, TrainConfig) else train_config(task, scenario, preset, **settings)
+        if isinstance(task, TrainConfig):
+            if scenario or preset:
+                raise ValueError("a TrainConfig is already resolved: give scenario and preset to train_config instead")
+            from usvnav.training.config import apply_settings
+
+            cfg = apply_settings(task, settings)
+        else:
+            cfg = train_config(task, scenario, preset, **settings)
         if cfg.env.uses_map:  # fail before creating anything
             grid = cfg.load_grid()
             if grid.scenario is None:

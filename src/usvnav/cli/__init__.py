@@ -1,7 +1,8 @@
 """The ``usvnav`` command line: one module per command, each a thin layer over :mod:`usvnav.api` (or, for the
 experiments, :mod:`usvnav.experiments`).
 
-Only the chosen command's options are built (``usvnav --help`` and ``usvnav plan ...`` import nothing of training);
+Only the chosen command's options are built (``usvnav --help`` and parsing ``usvnav plan ...`` import no training
+code);
 :func:`build_parser` builds them all (the CLI reference of the docs). Every error a user can cause prints one line
 ``usvnav: error: ...`` and exits with status 2; set ``USVNAV_DEBUG=1`` to see the traceback instead.
 """

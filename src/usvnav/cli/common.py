@@ -89,11 +89,14 @@ def step_px(text: str) -> float:
     return result
 
 
-def add_sea_flags(p: argparse.ArgumentParser, what: str, vessel_default: str | None = "otter") -> None:
-    """``--current``, ``--wind`` and ``--vessel``, their help starting with ``what`` (e.g. "time-optimal")."""
+def add_sea_flags(
+    p: argparse.ArgumentParser, what: str, vessel_default: str | None = "otter", shown: str | None = None
+) -> None:
+    """``--current``, ``--wind`` and ``--vessel``, their help starting with ``what`` (e.g. "time-optimal");
+    ``shown``: the vessel default the help names when the flag's own value is None (not given)."""
     p.add_argument("--current", metavar="SPEC", help=f"{what}: the current ({CURRENT_SPECS}; m/s, degrees true "
                    "it flows to)")  # fmt: skip
     p.add_argument("--wind", metavar="SPEED,DIR", help=f"{what}: the wind (m/s, degrees it blows from): leeway")
-    default = f"default {vessel_default}" if vessel_default else "default: the run's"
+    default = f"default {vessel_default or shown}"
     p.add_argument("--vessel", choices=VESSEL_CHOICES, default=vessel_default,
                    help=f"{what}: the vessel model ({default})")  # fmt: skip

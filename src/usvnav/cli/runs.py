@@ -15,7 +15,7 @@ def add_eval_parser(sub: Any) -> None:
     e.add_argument("--json", type=Path, help="write the rollout JSON here (default RUN/eval.json)")
     e.add_argument("--plot", type=Path, help="write the trajectory figure here (default RUN/trajectory.png)")
     add_sea_flags(e, "evaluate in another sea than the run's (a run trained in calm water has no input for a current)",
-                  vessel_default=None)  # fmt: skip
+                  vessel_default=None, shown="the run's")  # fmt: skip
 
 
 def add_plot_parser(sub: Any) -> None:

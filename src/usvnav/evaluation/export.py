@@ -107,16 +107,17 @@ def path_csv(result: dict[str, Any], metres_per_px: float, speed_mps: float | No
     1, or a georeference), latitude and longitude where it is georeferenced (no column of NaN or of px called
     metres); then the autopilot's command of the step leaving each point (empty at the last): the heading to
     steer, as map heading and grid course, and the turn to it; and the time each point is reached, in steps and,
-    at a constant ``speed_mps``, in seconds."""
+    at a constant ``speed_mps``, in seconds (without one, a timed plan's own times from departure)."""
     georef = all("lat_lon" in v for v in result["vessels"])
     metres = georef or metres_per_px != 1.0
-    timed = speed_mps is not None
+    planned = speed_mps is None and all("time_s" in v for v in result["vessels"])  # a timed plan's own times
+    timed = speed_mps is not None or planned
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(
         ["vessel", "point", "x_px", "y_px", "phi_rad", *(["x_m", "y_m"] if metres else []), *(["lat", "lon"] * georef),
          "step", *(["time_s"] if timed else []), "cmd_heading_deg", "cmd_course_deg", "cmd_turn_deg",
-         *(["cmd_speed_mps"] if timed else [])]
+         *(["cmd_speed_mps"] if speed_mps is not None else [])]
     )  # fmt: skip
     for v in result["vessels"]:
         path = np.asarray(v["path"], np.float64)
@@ -128,16 +129,18 @@ def path_csv(result: dict[str, Any], metres_per_px: float, speed_mps: float | No
             if georef:
                 row += [f"{c:.8f}" for c in v["lat_lon"][i]]
             row.append(i)
-            if timed:
+            if planned:
+                row.append(f"{v['time_s'][i] - v['time_s'][0]:.2f}")
+            elif timed:
                 assert speed_mps is not None
                 row.append(f"{dist[i] / speed_mps:.2f}")
             if i + 1 < len(path):
                 nxt = path[i + 1, 2]
                 turn = np.degrees(np.remainder(nxt - phi + np.pi, 2 * np.pi) - np.pi)
                 row += [f"{np.degrees(nxt):.3f}", f"{course_deg(nxt):.3f}", f"{turn:.3f}"]
-                row += [f"{speed_mps:g}"] if timed else []
+                row += [f"{speed_mps:g}"] if speed_mps is not None else []
             else:
-                row += ["", "", ""] + ([""] if timed else [])
+                row += ["", "", ""] + ([""] if speed_mps is not None else [])
             w.writerow(row)
     return buf.getvalue()
 

@@ -28,29 +28,30 @@ def harbour_map(name: str) -> OccupancyGrid:
 def load_map(
     name_or_path: str | Path,
     bbox: tuple[float, float, float, float] | None = None,
-    size: int = 500,
+    size: int | None = None,
     licence: str | None = None,
 ) -> OccupancyGrid:
     """A named map (``usvnav maps list``), a harbour preset, a ``.png`` / ``.npy`` file (with its sidecar
     ``NAME.json``, if any), or a chart of land polygons (GeoJSON, GeoPackage, Shapefile, ...; the chart extra)
-    rasterised on a ``size`` x ``size`` UTM grid over ``bbox`` = ``(lat_min, lat_max, lon_min, lon_max)``
-    (default: the chart's extent)."""
+    rasterised on a ``size`` x ``size`` UTM grid (default 500) over ``bbox`` = ``(lat_min, lat_max, lon_min,
+    lon_max)`` (default: the chart's extent); ``licence`` is recorded with it."""
     from usvnav.maps.chart import CHART_SUFFIXES
 
     text = str(name_or_path)
+    chart = text.lower().endswith(CHART_SUFFIXES)
+    if not chart and (bbox is not None or size is not None or licence is not None):
+        raise MapError(f"map {text!r}: bbox, size and licence apply to a chart file of land polygons only")
     if text in NAMED_MAPS:
         return named_map(text)
     if text in HARBOUR_NAMES:
         return harbour_map(text)
-    if text.lower().endswith(CHART_SUFFIXES):
+    if chart:
         from usvnav.maps.chart import chart_bbox
         from usvnav.maps.harbour import BBox, build_harbour
 
         path = Path(text)
         box = BBox(*(bbox if bbox is not None else chart_bbox(path)))
-        return build_harbour(path.stem, box, size, str(path), licence)
-    if bbox is not None:
-        raise MapError(f"map {text!r}: a bbox applies to a chart file of land polygons only")
+        return build_harbour(path.stem, box, 500 if size is None else size, str(path), licence)
     if text.lower().endswith((".png", ".npy")) or Path(text).exists():
         return load_map_file(text)
     known = ", ".join([*NAMED_MAPS, *HARBOUR_NAMES])

@@ -67,7 +67,10 @@ class Route:
     def times_s(self) -> NDArray[np.float64] | None:
         """The time each pose is reached, s from departure, where the planner knows it (time-optimal), else None."""
         v = self.result["vessels"][0]
-        return np.asarray(v["time_s"], np.float64) if "time_s" in v else None
+        if "time_s" not in v:
+            return None
+        t = np.asarray(v["time_s"], np.float64)
+        return t - t[0]
 
     @property
     def steps(self) -> int:
@@ -116,6 +119,9 @@ class Route:
         ``speed_mps`` is given, one waypoint per pose); written to ``path`` if given. Needs a georeference."""
         from usvnav.evaluation.export import qgc_wpl
 
+        if not self.success:
+            raise MapError(f"the {self.method} route does not arrive ({self.outcome}): no mission to hand to a vehicle")
+        _check_speed(speed_mps)
         if self.lat_lon is None:
             raise MapError(f"map {self.grid.name!r} is not georeferenced: a mission needs latitude and longitude")
         text = qgc_wpl(self.lat_lon.tolist(), [float(p[2]) for p in self.path_px], speed_mps)
@@ -128,6 +134,7 @@ class Route:
         ``speed_mps``); written to ``path`` if given."""
         from usvnav.evaluation.export import path_csv
 
+        _check_speed(speed_mps)
         if speed_mps is not None and not self.grid.has_scale:
             raise MapError(f"a speed in m/s needs a map with a scale in metres; {self.grid.name!r} has none")
         text = path_csv(self.result, self.grid.metres_per_px, speed_mps)
@@ -149,19 +156,26 @@ class Route:
             return self._rl_summary(m)
         if self.method == "time-optimal":
             return self._time_optimal_summary(m)
+        if not self.success:
+            return f"{self.method}: {self.outcome} (planned in {m['planning_s'] * 1000:.0f} ms)"
         return (
-            f"{self.method}: {self.outcome}, path {m['path_length_px']:.1f} px ({m['ratio_to_geodesic']:.3f} x "
-            f"geodesic {m['geodesic_px']:.1f} px), min clearance {m['min_clearance_px']:.1f} px, "
-            f"{m['infeasible_turns']} turns over {m['max_turn_deg_allowed']:g} deg at {self.result['speed']:g} "
-            f"px/step, planned in {m['planning_s'] * 1000:.0f} ms"
+            f"{self.method}: {self.outcome}, path {m['path_length_px']:.1f} px{self._metres(self.length_m)} "
+            f"({m['ratio_to_geodesic']:.3f} x geodesic {m['geodesic_px']:.1f} px), min clearance "
+            f"{m['min_clearance_px']:.1f} px{self._metres(self.min_clearance_m)}, {m['infeasible_turns']} turns over "
+            f"{m['max_turn_deg_allowed']:g} deg at {self.result['speed']:g} px/step, planned in "
+            f"{m['planning_s'] * 1000:.0f} ms"
         )
 
+    @staticmethod
+    def _metres(value: float | None) -> str:
+        return "" if value is None else f" ({value:.0f} m)"
+
     def _rl_summary(self, m: dict[str, Any]) -> str:
-        metres = f" ({m['path_length_m']:.0f} m)" if self.result.get("metres_per_px", 1.0) != 1.0 else ""
         lookahead = self.result.get("lookahead")
         return (
             f"rl on {self.result['map']}: {self.outcome} in {self.steps} steps, path {m['path_length_px']:.1f} px"
-            f"{metres} ({m['ratio_to_geodesic']:.2f} x geodesic), min clearance {m['min_clearance_px']:.1f} px, "
+            f"{self._metres(self.length_m)} ({m['ratio_to_geodesic']:.2f} x geodesic), min clearance "
+            f"{m['min_clearance_px']:.1f} px{self._metres(self.min_clearance_m)}, "
             f"{m['decision_s_per_step'] * 1e6:.0f} us per decision"
             + (f" (looking {lookahead} steps ahead)" if lookahead else "")
         )
@@ -173,8 +187,17 @@ class Route:
             return f"time-optimal: {self.outcome}"
         sea = self.result["sea"]
         vessel = VESSELS[sea["vessel"]]
+        times = self.times_s
+        assert times is not None
+        scale = "" if self.grid.has_scale else "; the map has no scale: 1 m/px"
         return (
-            f"time-optimal: arrives after {m['arrival_time_s'] / 60:.1f} min ({vessel.name}, "
-            f"{vessel.speed_mps:g} m/s through the water, {sea['current'] or 'calm water'}), path "
-            f"{m['path_length_px']:.1f} px in {self.steps} legs, planned in {m['planning_s'] * 1000:.0f} ms"
+            f"time-optimal: arrives after {times[-1] / 60:.1f} min ({vessel.name}, "
+            f"{vessel.speed_mps:g} m/s through the water, {sea['current'] or 'calm water'}{scale}), path "
+            f"{m['path_length_px']:.1f} px{self._metres(self.length_m)} in {self.steps} legs, planned in "
+            f"{m['planning_s'] * 1000:.0f} ms"
         )
+
+
+def _check_speed(speed_mps: float | None) -> None:
+    if speed_mps is not None and not (np.isfinite(speed_mps) and speed_mps > 0):
+        raise MapError(f"a vessel speed must be a positive number of m/s, got {speed_mps}")

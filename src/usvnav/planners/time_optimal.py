@@ -306,8 +306,9 @@ def time_optimal_json(
     wind: str | None,
 ) -> dict[str, Any]:  # fmt: skip
     """The eval-JSON shape of a :class:`TimedPlan`: the path (waypoints, each with the heading through the water of
-    the leg it starts and the time it is reached; lat/lon on georeferenced maps), ``metrics.arrival_time_s`` and the
-    sea it was planned for."""
+    the leg it starts and the time it is reached, on the field's clock; lat/lon on georeferenced maps),
+    ``metrics.arrival_time_s`` (the field's clock), ``depart_s`` and ``duration_s`` (the passage), and the sea it
+    was planned for."""
     pts = plan.points
     headings = np.append(plan.headings, plan.headings[-1] if plan.headings.size else scenario.start[2])
     poses = np.column_stack([pts, headings])
@@ -316,6 +317,8 @@ def time_optimal_json(
         {
             "method": "time-optimal",
             "arrival_time_s": plan.arrival_s if plan.success else None,
+            "depart_s": float(plan.times_s[0]) if plan.times_s.size else None,
+            "duration_s": plan.arrival_s - float(plan.times_s[0]) if plan.success else None,
             "planning_s": plan.planning_s,
             "reason": plan.reason,
         }
