@@ -44,7 +44,10 @@ ERRORS = (
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The parser of every command, or with ``only`` the full options of that command alone (the others listed)."""
+    from usvnav import __version__
+
     p = Parser(prog="usvnav", description="Deep-RL path planning for unmanned surface vehicles.")
+    p.add_argument("-V", "--version", action="version", version=f"usvnav {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
     for name, (module, add, _) in COMMANDS.items():
         if only is None or name == only:

@@ -45,8 +45,9 @@ def describe(result: dict[str, Any]) -> str:
     m = result["metrics"]
     outcome = "success" if result["success"] else ("collision" if result["collision"] else "no arrival")
     metres = f" ({m['path_length_m']:.1f} m)" if result.get("metres_per_px", 1.0) != 1.0 else ""
+    who = "leader path" if result.get("kind") == "formation" else "path"
     text = (
-        f"{outcome} in {result['steps']} steps, leader path {m['path_length_px']:.1f} px{metres}, "
+        f"{outcome} in {result['steps']} steps, {who} {m['path_length_px']:.1f} px{metres}, "
         f"min clearance {m['min_clearance_px']:.1f} px"
     )
     if result.get("kind") == "formation":

@@ -173,6 +173,10 @@ class Policy:
             raise ValueError("a policy file keeps the greedy policy only: predict(..., deterministic=True)")
         x = np.asarray(obs, np.float32)
         single = x.ndim == 1
+        if x.ndim not in (1, 2) or x.shape[-1] != self.obs_dim:
+            raise ValueError(f"the policy takes observations of {self.obs_dim} features, got shape {x.shape}")
         m = None if mask is None else np.asarray(mask, bool)
+        if m is not None and not self.continuous and not np.all(m.reshape(-1, m.shape[-1]).any(axis=-1)):
+            raise ValueError("a mask allows no action for some observation")
         actions = self.greedy(x[None] if single else x, None if m is None else (m[None] if single else m))
         return (actions[0] if single else actions), None
