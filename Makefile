@@ -44,7 +44,7 @@ bench: $(VENV)/.installed-dev
 	$(BIN)/python benchmarks/env_throughput.py
 
 docs: $(VENV)/.installed-dev
-	DISABLE_MKDOCS_2_WARNING=true $(BIN)/mkdocs build --strict -d site
+	DISABLE_MKDOCS_2_WARNING=true NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict -d site
 
 clean:
 	rm -rf $(VENV) $(DEMO_OUT) site .pytest_cache .ruff_cache .mypy_cache
