@@ -61,9 +61,10 @@ def add_parser(sub: Any) -> None:
     pn.add_argument("--depart-h", type=finite, metavar="H", help="time-optimal: departure time (h; default 0)")
 
 
-def mission_points(args: argparse.Namespace, grid: Any) -> tuple[Any, Any, float | None]:
-    """(start, goal, goal_half) of the options on ``grid``: px tuples, :class:`usvnav.maps.LatLon`, or the map's
-    own (None); the goal half-size in px, or in metres for a LatLon goal."""
+def mission_points(args: argparse.Namespace, load_grid: Any) -> tuple[Any, Any, float | None]:
+    """(start, goal, goal_half) of the options: px tuples, :class:`usvnav.maps.LatLon`, or the map's own (None);
+    the goal half-size in px, or in metres for a LatLon goal (``load_grid()``: the map, loaded only to convert
+    a half-size given in the other unit)."""
     from usvnav.maps.grid import LatLon
 
     if args.goal_half is not None and args.goal_half_m is not None:
@@ -74,11 +75,12 @@ def mission_points(args: argparse.Namespace, grid: Any) -> tuple[Any, Any, float
             raise CliError("give both --start-geo LAT LON BEARING_DEG and --goal-geo LAT LON")
         if args.start is not None or args.goal is not None:
             raise CliError("give the mission in px (--start/--goal) or in lat/lon (--start-geo/--goal-geo), not both")
-        half_m = args.goal_half_m if args.goal_half is None else args.goal_half * grid.metres_per_px
+        half_m = args.goal_half_m if args.goal_half is None else args.goal_half * load_grid().metres_per_px
         return LatLon(*args.start_geo), LatLon(*args.goal_geo), half_m
     if (args.start is None) != (args.goal is None):
         raise CliError("give both --start X Y HEADING_DEG and --goal X Y, or neither")
     if args.goal_half_m is not None:
+        grid = load_grid()
         if not grid.has_scale:
             raise CliError(f"--goal-half-m needs a map with a scale in metres; {grid.name!r} has none (--goal-half PX)")
         return args.start, args.goal, args.goal_half_m / grid.metres_per_px
@@ -95,8 +97,8 @@ def run(args: argparse.Namespace) -> int:
 
         if args.scenario not in SCENARIOS:
             raise CliError(f"unknown scenario {args.scenario!r}; known: {', '.join(SCENARIOS)}")
-    grid = api.load_map(args.map or DEFAULT_MAP) if args.scenario is None else None
-    start, goal, goal_half = mission_points(args, grid or api.load_map(_scenario_map(args.scenario)))
+    name = args.map or (_scenario_map(args.scenario) if args.scenario else DEFAULT_MAP)
+    start, goal, goal_half = mission_points(args, lambda: api.load_map(name))
     options = {
         "policy": args.policy, "lookahead": args.lookahead, "margin": args.margin, "current": args.current,
         "wind": args.wind, "vessel": args.vessel, "depart_h": args.depart_h,

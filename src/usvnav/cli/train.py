@@ -104,9 +104,10 @@ def run(args: argparse.Namespace) -> int:
         if args.out is None:
             raise CliError("--out RUN_DIR is required (or --resume RUN to continue a run)")
         target, run_dir, resume, settings = config_of(args), args.out, False, {}
-        if target.env.uses_map and target.load_grid().scenario is None:
+        grid = target.load_grid() if target.env.uses_map else None
+        if grid is not None and grid.scenario is None:
             raise CliError(
-                f"map {target.load_grid().name!r} has no mission: give --start X Y HEADING_DEG and --goal X Y "
+                f"map {grid.name!r} has no mission: give --start X Y HEADING_DEG and --goal X Y "
                 "[--goal-half PX] (px; or a sidecar NAME.json with a 'scenario' beside the map file)"
             )
     kind = args.kind

@@ -36,7 +36,7 @@ from usvnav.maps.missions import build_pool
 from usvnav.maps.procedural import generated_map
 from usvnav.planners.rl import START_LOOKAHEAD
 from usvnav.stats import wilson_interval
-from usvnav.training.runs import SHIPPED_GENERALIST, load_generalist
+from usvnav.training.runs import load_generalist
 
 SUITES = ("generated", "paper", "harbours")
 METHODS = ("rl", "rl-lookahead", "fmm", "astar", "apf", "time-optimal")
@@ -192,10 +192,6 @@ def bench(
     (out / "RESULTS.md").write_text(_table(suite, n, seed, summary, per_map, sea))
     plot_bench(results, out / "bench.png")
     return summary
-
-
-SHIPPED_POLICY = SHIPPED_GENERALIST
-"""The generalist that ships with the package (:data:`usvnav.training.runs.SHIPPED_GENERALIST`)."""
 
 
 def _run(

@@ -488,11 +488,6 @@ def usvnav_defaults(kind: str, speed: float, mode: str = "flexible", algo: str =
     return TrainConfig(env=learner_env(env, algo), algo=algo)  # type: ignore[arg-type]
 
 
-def generalist_defaults() -> TrainConfig:
-    """The generalist's defaults (``TrainConfig(env=GeneralistConfig())``)."""
-    return TrainConfig(env=ENV_CONFIGS["generalist"]())
-
-
 def resolve_config(kind: str, preset_name: str | None = None, settings: Mapping[str, Any] | None = None) -> TrainConfig:
     """The defaults of the task, then the preset (None or "usvnav": usvnav's defaults), then ``settings``."""
     if kind not in ENV_CONFIGS:
@@ -509,7 +504,7 @@ def resolve_config(kind: str, preset_name: str | None = None, settings: Mapping[
             env=ENV_CONFIGS[kind](**p["env"]), dqn=DQNConfig(**p["dqn"]), preset=preset_name, **p["loop"]
         )
     elif kind == "generalist":
-        base = generalist_defaults()
+        base = TrainConfig(env=ENV_CONFIGS["generalist"]())
     else:
         speed = given.get("speed", ENV_CONFIGS[kind]().speed)
         base = usvnav_defaults(kind, float(speed), str(given.get("mode", "flexible")), str(given.get("algo", "dqn")))
