@@ -54,8 +54,34 @@ def load_map(
         return build_harbour(path.stem, box, 500 if size is None else size, str(path), licence)
     if text.lower().endswith((".png", ".npy")) or Path(text).exists():
         return load_map_file(text)
+    found = find_built_map(text)
+    if found is not None:
+        return load_map_file(found)
     known = ", ".join([*NAMED_MAPS, *HARBOUR_NAMES])
-    raise MapError(f"unknown map {text!r}: not a named map ({known}), a .png/.npy file nor a chart of land polygons")
+    raise MapError(
+        f"unknown map {text!r}: not a named map ({known}), a .png/.npy file, a chart of land polygons, nor a map "
+        f"built as {text}.png in the current folder or a folder of ${MAP_PATH_VARIABLE}"
+    )
+
+
+MAP_PATH_VARIABLE = "USVNAV_MAP_PATH"
+"""Folders (separated by the system's path separator) searched for a map given by name (``NAME.png`` or
+``NAME.npy`` with its sidecar, as ``usvnav maps build NAME --out FOLDER`` writes it), after the current folder."""
+
+
+def find_built_map(name: str) -> Path | None:
+    """The file of a map built by name (``NAME.png``, else ``NAME.npy``) in the current folder or a folder of
+    :data:`MAP_PATH_VARIABLE`, or None; a name with a folder or a suffix is not looked up."""
+    import os
+
+    if not name or Path(name).name != name or Path(name).suffix:
+        return None
+    folders = [Path("."), *(Path(p) for p in os.environ.get(MAP_PATH_VARIABLE, "").split(os.pathsep) if p)]
+    for folder in folders:
+        for suffix in (".png", ".npy"):
+            if (folder / f"{name}{suffix}").is_file():
+                return folder / f"{name}{suffix}"
+    return None
 
 
 __all__ = [

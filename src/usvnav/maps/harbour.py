@@ -126,6 +126,25 @@ class Georef:
         lon, lat = self._to_geo.transform(mx, my)
         return np.asarray(lon), np.asarray(lat)
 
+    def true_bearing(self, x: NDArray[np.float64], y: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray:
+        """The true bearing (deg clockwise from true north, [0, 360)) of the map heading ``phi`` (rad,
+        counter-clockwise from the map's +x) at world px ``(x, y)``: the forward azimuth on the WGS84 ellipsoid
+        (pyproj's ``Geod``) of a step of 1/100 px along it, so the grid convergence of the map's projection is
+        in it."""
+        import pyproj
+
+        x, y, phi = np.broadcast_arrays(*(np.asarray(v, np.float64) for v in (x, y, phi)))
+        lon0, lat0 = self.px_to_lonlat(x, y)
+        lon1, lat1 = self.px_to_lonlat(x + 0.01 * np.cos(phi), y + 0.01 * np.sin(phi))
+        az = pyproj.Geod(ellps="WGS84").inv(lon0, lat0, lon1, lat1)[0]
+        return np.asarray(np.mod(az, 360.0))
+
+    def heading_of_true(self, x: float, y: float, bearing_deg: float) -> float:
+        """The map heading (rad, counter-clockwise from +x) of a true bearing at world px ``(x, y)``: grid north's
+        own true bearing there (the grid convergence) taken off."""
+        north = float(self.true_bearing(np.array([x]), np.array([y]), np.array([math.pi / 2]))[0])
+        return math.remainder(math.radians(90.0 - (bearing_deg - north)), 2 * math.pi)
+
     def lonlat_to_px(self, lon: NDArray[np.float64], lat: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
         mx, my = self._from_geo.transform(np.asarray(lon, np.float64), np.asarray(lat, np.float64))
         det = self.a * self.e - self.b * self.d
@@ -191,17 +210,23 @@ def build_harbour(
     return OccupancyGrid(land[::-1].copy(), name, None, mpp, meta)
 
 
+def lat_lon_text(lat: float, lon: float) -> str:
+    """A position as a chart reads it: ``50.7891 N 1.1080 W``."""
+    return f"{abs(lat):.4f} {'N' if lat >= 0 else 'S'} {abs(lon):.4f} {'E' if lon >= 0 else 'W'}"
+
+
 def geo_scenario(
     grid: OccupancyGrid, start: tuple[float, float, float], goal: tuple[float, float], goal_half_m: float
 ) -> Scenario:
-    """A scenario from ``(lat, lon, compass bearing in degrees clockwise from north)`` and ``(lat, lon)``, the goal
-    area half-size in metres. The bearing becomes the world-frame heading ``phi = 90 deg - bearing`` (grid north)."""
+    """A scenario from ``(lat, lon, true bearing in degrees clockwise from true north)`` and ``(lat, lon)``, the
+    goal area half-size in metres. The bearing becomes the world-frame heading through the grid convergence at the
+    start (:meth:`Georef.heading_of_true`)."""
     if grid.georef is None:
         raise MapError(f"map {grid.name!r} is not georeferenced")
     g = Georef(grid.georef, grid.height)
     sx, sy = g.lonlat_to_px(np.array([start[1]]), np.array([start[0]]))
     gx, gy = g.lonlat_to_px(np.array([goal[1]]), np.array([goal[0]]))
-    phi = math.remainder(math.radians(90.0 - start[2]), 2 * math.pi)
+    phi = g.heading_of_true(float(sx[0]), float(sy[0]), float(start[2]))
     return Scenario((float(sx[0]), float(sy[0]), phi), (float(gx[0]), float(gy[0])), goal_half_m / grid.metres_per_px)
 
 
@@ -213,7 +238,8 @@ class HarbourPreset:
     description: str
     bbox: BBox
     start: tuple[float, float, float]
-    """(lat, lon, compass bearing deg)."""
+    """(lat, lon, bearing deg clockwise from north). The shipped presets' sidecars hold their missions in px,
+    built when bearings were taken from grid north; a map built now reads the bearing as true."""
     goal: tuple[float, float]
     """(lat, lon)."""
     goal_half_m: float

@@ -112,17 +112,20 @@ def build_pool(
     )
 
 
-def mission_pool(grid: OccupancyGrid, scenarios: list[Scenario], margin: int = 2) -> MissionPool:
+def mission_pool(
+    grid: OccupancyGrid, scenarios: list[Scenario], margin: int = 2, fields: list[NDArray[np.float32]] | None = None
+) -> MissionPool:
     """A pool of given missions on one map (entry ``k`` = ``scenarios[k]``; each admits just its own start):
-    what a trained generalist is evaluated on. All goal areas must have one half-size."""
+    what a trained generalist is evaluated on. All goal areas must have one half-size. ``fields``: the geodesic
+    of each mission (H, W) where it is not the plain one kept ``margin`` px from land (a safety margin's)."""
     halves = {float(s.goal_half) for s in scenarios}
     if len(halves) != 1:
         raise MapError("the missions of one pool share one goal half-size")
-    fields, starts = [], []
+    if fields is None:
+        fields = [np.asarray(geodesic_field(grid, sc, margin).filled(np.inf), np.float32) for sc in scenarios]
+    starts = []
     w = grid.occ.shape[1]
     for sc in scenarios:
-        d = geodesic_field(grid, sc, margin)
-        fields.append(np.asarray(d.filled(np.inf), np.float32))
         starts.append(int(sc.start[1]) * w + int(sc.start[0]))
     return MissionPool(
         map_index=np.zeros(len(scenarios), np.int64),
@@ -232,8 +235,9 @@ def _geo_mission(
             )
     half_m = DEFAULT_GOAL_HALF_PX * grid.metres_per_px if goal_half_m is None else float(goal_half_m)
     bearing = start.bearing_deg
-    if bearing is None:  # face the goal: the bearing of the straight line on the map's grid
-        probe = geo_scenario(grid, (start.lat, start.lon, 0.0), (goal.lat, goal.lon), half_m)
-        (x, y, _), (gx, gy) = probe.start, probe.goal
-        bearing = 90.0 - math.degrees(math.atan2(gy - y, gx - x))
-    return geo_scenario(grid, (start.lat, start.lon, float(bearing)), (goal.lat, goal.lon), half_m)
+    mission = geo_scenario(grid, (start.lat, start.lon, 0.0 if bearing is None else float(bearing)),
+                           (goal.lat, goal.lon), half_m)  # fmt: skip
+    if bearing is None:  # face the goal along the straight line on the map
+        (x, y, _), (gx, gy) = mission.start, mission.goal
+        mission = replace(mission, start=(x, y, math.atan2(gy - y, gx - x)))
+    return mission

@@ -14,14 +14,20 @@ test of :class:`usvnav.maps.geometry.CollisionRaster` (the same test the RL vess
 """
 
 METHOD_OPTIONS = {
-    "rl": ("policy", "lookahead"),
-    "fmm": ("margin",),
-    "astar": ("margin",),
-    "apf": ("margin",),
-    "time-optimal": ("margin", "current", "wind", "vessel", "depart_h"),
+    "rl": ("policy", "lookahead", "speed", "leg_m", "speed_mps", "speed_kn", "step_s", "vessel"),
+    "fmm": ("speed", "leg_m", "speed_mps", "speed_kn", "step_s", "vessel"),
+    "astar": ("speed", "leg_m", "speed_mps", "speed_kn", "step_s", "vessel"),
+    "apf": ("speed", "leg_m", "speed_mps", "speed_kn", "step_s", "vessel"),
+    "time-optimal": ("current", "wind", "vessel", "depart_h"),
 }
-"""The planners of :func:`usvnav.plan` and the options each uses (any other given is an error)."""
+"""The planners of :func:`usvnav.plan` and the options each uses besides the mission and the safety margin
+(``clearance_m`` / ``clearance_px``, which every planner keeps); any other given is an error."""
 METHODS = tuple(METHOD_OPTIONS)
+DEFAULT_CLEARANCE_M = 25.0
+"""The margin (m) every route keeps from land on a map with a scale when none is given: about two hull lengths of
+a harbour workboat, and about the accuracy of the GSHHG coastline behind the harbour presets (tens of metres)."""
+DEFAULT_CLEARANCE_PX = 2.0
+"""The margin (px) on a map without a scale when none is given."""
 LOOKAHEAD = 30
 """Horizon (steps) of the rl planner's lookahead by default (600 px at 20 px a step;
 :func:`usvnav.training.rollout.greedy_paths`)."""

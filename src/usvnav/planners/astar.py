@@ -13,6 +13,9 @@ from usvnav.maps.geometry import in_box
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
 from usvnav.planners.common import Plan, geodesic_at, polyline_collides
 
+MANY_ENDS = 2000
+"""Goal cells beyond which the search covers the whole grid instead of stopping at the first goal cell."""
+
 
 def grid_plan(grid: OccupancyGrid, scenario: Scenario, margin: int = 2) -> Plan:
     """Shortest 8-connected cell path (scikit-image ``MCP_Geometric``) from the start cell to the goal area."""
@@ -31,7 +34,8 @@ def grid_plan(grid: OccupancyGrid, scenario: Scenario, margin: int = 2) -> Plan:
     inside = in_box(xx.astype(np.float64) + 0.5, yy.astype(np.float64) + 0.5, gx, gy, h)
     ends = list(zip(yy[inside].tolist(), xx[inside].tolist()))
     mcp = MCP_Geometric(costs, fully_connected=True)
-    cum, _ = mcp.find_costs([start], ends, find_all_ends=False)
+    # scikit-image checks every end at every step: a large goal area (a margin's fine raster) searches faster whole
+    cum, _ = mcp.find_costs([start], ends, find_all_ends=False) if len(ends) <= MANY_ENDS else mcp.find_costs([start])
     reached = [e for e in ends if math.isfinite(cum[e])]
     if not reached:
         return Plan("astar", np.array([[sx, sy]]), False, False, math.nan, time.perf_counter() - t0)

@@ -83,6 +83,10 @@ def feasibility(points: NDArray[np.float64], start_heading: float, step_px: floa
     return int((turns > max_turn_deg + 1e-9).sum())
 
 
+SPACING_PX = 2.0
+"""A planned path's points are this far apart (px) in its JSON."""
+
+
 def plan_json(
     grid: OccupancyGrid,
     scenario: Scenario,
@@ -90,12 +94,12 @@ def plan_json(
     map_name: str,
     speed: float,
     max_turn_deg: float = 60.0,
-    spacing_px: float = 2.0,
+    spacing_px: float = SPACING_PX,
 ) -> dict[str, Any]:
-    """The eval-JSON shape of ``usvnav eval`` for a planned path (resampled every ``spacing_px`` px and
+    """The eval-JSON shape of ``usvnav eval`` for a planned path (resampled every ``spacing_px`` px, 0: as it is, and
     re-checked with the exact segment test; lat/lon on georeferenced maps), with the comparison metrics of the
     baselines."""
-    pts = resample(plan.points, spacing_px) if len(plan.points) > 1 else plan.points
+    pts = resample(plan.points, spacing_px) if len(plan.points) > 1 and spacing_px > 0 else plan.points
     collision = polyline_collides(grid, pts)
     poses = with_headings(pts, scenario.start[2])
     metrics = path_metrics(grid, poses)

@@ -35,10 +35,14 @@ def check_sailable(grid: OccupancyGrid, mission: Scenario, speed: float) -> None
 
 
 def plan_missions(
-    agent: Any, cfg: TrainConfig, grid: OccupancyGrid, scenarios: list[Scenario], speed: float, lookahead: int = 0
-) -> tuple[MissionRollouts, BatchedCore]:
+    agent: Any, cfg: TrainConfig, grid: OccupancyGrid, scenarios: list[Scenario], speed: float, lookahead: int = 0,
+    clearance_px: float = 0.0,
+) -> tuple[MissionRollouts, BatchedCore]:  # fmt: skip
     """A trained generalist's greedy episodes on given missions of one map, all at once (one env each), with a
-    ``lookahead`` of that many steps per decision (0: none; see :func:`usvnav.training.rollout.greedy_paths`)."""
+    ``lookahead`` of that many steps per decision (0: none; see :func:`usvnav.training.rollout.greedy_paths`).
+    ``clearance_px``: a safety margin the vessels keep from land (they sense, shield and collide with the margin
+    as land, and their chart is the geodesic that keeps it; :mod:`usvnav.planners.clearance`); the missions are
+    then the planners' ``inner`` ones, outside the margin."""
     from dataclasses import replace
 
     from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
@@ -46,7 +50,15 @@ def plan_missions(
 
     assert isinstance(cfg.env, GeneralistConfig)
     env = replace(cfg.env, speed=(float(speed), float(speed)))
-    core = GeneralistCore([grid], len(scenarios), env, autoreset=False, pool=mission_pool(grid, scenarios))
+    fields = None
+    if clearance_px > 0:
+        from usvnav.maps.margin import MarginMap
+        from usvnav.planners.clearance import MarginMission, coarse_field
+
+        keep = MarginMap.build(grid, clearance_px)
+        fields = [coarse_field(MarginMission(keep, sc, sc)) for sc in scenarios]
+    pool = mission_pool(grid, scenarios, fields=fields)
+    core = GeneralistCore([grid], len(scenarios), env, autoreset=False, pool=pool, keep_px=clearance_px)
     start = np.array([sc.start for sc in scenarios], np.float64)
     core.set_missions(np.arange(len(scenarios)), start, np.full(len(scenarios), float(speed)))
     return greedy_paths(core, agent, lookahead), core
@@ -60,22 +72,35 @@ def plan_rl_json(
     map_name: str,
     speed: float,
     lookahead: int = 0,
+    margin: Any = None,
 ) -> dict[str, Any]:
     """A trained generalist on one mission (``lookahead``: steps simulated ahead per decision, 0: none), in the
     shape of ``usvnav eval``'s JSON (lat/lon on georeferenced maps), with the path's length against the
-    fast-marching geodesic and the time per decision."""
+    fast-marching geodesic and the time per decision. ``margin``: a
+    :class:`usvnav.planners.clearance.MarginMission` to keep (the policy sails its ``inner`` mission with the
+    margin as land; the legs out of and into the margin, if any, join the path)."""
     from usvnav.evaluation.metrics import path_metrics
     from usvnav.maps.geodesic import geodesic_field
+    from usvnav.planners.common import with_headings
 
-    ro, core = plan_missions(agent, cfg, grid, [mission], speed, lookahead)
+    sail = mission if margin is None else margin.inner
+    ro, core = plan_missions(agent, cfg, grid, [sail], speed, lookahead, 0.0 if margin is None else margin.clearance_px)
     n = int(ro.steps[0])
     path = ro.paths[: n + 1, 0]
-    geo = geodesic_field(grid, mission, 2)[int(mission.start[1]), int(mission.start[0])]
-    geodesic = float("nan") if np.ma.is_masked(geo) else float(geo)
+    if margin is None:
+        geo = geodesic_field(grid, mission, 2)[int(mission.start[1]), int(mission.start[0])]
+    else:
+        from usvnav.planners.clearance import margin_geodesic_at_start, with_leads
+
+        geo = margin_geodesic_at_start(margin)
+        if margin.lead_in is not None or margin.lead_out is not None:
+            path = with_headings(with_leads(margin, path[:, :2], bool(ro.success[0])), mission.start[2])
+    geodesic = float("nan") if np.ma.is_masked(geo) or not np.isfinite(geo) else float(geo)
     metrics = path_metrics(grid, path)  # the map's raster: the core's is the atlas's, offset
+    sailed = float(np.hypot(*np.diff(ro.paths[: n + 1, 0, :2], axis=0).T).sum())
     metrics.update(
         geodesic_px=geodesic,
-        ratio_to_geodesic=metrics["path_length_px"] / geodesic if geodesic > 0 else float("nan"),
+        ratio_to_geodesic=sailed / geodesic if geodesic > 0 else float("nan"),
         decision_s_per_step=ro.decision_s / max(n, 1),
     )
     result = {

@@ -4,6 +4,7 @@ with its exports (GeoJSON, QGroundControl WPL, CSV, JSON) and its figure."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,9 +44,10 @@ class Route:
             return "success"
         if self.result["collision"]:
             return "collision"
-        if self.method == "rl":
-            return "no arrival"
-        return str(self.result["metrics"].get("reason") or "no path")
+        reason = self.result["metrics"].get("reason")
+        if reason:
+            return str(reason)
+        return "no arrival" if self.method == "rl" else "no path"
 
     @property
     def path_px(self) -> NDArray[np.float64]:
@@ -65,12 +67,110 @@ class Route:
 
     @property
     def times_s(self) -> NDArray[np.float64] | None:
-        """The time each pose is reached, s from departure, where the planner knows it (time-optimal), else None."""
+        """The time each pose is reached, s from departure: the time-optimal planner's own, every other planner's
+        at the speed it was timed at (:meth:`timed`; maps with a scale), else None."""
         v = self.result["vessels"][0]
         if "time_s" not in v:
             return None
         t = np.asarray(v["time_s"], np.float64)
         return t - t[0]
+
+    @property
+    def true_bearings_deg(self) -> NDArray[np.float64] | None:
+        """(K,) the true bearing (deg clockwise from true north) of the course sailed into each pose (the start:
+        its own heading), None on a map that is not georeferenced."""
+        if self.lat_lon is None or self.grid.georef is None:
+            return None
+        from usvnav.maps.harbour import Georef
+
+        p = self.path_px
+        return Georef(self.grid.georef, self.grid.height).true_bearing(p[:, 0], p[:, 1], p[:, 2])
+
+    @property
+    def margin(self) -> dict[str, Any] | None:
+        """The safety margin and what the route gave it (``clearance_px`` asked, ``clearance_kept_px`` between
+        leaving and entering it, ``leaves_margin_px`` / ``enters_margin_px`` the legs inside it at either end;
+        ``_m`` as well on a map with a scale), None for a route planned without one."""
+        m = self.result["metrics"].get("margin")
+        return dict(m) if m is not None else None
+
+    def timed(self, speed_mps: float) -> Route:
+        """This route with the time each pose is reached at ``speed_mps`` over the ground (s from departure) and
+        that speed (a map with a scale)."""
+        _check_speed(speed_mps)
+        if not self.grid.has_scale:
+            raise MapError(f"a speed in m/s needs a map with a scale in metres; {self.grid.name!r} has none")
+        result = json.loads(json.dumps(self.result))
+        for v in result["vessels"]:
+            p = np.asarray(v["path"], np.float64)
+            d = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p[:, :2], axis=0).T))]) * self.grid.metres_per_px
+            v["time_s"] = [float(t) for t in d / speed_mps]
+        result["speed_mps"] = float(speed_mps)
+        result["metrics"]["duration_s"] = result["vessels"][0]["time_s"][-1]
+        return Route(result, self.grid, self.mission)
+
+    def trajectory(self, vessel: str | None = None, dt_s: float = 1.0) -> Any:
+        """The route as a trajectory ``vessel`` (default: the plan's, else the Otter) can follow: corners rounded
+        into arcs it can turn, sampled every ``dt_s`` s at the route's speed
+        (:class:`usvnav.planners.trajectory.Trajectory`; a map with a scale)."""
+        from usvnav.maps.margin import MarginMap
+        from usvnav.planners.trajectory import trajectory
+        from usvnav.sea.vessel import VESSELS
+
+        if not self.grid.has_scale:
+            raise MapError(f"a trajectory in seconds needs a map with a scale in metres; {self.grid.name!r} has none")
+        if not self.success:
+            raise MapError(f"the {self.method} route does not arrive ({self.outcome}): no trajectory to follow")
+        model = VESSELS[vessel or (self.result.get("trajectory") or {}).get("vessel") or "otter"]
+        margin = self.margin
+        keep = MarginMap.build(self.grid, float(margin["clearance_px"])) if margin else None
+        speed = float(self.result.get("speed_mps") or model.speed_mps)
+        exempt = (margin["leaves_margin_px"], margin["enters_margin_px"]) if margin else (0.0, 0.0)
+        return trajectory(self.grid, self.path_px[:, :2], model, speed, keep, dt_s, float(self.mission.start[2]),
+                          exempt)  # fmt: skip
+
+    def with_trajectory(self, vessel: str | None = None) -> Route:
+        """This route with ``metrics.trajectory``: the smoothed trajectory checked against the margin and sailed by
+        the vessel model (:func:`usvnav.planners.trajectory.trajectory_report`)."""
+        from usvnav.planners.trajectory import trajectory_report
+        from usvnav.sea.vessel import VESSELS
+
+        result = json.loads(json.dumps(self.result))
+        model = VESSELS[vessel or "otter"]
+        result["trajectory"] = trajectory_report(self.grid, self.trajectory(model.name), model)
+        return Route(result, self.grid, self.mission)
+
+    def to_trajectory_csv(self, path: str | Path | None = None, dt_s: float = 1.0) -> str:
+        """The trajectory (:meth:`trajectory`) as CSV, one row every ``dt_s`` s: ``t_s``, ``lat``, ``lon`` (a
+        georeferenced map), ``x_m``, ``y_m``, ``heading_true_deg`` (grid north on a map without a georeference:
+        ``heading_grid_deg``) and ``speed_mps``; written to ``path`` if given."""
+        import csv
+        import io
+
+        traj = self.trajectory(dt_s=dt_s)
+        mpp = self.grid.metres_per_px
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        geo = self.lat_lon is not None and self.grid.georef is not None
+        w.writerow(["t_s", *(["lat", "lon"] if geo else []), "x_m", "y_m",
+                    "heading_true_deg" if geo else "heading_grid_deg", "speed_mps"])  # fmt: skip
+        x, y = traj.xy[:, 0], traj.xy[:, 1]
+        if geo:
+            from usvnav.maps.harbour import Georef
+
+            g = Georef(self.grid.georef or {}, self.grid.height)
+            lon, lat = g.px_to_lonlat(x, y)
+            heading = g.true_bearing(x, y, traj.heading)
+        else:
+            heading = np.mod(90.0 - np.degrees(traj.heading), 360.0)
+        for i in range(len(traj.t_s)):
+            geo_cols = [f"{lat[i]:.8f}", f"{lon[i]:.8f}"] if geo else []
+            w.writerow([f"{traj.t_s[i]:.2f}", *geo_cols, f"{x[i] * mpp:.2f}", f"{y[i] * mpp:.2f}",
+                        f"{heading[i]:.3f}", f"{traj.speed_mps:g}"])  # fmt: skip
+        text = buf.getvalue()
+        if path is not None:
+            atomic_write_bytes(Path(path), text.encode())
+        return text
 
     @property
     def steps(self) -> int:
@@ -124,7 +224,19 @@ class Route:
         _check_speed(speed_mps)
         if self.lat_lon is None:
             raise MapError(f"map {self.grid.name!r} is not georeferenced: a mission needs latitude and longitude")
-        text = qgc_wpl(self.lat_lon.tolist(), [float(p[2]) for p in self.path_px], speed_mps)
+        text = qgc_wpl(self.lat_lon.tolist(), speed_mps if speed_mps is not None else self.result.get("speed_mps"))
+        if path is not None:
+            atomic_write_bytes(Path(path), text.encode())
+        return text
+
+    def to_gpx(self, path: str | Path | None = None, depart: Any = None) -> str:
+        """The route as GPX 1.1 (a ``rte`` of route points with their true courses; times from a ``depart``
+        datetime, UTC, for a timed route): what chart plotters and OpenCPN import. Needs a georeference."""
+        from usvnav.evaluation.export import gpx_route
+
+        if not self.success:
+            raise MapError(f"the {self.method} route does not arrive ({self.outcome}): no route to hand to a vehicle")
+        text = gpx_route(self.result, depart=depart)
         if path is not None:
             atomic_write_bytes(Path(path), text.encode())
         return text
@@ -143,21 +255,56 @@ class Route:
         return text
 
     def plot(self, path: str | Path, title: str | None = None) -> Path:
-        """The route on the map as a figure file (PNG, PDF, SVG by the suffix)."""
-        from usvnav.evaluation.plots import plot_trajectories
+        """The route on its chart as a figure file (PNG, PDF, SVG by the suffix): coloured by clearance, the margin
+        shaded, start and goal marked, latitude/longitude or km axes, a scale bar and a north arrow."""
+        from usvnav.evaluation.plots import plot_route
 
-        plot_trajectories(self.grid, self.result, path, title=title or f"{self.result['map']}: {self.method}")
+        plot_route(self.grid, self.result, path, title=title or f"{self.result['map']}: {self.method}")
         return Path(path)
 
     def summary(self) -> str:
         """One line a user reads: outcome, length against the geodesic, clearance, and the planner's costs."""
         m = self.result["metrics"]
+        if not self.success:
+            return f"{self.method} on {self.result['map']}: {self.outcome}"
+        return self._summary(m) + self._margin_text() + self._time_text() + self._trajectory_text()
+
+    def _trajectory_text(self) -> str:
+        tr = self.result.get("trajectory")
+        if tr is None:
+            return ""
+        sailed = tr["sailed"]
+        turns = f"arcs of {tr['least_radius_m']:.0f} m or wider" if tr["least_radius_m"] else "no corner"
+        if not tr["turnable"]:
+            turns += f", TIGHTER than its {tr['tightest_turn_m']:.0f} m turn"
+        keeps = "keeping the margin" if tr["keeps_margin"] else "NOT keeping the margin"
+        return (
+            f"; {tr['vessel']} trajectory ({turns}, {keeps}) sailed within {sailed['cross_track_max_m']:.1f} m of it, "
+            f"arriving at {sailed['arrival_over_eta']:.3f} x its ETA"
+        )
+
+    def _margin_text(self) -> str:
+        m = self.margin
+        if m is None:
+            return ""
+        unit, scale = ("m", self.grid.metres_per_px) if self.grid.has_scale else ("px", 1.0)
+        text = f"; keeps {m['clearance_px'] * scale:.{0 if unit == 'm' else 1}f} {unit} from land"
+        if m["leaves_margin_px"]:
+            text += f", leaving the margin in {m['leaves_margin_px'] * scale:.1f} {unit} from the start"
+        if m["enters_margin_px"]:
+            text += f", entering it {m['enters_margin_px'] * scale:.1f} {unit} before the goal"
+        return text
+
+    def _time_text(self) -> str:
+        if self.method == "time-optimal" or "speed_mps" not in self.result:
+            return ""
+        return f"; {self.result['metrics']['duration_s'] / 60:.1f} min at {self.result['speed_mps']:g} m/s"
+
+    def _summary(self, m: dict[str, Any]) -> str:
         if self.method == "rl":
             return self._rl_summary(m)
         if self.method == "time-optimal":
             return self._time_optimal_summary(m)
-        if not self.success:
-            return f"{self.method}: {self.outcome} (planned in {m['planning_s'] * 1000:.0f} ms)"
         return (
             f"{self.method}: {self.outcome}, path {m['path_length_px']:.1f} px{self._metres(self.length_m)} "
             f"({m['ratio_to_geodesic']:.3f} x geodesic {m['geodesic_px']:.1f} px), min clearance "
@@ -201,3 +348,60 @@ class Route:
 def _check_speed(speed_mps: float | None) -> None:
     if speed_mps is not None and not (np.isfinite(speed_mps) and speed_mps > 0):
         raise MapError(f"a vessel speed must be a positive number of m/s, got {speed_mps}")
+
+
+def margin_outcome(result: dict[str, Any], grid: OccupancyGrid, mm: Any) -> dict[str, Any]:
+    """The plan JSON ``result`` judged against the margin ``mm`` (a
+    :class:`usvnav.planners.clearance.MarginMission`, None: no margin, ``result`` unchanged): the exact
+    clearance kept between leaving and entering the margin (``metrics.margin``), the arrival refused where it is
+    short of the margin, and the reason of a failure that the margin causes."""
+    if mm is None:
+        return result
+    from usvnav.planners.clearance import length_text, margin_report, no_margin_reason
+    from usvnav.planners.common import polyline_collides
+
+    pts = np.asarray(result["vessels"][0]["path"], np.float64)[:, :2]
+    arrived = bool(result["success"])  # the planner's own verdict: the legs in the margin are on its route then
+    report: dict[str, Any] = margin_report(mm, grid, pts, arrived)
+    m = result["metrics"]
+    geodesic = m.get("geodesic_px")
+    if geodesic and np.isfinite(geodesic) and m.get("path_length_px") is not None:  # both from where it left
+        inner = m["path_length_px"] - report["leaves_margin_px"] - report["enters_margin_px"]
+        m["ratio_to_geodesic"] = inner / geodesic
+    if grid.has_scale:
+        report.update({k.replace("_px", "_m"): (None if v is None else v * grid.metres_per_px)
+                       for k, v in list(report.items())})  # fmt: skip
+    result["metrics"]["margin"] = report
+    kept = report["clearance_kept_px"]
+    collision = polyline_collides(grid, pts)  # an rl vessel's own "collision" is with the margin
+    result["collision"] = collision
+    if arrived and report["enters_margin_px"] and polyline_collides(grid, pts[-2:]):
+        result["success"] = False
+        m["reason"] = "the way from water keeping the margin into the goal crosses land"
+    elif arrived and (collision or kept is None or kept < mm.clearance_px - 1e-9):
+        result["success"] = False
+        m["reason"] = f"the route comes within {length_text(grid, kept or 0.0)} of land"
+    if not result["success"] and not collision and "reason" not in m:
+        reason = no_margin_reason(grid, mm.inner, mm.clearance_px)  # from where the vessel leaves the margin
+        if reason is not None:
+            result["metrics"]["reason"] = reason
+        elif result["method"] == "rl":
+            result["metrics"]["reason"] = (
+                f"no arrival keeping {length_text(grid, mm.clearance_px)} from land (the policy ran into the margin "
+                "or out of steps; a route keeping it exists: try fmm or a longer lookahead)"
+            )
+    return result
+
+
+def failed_route(grid: OccupancyGrid, mission: Scenario, name: str, method: str, reason: str) -> Route:
+    """A route that does not start: the mission's start alone, with ``reason``."""
+    from usvnav.evaluation.export import add_lat_lon
+
+    result = {
+        "map": name, "kind": "plan", "method": method, "goal": list(mission.goal), "goal_half": mission.goal_half,
+        "success": False, "collision": False, "steps": 0,
+        "vessels": [{"name": "usv", "path": [[float(v) for v in mission.start]]}],
+        "metrics": {"method": method, "reason": reason, "path_length_px": 0.0, "min_clearance_px": float("nan"),
+                    "planning_s": 0.0},
+    }  # fmt: skip
+    return Route(add_lat_lon(result, grid), grid, mission)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,6 +17,9 @@ from usvnav.maps.geodesic import blocked_with_margin
 from usvnav.maps.geometry import CollisionRaster
 from usvnav.maps.grid import OccupancyGrid, Scenario
 from usvnav.sea.currents import zermelo_uniform
+
+if TYPE_CHECKING:
+    from usvnav.maps.margin import MarginMap
 
 ZERMELO_RADIUS = 3
 """The lattice's moves: every offset (dx, dy) with max(|dx|, |dy|) <= 3 and no common divisor (32 headings,
@@ -57,7 +60,7 @@ def _stencil(radius: int) -> NDArray[np.int64]:
 _CLEAR: dict[tuple[CollisionRaster, int], tuple[NDArray[np.int64], NDArray[np.bool_]]] = {}
 
 
-def _lattice_edges(raster: CollisionRaster, free: NDArray[np.bool_], radius: int) -> tuple[NDArray[np.int64], NDArray]:
+def _lattice_edges(raster: Any, free: NDArray[np.bool_], radius: int) -> tuple[NDArray[np.int64], NDArray]:
     """The stencil and, per move, which cell centres it leaves along a segment the exact test finds clear."""
     key = (raster, radius)
     if key not in _CLEAR:
@@ -175,7 +178,7 @@ def leg_times(
 
 def time_optimal_plan(
     grid: OccupancyGrid, scenario: Scenario, current: Any, speed_mps: float, t0: float = 0.0, margin: int = 2,
-    radius: int = ZERMELO_RADIUS, horizon_s: float | None = None,
+    radius: int = ZERMELO_RADIUS, horizon_s: float | None = None, keep: MarginMap | None = None,
 ) -> TimedPlan:  # fmt: skip
     """The fastest route from the start into the goal area for a vessel of ``speed_mps`` through the water in
     ``current`` (a :class:`usvnav.sea.currents.CurrentField` or None), departing at ``t0`` s: Zermelo's
@@ -188,13 +191,13 @@ def time_optimal_plan(
     lattice route is pulled straight: from each waypoint, the farthest later one reachable along a clear straight
     leg at most :data:`PULL_TOLERANCE` slower than the lattice route between them (:func:`leg_times`). In a
     uniform current on open water the result is the analytic straight-line solution (:func:`zermelo_uniform`;
-    tested).
+    tested). ``keep``: a safety margin the lattice and every leg keep from land instead (the cell centres and
+    segments clear of :class:`usvnav.maps.margin.MarginMap`'s zone).
     """
     tick = time.perf_counter()
     mpp = grid.metres_per_px
     speed_px = speed_mps / mpp
-    free = ~blocked_with_margin(grid, margin)
-    raster = CollisionRaster.grown(grid, margin) if margin > 0 else CollisionRaster.build(grid, 0)
+    free, raster, margin_text = _water(grid, margin, keep)
     offsets, clear = _lattice_edges(raster, free, radius)
     sx, sy = scenario.start[0], scenario.start[1]
     gx, gy = scenario.goal
@@ -209,9 +212,9 @@ def time_optimal_plan(
         )
 
     if not (0 <= six < grid.width and 0 <= siy < grid.height) or not free[siy, six]:
-        return failed(f"the start is within {margin} px of land")
+        return failed(f"the start is within {margin_text} of land")
     if not goal.any():
-        return failed(f"the goal area has no water {margin} px from land")
+        return failed(f"the goal area has no water {margin_text} from land")
     cu, cv = _current_slices(grid, current, t0, horizon_s)
     if not _KERNEL:
         _KERNEL.append(_search_kernel())
@@ -231,6 +234,17 @@ def time_optimal_plan(
         [_leg_heading(pts[i], pts[i + 1], t_pts[i], current, speed_px, mpp) for i in range(len(pts) - 1)]
     )
     return TimedPlan(pts, t_pts, headings, float(t_pts[-1]), True, "", time.perf_counter() - tick)
+
+
+def _water(grid: OccupancyGrid, margin: int, keep: MarginMap | None) -> tuple[NDArray[np.bool_], Any, str]:
+    """The lattice's cells, the raster its legs are tested on, and the margin in words: land grown by ``margin``
+    px, or the cells and segments clear of ``keep``'s margin zone."""
+    if keep is None:
+        raster = CollisionRaster.grown(grid, margin) if margin > 0 else CollisionRaster.build(grid, 0)
+        return ~blocked_with_margin(grid, margin), raster, f"{margin} px"
+    yc, xc = np.mgrid[0 : grid.height, 0 : grid.width] + 0.5  # the margin replaces the plain growth of land
+    keeps = f"{keep.clearance_px * grid.metres_per_px:.0f} m" if grid.has_scale else f"{keep.clearance_px:g} px"
+    return keep.free(xc, yc), keep.raster, keeps
 
 
 def _current_slices(
@@ -267,7 +281,7 @@ def _lattice_route(
 
 
 def _pull_straight(
-    pts: NDArray[np.float64], times: NDArray[np.float64], raster: CollisionRaster, current: Any, speed_px: float,
+    pts: NDArray[np.float64], times: NDArray[np.float64], raster: Any, current: Any, speed_px: float,
     mpp: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # fmt: skip
     """The any-angle smoothing of :func:`time_optimal_plan`."""
@@ -339,3 +353,37 @@ def time_optimal_json(
         "sea": {"vessel": vessel, "current": current, "wind": wind},
     }
     return add_lat_lon(result, grid)
+
+
+def lead_in_s(mm: Any, current: Any, speed_mps: float, mpp: float, t0: float) -> float:
+    """When the vessel, departing at ``t0``, has left the margin by the leg of a
+    :class:`usvnav.planners.clearance.MarginMission` (``t0`` itself where it starts outside it): the time its
+    ``inner`` mission departs."""
+    if mm.lead_in is None:
+        return t0
+    (sx, sy), (ex, ey) = mm.lead_in, mm.inner.start[:2]
+    return float(leg_times(sx, sy, np.array([ex]), np.array([ey]), t0, current, speed_mps / mpp, mpp)[0])
+
+
+def with_time_optimal_leads(
+    plan: TimedPlan, mm: Any, current: Any, speed_mps: float, mpp: float, t0: float
+) -> TimedPlan:
+    """``plan`` (of a :class:`usvnav.planners.clearance.MarginMission`'s ``inner`` mission, departing when the
+    vessel has left the margin: :func:`lead_in_s`) with the legs out of the margin, from the departure at ``t0``,
+    and into the goal, timed by :func:`leg_times`, where the mission has them."""
+    if not plan.success:
+        return plan
+    pts, times, headings = plan.points, plan.times_s, plan.headings
+    speed_px = speed_mps / mpp
+    if mm.lead_in is not None:
+        sx, sy = mm.lead_in
+        heading = _leg_heading(np.array([sx, sy]), pts[0], t0, current, speed_px, mpp)
+        pts, times = np.vstack([[sx, sy], pts]), np.concatenate([[t0], times])
+        headings = np.concatenate([[heading], headings])
+    if mm.lead_out is not None:
+        end, t_end = pts[-1], float(times[-1])
+        gx, gy = mm.lead_out
+        last = float(leg_times(end[0], end[1], np.array([gx]), np.array([gy]), t_end, current, speed_px, mpp)[0])
+        headings = np.append(headings, _leg_heading(end, np.array([gx, gy]), t_end, current, speed_px, mpp))
+        pts, times = np.vstack([pts, [gx, gy]]), np.append(times, last)
+    return TimedPlan(pts, times, headings, float(times[-1]), plan.success, plan.reason, plan.planning_s)

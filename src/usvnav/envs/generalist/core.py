@@ -14,6 +14,7 @@ from usvnav.envs.generalist.shield import shield_moves
 from usvnav.envs.single import SINGLE_ACTIONS_DEG, SINGLE_ACTIONS_RAD
 from usvnav.maps.geometry import CollisionRaster, segment_hits_box
 from usvnav.maps.grid import OccupancyGrid
+from usvnav.maps.margin import MarginMap, ScaledRaster
 from usvnav.maps.missions import Atlas, MissionPool, build_pool, tile_maps
 from usvnav.maps.procedural import generated_map
 from usvnav.sea.kinematics import advance, wrap_angle
@@ -30,6 +31,7 @@ class GeneralistCore(BatchedCore):
     """
 
     kind = "generalist"
+    raster: CollisionRaster | ScaledRaster  # type: ignore[assignment]  # a margin's raster answers the same queries
     vessel_names = ("usv",)
     n_actions = int(SINGLE_ACTIONS_DEG.size)
     needs_scenario = False
@@ -42,7 +44,11 @@ class GeneralistCore(BatchedCore):
         autoreset: bool = True,
         pool_seed: int = 0,
         pool: MissionPool | None = None,
+        keep_px: float = 0.0,
     ) -> None:
+        """``keep_px``: a safety margin (px) from land the vessels treat as land itself (their range sensor, shield
+        and collision test on :class:`usvnav.maps.margin.MarginMap`'s raster): what a planner keeping the margin
+        sails on."""
         config = config or GeneralistConfig()
         self.atlas: Atlas = tile_maps(maps)
         super().__init__(self.atlas.grid, num_envs, config, None, autoreset)
@@ -52,7 +58,12 @@ class GeneralistCore(BatchedCore):
         self.pool = pool or build_pool(
             maps, config.goals_per_map, np.random.default_rng(pool_seed), config.goal_half, lo, hi
         )
-        self.raster = CollisionRaster.build(self.atlas.grid, 0)
+        if keep_px > 0 and len(maps) == 1:  # one map's margin, shifted to where the atlas has the map
+            self.raster = MarginMap.build(maps[0], keep_px).raster.shifted(*self.atlas.origins[0])
+        elif keep_px > 0:
+            self.raster = MarginMap.build(self.atlas.grid, keep_px).raster
+        else:
+            self.raster = CollisionRaster.build(self.atlas.grid, 0)
         self.margin_raster = CollisionRaster.grown(self.atlas.grid, config.clearance) if config.clearance else None
         """Land grown by ``clearance`` px, for the shield's margin (None without one)."""
         self.obs_dim = config.obs_dim
@@ -250,7 +261,8 @@ class GeneralistCore(BatchedCore):
         goal = self.pool.goals[entry]
         success = segment_hits_box(x, y, x1, y1, goal[:, 0], goal[:, 1], self.pool.goal_half) & ~collision
         to_go = self.pool.geodesic(entry, x1, y1)
-        gain = np.where(collision | ~np.isfinite(to_go), 0.0, self.to_go - to_go) / self.speed
+        with np.errstate(invalid="ignore"):  # inf - inf where no water keeps a margin: masked just below
+            gain = np.where(collision | ~np.isfinite(to_go), 0.0, self.to_go - to_go) / self.speed
         terms = {
             "terminal": np.where(success, rc.terminal, 0.0),
             "collision": np.where(collision, rc.collision, 0.0),

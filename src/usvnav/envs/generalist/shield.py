@@ -8,13 +8,14 @@ from numpy.typing import NDArray
 
 from usvnav.envs.single import SINGLE_ACTIONS_RAD
 from usvnav.maps.geometry import CollisionRaster
+from usvnav.maps.margin import ScaledRaster
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 
 def sailable(
-    raster: CollisionRaster, x: FloatArray, y: FloatArray, phi: FloatArray, speed: FloatArray, depth: int
+    raster: CollisionRaster | ScaledRaster, x: FloatArray, y: FloatArray, phi: FloatArray, speed: FloatArray, depth: int
 ) -> NDArray[np.bool_]:
     """(M,) whether some sequence of ``depth`` moves (the 13 heading changes, ``speed`` px each) from each pose
     stays clear of land (exact; see :meth:`CollisionRaster.sense`)."""
@@ -23,7 +24,7 @@ def sailable(
 
 
 def shield_moves(
-    raster: CollisionRaster,
+    raster: CollisionRaster | ScaledRaster,
     x: FloatArray,
     y: FloatArray,
     phi: FloatArray,
