@@ -10,6 +10,7 @@ thin layer over these functions; ``import usvnav`` re-exports them (lazily: noth
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,6 +56,72 @@ def _resolve_map(map: str | Path | OccupancyGrid | Any) -> tuple[OccupancyGrid, 
     return load_map(map), str(map), None, "single"
 
 
+KNOT_MPS = 1852.0 / 3600.0
+"""One knot in m/s."""
+
+
+@dataclass(frozen=True)
+class _Units:
+    """A plan's lengths and speeds in the map's px, from the options in the user's units (:func:`_units`)."""
+
+    step_px: float | None
+    """The step length (rl: the policy's; fmm, astar, apf: the turn-feasibility count's), None: the default."""
+    speed_mps: float | None
+    """The speed the route is timed at (m/s), None: untimed (a map without a scale)."""
+    clearance_px: float
+    """The safety margin (px; 0: none)."""
+
+
+def _units(
+    grid: OccupancyGrid, method: str, speed: float | None, leg_m: float | None, speed_mps: float | None,
+    speed_kn: float | None, step_s: float | None, clearance_m: float | None, clearance_px: float | None,
+    vessel: str | None = None,
+) -> _Units:  # fmt: skip
+    """The SI options of a map with a scale, the px options of one without (a value in the other unit is refused
+    in one line, never misread), and their defaults."""
+    from usvnav.planners import DEFAULT_CLEARANCE_M, DEFAULT_CLEARANCE_PX
+    from usvnav.sea.vessel import VESSELS
+
+    for name, value in (("leg_m", leg_m), ("speed_mps", speed_mps), ("speed_kn", speed_kn), ("step_s", step_s),
+                        ("clearance_m", clearance_m), ("clearance_px", clearance_px)):  # fmt: skip
+        low = 0.0 if name.startswith("clearance") else 1e-9
+        if value is not None and not (math.isfinite(value) and value >= low):
+            raise ValueError(f"{name} must be a {'non-negative' if low == 0 else 'positive'} number, got {value}")
+    if speed_mps is not None and speed_kn is not None:
+        raise ValueError("give the speed in m/s (speed_mps) or in knots (speed_kn), not both")
+    v = speed_kn * KNOT_MPS if speed_kn is not None else speed_mps
+    if grid.has_scale:
+        mpp = grid.metres_per_px
+        if speed is not None:
+            raise ValueError(
+                f"speed is a step length in px, for maps without a scale; map {grid.name!r} has one ({mpp:.2f} m/px): "
+                "give leg_m (the step in metres), or speed_mps / speed_kn with step_s (the decision interval in s)"
+            )
+        if clearance_px is not None:
+            raise ValueError(f"map {grid.name!r} has a scale ({mpp:.2f} m/px): give the margin in metres (clearance_m)")
+        if leg_m is not None and step_s is not None:
+            raise ValueError("give the step as a length (leg_m) or as a time at the speed (step_s), not both")
+        if step_s is not None and v is None:
+            raise ValueError("a decision interval (step_s) needs speed_mps or speed_kn")
+        step = leg_m / mpp if leg_m is not None else (v * step_s / mpp if step_s is not None and v else None)
+        if step is not None and not 0.1 <= step <= MAX_STEP_PX:
+            raise ValueError(f"the step must be {0.1 * mpp:.1f} to {MAX_STEP_PX * mpp:.0f} m on map {grid.name!r} "
+                             f"({mpp:.2f} m/px), got {step * mpp:.1f} m")  # fmt: skip
+        timed = v if v is not None else (VESSELS["otter"].speed_mps if method != "time-optimal" else None)
+        margin = (DEFAULT_CLEARANCE_M if clearance_m is None else clearance_m) / mpp
+        return _Units(step, timed, margin)
+    if vessel is not None and method != "time-optimal":
+        raise ValueError(f"vessel shapes a trajectory in metres and seconds: {grid.name!r} has no scale")
+    for name, value in (("leg_m", leg_m), ("speed_mps", speed_mps), ("speed_kn", speed_kn), ("step_s", step_s),
+                        ("clearance_m", clearance_m)):  # fmt: skip
+        if value is not None:
+            raise ValueError(f"{name} needs a map with a scale in metres; {grid.name!r} has none (px options: speed, "
+                             "clearance_px)")  # fmt: skip
+    if speed is not None and not 0.1 <= speed <= MAX_STEP_PX:
+        raise ValueError(f"speed must be a step length of 0.1 to {MAX_STEP_PX} px, got {speed}")
+    return _Units(speed, None, DEFAULT_CLEARANCE_PX if clearance_px is None else float(clearance_px))
+
+
 def plan(
     map: str | Path | OccupancyGrid | Any = DEFAULT_MAP,
     start: Point | None = None,
@@ -63,9 +130,14 @@ def plan(
     *,
     policy: str | Path | Any | None = None,
     speed: float | None = None,
+    leg_m: float | None = None,
+    speed_mps: float | None = None,
+    speed_kn: float | None = None,
+    step_s: float | None = None,
     lookahead: int | None = None,
     goal_half: float | None = None,
-    margin: int | None = None,
+    clearance_m: float | None = None,
+    clearance_px: float | None = None,
     current: str | None = None,
     wind: str | None = None,
     vessel: str | None = None,
@@ -74,48 +146,104 @@ def plan(
     """Plan one mission on ``map`` (a map, its name or path, or a paper scenario's name, which also sets the speed).
 
     ``start`` and ``goal``: px (``(x, y[, heading_deg])``, heading counter-clockwise from the map's +x) or
-    :class:`usvnav.maps.LatLon` ``(lat, lon[, bearing_deg])`` on a georeferenced map; neither: the map's own
-    mission; a start without a heading faces the goal. ``goal_half``: the goal area's half-size (px, or metres
-    for a LatLon goal). ``method``: ``rl`` (a trained generalist, by default the shipped one, or ``policy``: a
-    run directory or a loaded policy; ``lookahead`` steps simulated ahead per decision, default
-    :data:`usvnav.planners.LOOKAHEAD`), ``fmm``, ``astar``, ``apf`` (land grown by ``margin`` px,
-    default 2), or ``time-optimal`` (the fastest route for ``vessel`` in ``current`` and ``wind``, departing
-    ``depart_h`` hours into the field's time; its speed is the vessel's). ``speed``: px per step (the policy's
-    step for rl; the step of the turn-feasibility count for fmm, astar and apf). ``margin`` also sets how far from
-    land the start and goal must be connected through water.
+    :class:`usvnav.maps.LatLon` ``(lat, lon[, bearing_deg])``, the bearing true; neither: the map's own mission;
+    a start without a heading faces the goal. ``goal_half``: the goal area's half-size (px, or metres for a
+    LatLon goal). ``method``: ``rl`` (a generalist, by default the shipped one, or ``policy``: a run directory or
+    a loaded policy; ``lookahead`` steps simulated ahead per decision, default
+    :data:`usvnav.planners.LOOKAHEAD`), ``fmm``, ``astar``, ``apf``, or ``time-optimal`` (the fastest route for
+    ``vessel`` in ``current`` and ``wind``, departing ``depart_h`` h into the field's time, at its own speed).
 
-    An option the method does not use is an error, as is a mission that cannot be sailed (:class:`MapError`).
+    Every route keeps a safety margin from land along its whole length: ``clearance_m`` metres on a map with a
+    scale (default :data:`usvnav.planners.DEFAULT_CLEARANCE_M`), ``clearance_px`` on one without
+    (default 2 px); 0 plans as before margins existed. A start or goal inside the margin is left or entered by
+    the shortest way (the route says so); a mission no route can sail keeping the margin fails with the
+    narrowest passage of the widest route and where it is.
+
+    Units: with a scale the step is ``leg_m`` metres, or ``speed_mps`` (or ``speed_kn``) times ``step_s`` s, and
+    the route is timed at that speed (default the Otter's 3 m/s); without one the step is ``speed`` px (rl: the
+    policy's step; fmm, astar, apf: the turn-feasibility count's). An unused option, or one in the other unit, is
+    an error, as is a mission that cannot be sailed (:class:`MapError`).
     """
     from usvnav.maps.missions import mission_on
+    from usvnav.planners.clearance import MarginError
+    from usvnav.planners.route import failed_route
+
+    _check_options(method, {"policy": policy, "lookahead": lookahead, "current": current, "wind": wind,
+                            "vessel": vessel, "depart_h": depart_h, "speed": speed, "leg_m": leg_m,
+                            "speed_mps": speed_mps, "speed_kn": speed_kn, "step_s": step_s})  # fmt: skip
+    grid, name, scenario_speed, task = _resolve_map(map)
+    units = _units(grid, method, speed, leg_m, speed_mps, speed_kn, step_s, clearance_m, clearance_px, vessel)
+    # a start or goal within the margin is left and entered by the shortest way: plain water suffices here
+    mission = mission_on(grid, start, goal, goal_half, margin=0 if units.clearance_px > 0 else 2)
+    try:
+        route = _dispatch(grid, mission, name, method, units.step_px or scenario_speed, units.clearance_px, task,
+                          policy, lookahead, (current, wind, vessel, depart_h))  # fmt: skip
+    except MarginError as error:
+        return failed_route(grid, mission, name, method, str(error))
+    return _timed(route, units.speed_mps, calm=not (current or wind), vessel=vessel)
+
+
+def _timed(route: Route, speed_mps: float | None, calm: bool, vessel: str | None) -> Route:
+    """A route timed at ``speed_mps`` (the time-optimal planner times its own) with, in calm water on a map with a
+    scale, the trajectory ``vessel`` follows (:meth:`Route.with_trajectory`)."""
+    if speed_mps is not None and route.method != "time-optimal":
+        route = route.timed(speed_mps)
+    if route.success and route.grid.has_scale and calm and len(route.path_px) > 1:
+        route = route.with_trajectory(vessel)
+    return route
+
+
+def _dispatch(
+    grid: OccupancyGrid, mission: Scenario, name: str, method: str, step: float | None, clearance_px: float,
+    task: str, policy: Any, lookahead: int | None, sea: tuple[Any, Any, Any, Any],
+) -> Route:  # fmt: skip
+    if method == "rl":
+        return _plan_rl(grid, mission, name, step or RL_SPEED_PX, policy, lookahead, clearance_px)
+    if method == "time-optimal":
+        return _plan_time_optimal(grid, mission, name, clearance_px, *sea)
+    return _plan_search(grid, mission, name, method, step, clearance_px, task)
+
+
+def _check_options(method: str, given: dict[str, Any]) -> None:
+    from usvnav.sea.vessel import VESSELS
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-    given = {"policy": policy, "lookahead": lookahead, "margin": margin, "current": current, "wind": wind,
-             "vessel": vessel, "depart_h": depart_h}  # fmt: skip
+    if given.get("vessel") is not None and given["vessel"] not in VESSELS:
+        raise ValueError(f"vessel must be one of {', '.join(VESSELS)}, got {given['vessel']!r}")
     unused = sorted(k for k, v in given.items() if v is not None and k not in METHOD_OPTIONS[method])
-    if speed is not None and method == "time-optimal":
-        unused.insert(0, "speed (the vessel's own)")
     if unused:
-        raise ValueError(f"{method} planning does not use {', '.join(unused)}")
-    if speed is not None and not 0.1 <= speed <= MAX_STEP_PX:
-        raise ValueError(f"speed must be a step length of 0.1 to {MAX_STEP_PX} px, got {speed}")
-    if margin is not None and not 0 <= margin <= 1000:
-        raise ValueError(f"margin must be 0 to 1000 px, got {margin}")
-    grid, name, scenario_speed, task = _resolve_map(map)
-    mission = mission_on(grid, start, goal, goal_half, margin=2 if margin is None else int(margin))
-    speed = speed or scenario_speed
-    if method == "rl":
-        return _plan_rl(grid, mission, name, speed or RL_SPEED_PX, policy, lookahead)
-    if method == "time-optimal":
-        return _plan_time_optimal(grid, mission, name, margin, current, wind, vessel, depart_h)
-    return _plan_search(grid, mission, name, method, speed, 2 if margin is None else margin, task)
+        raise ValueError(f"{method} planning does not use {', '.join(unused)}"
+                         + (" (the vessel sails at its own speed)" if method == "time-optimal" else ""))  # fmt: skip
+
+
+def _margin(grid: OccupancyGrid, mission: Scenario, clearance_px: float) -> Any:
+    """The mission inside the margin (None: no margin); :class:`usvnav.planners.clearance.MarginError` with the
+    reason where no route keeps it."""
+    from usvnav.planners.clearance import (
+        MarginError,
+        length_text,
+        margin_geodesic_at_start,
+        margin_mission,
+        no_margin_reason,
+    )
+
+    if clearance_px <= 0:
+        return None
+    mm = margin_mission(grid, mission, clearance_px)
+    if not math.isfinite(margin_geodesic_at_start(mm)):
+        reason = no_margin_reason(grid, mm.inner, clearance_px)
+        raise MarginError(reason or f"no route keeps {length_text(grid, clearance_px)} from land")
+    return mm
 
 
 def _plan_rl(
-    grid: OccupancyGrid, mission: Scenario, name: str, speed: float, policy: Any, lookahead: int | None
-) -> Route:
+    grid: OccupancyGrid, mission: Scenario, name: str, speed: float, policy: Any, lookahead: int | None,
+    clearance_px: float,
+) -> Route:  # fmt: skip
     from usvnav.learners.base import Policy
     from usvnav.planners.rl import check_sailable, plan_rl_json
+    from usvnav.planners.route import margin_outcome
     from usvnav.training.runs import load_generalist
 
     agent = policy if isinstance(policy, Policy) else load_generalist(policy)
@@ -125,14 +253,16 @@ def _plan_rl(
     steps = LOOKAHEAD if lookahead is None else int(lookahead)
     if steps < 0:
         raise ValueError(f"lookahead must be >= 0 steps, got {lookahead}")
-    result = plan_rl_json(agent, agent.config, grid, mission, name, float(speed), steps)
-    return Route(result, grid, mission)
+    mm = _margin(grid, mission, clearance_px)
+    result = plan_rl_json(agent, agent.config, grid, mission, name, float(speed), steps, mm)
+    return Route(margin_outcome(result, grid, mm), grid, mission)
 
 
 def _plan_time_optimal(
-    grid: OccupancyGrid, mission: Scenario, name: str, margin: int | None, current: str | None,
+    grid: OccupancyGrid, mission: Scenario, name: str, clearance_px: float, current: str | None,
     wind: str | None, vessel: str | None, depart_h: float | None,
 ) -> Route:  # fmt: skip
+    from usvnav.planners.route import margin_outcome
     from usvnav.planners.time_optimal import time_optimal_json, time_optimal_plan
     from usvnav.sea.currents import parse_current
     from usvnav.sea.vessel import VESSELS
@@ -142,28 +272,47 @@ def _plan_time_optimal(
         raise ValueError(f"vessel must be one of {', '.join(VESSELS)}, got {vessel!r}")
     field = parse_current(current, grid, wind)
     t0 = 3600.0 * (depart_h or 0.0)
-    result = time_optimal_json(
-        grid, mission, time_optimal_plan(grid, mission, field, model.speed_mps, t0, margin=2 if margin is None
-                                         else margin), name, model.name, current, wind,
-    )  # fmt: skip
-    return Route(result, grid, mission)
+    mm = _margin(grid, mission, clearance_px)
+    if mm is None:
+        plan = time_optimal_plan(grid, mission, field, model.speed_mps, t0)
+    else:  # the inner mission departs when the vessel has left the margin
+        from usvnav.planners.time_optimal import lead_in_s, with_time_optimal_leads
+
+        mpp = grid.metres_per_px
+        depart = lead_in_s(mm, field, model.speed_mps, mpp, t0)
+        inner = time_optimal_plan(grid, mm.inner, field, model.speed_mps, depart, keep=mm.keep)
+        plan = with_time_optimal_leads(inner, mm, field, model.speed_mps, mpp, t0)
+    result = time_optimal_json(grid, mission, plan, name, model.name, current, wind)
+    return Route(margin_outcome(result, grid, mm), grid, mission)
 
 
 def _plan_search(
-    grid: OccupancyGrid, mission: Scenario, name: str, method: str, speed: float | None, margin: int, task: str
-) -> Route:
+    grid: OccupancyGrid, mission: Scenario, name: str, method: str, speed: float | None, clearance_px: float,
+    task: str,
+) -> Route:  # fmt: skip
+    from dataclasses import replace
+
     from usvnav.envs.formation import FormationConfig
     from usvnav.envs.single import SingleUSVConfig
     from usvnav.planners.apf import apf_plan
     from usvnav.planners.astar import grid_plan
-    from usvnav.planners.common import plan_json
+    from usvnav.planners.common import SPACING_PX, plan_json, resample
     from usvnav.planners.fmm import fmm_plan
+    from usvnav.planners.route import margin_outcome
 
     env = FormationConfig if task == "formation" else SingleUSVConfig
-    planner = {"fmm": fmm_plan, "astar": grid_plan, "apf": apf_plan}[method]
-    result = plan_json(grid, mission, planner(grid, mission, margin=margin), name, speed or env().speed,
-                       env.max_turn_deg)  # fmt: skip
-    return Route(result, grid, mission)
+    mm = _margin(grid, mission, clearance_px)
+    if mm is None:
+        plan = {"fmm": fmm_plan, "astar": grid_plan, "apf": apf_plan}[method](grid, mission, margin=2)
+    else:
+        from usvnav.planners.clearance import search_on_margin, with_leads
+
+        plan = search_on_margin(method, mm)  # resampled before the legs out of and into the margin join it
+        pts = resample(plan.points, SPACING_PX) if len(plan.points) > 1 else plan.points
+        plan = replace(plan, points=with_leads(mm, pts, plan.success))
+    result = plan_json(grid, mission, plan, name, speed or env().speed, env.max_turn_deg,
+                       spacing_px=SPACING_PX if mm is None else 0.0)  # fmt: skip
+    return Route(margin_outcome(result, grid, mm), grid, mission)
 
 
 def train_config(task: str, scenario: str | None = None, preset: str | None = None, **settings: Any) -> TrainConfig:

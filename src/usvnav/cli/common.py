@@ -61,6 +61,11 @@ def positive_float(text: str) -> float:
     return result
 
 
+def non_negative_float(text: str) -> float:
+    result: float = number(text, float, lambda v: v >= 0, "a number >= 0")
+    return result
+
+
 def positive_int(text: str) -> int:
     result: int = number(text, int, lambda v: v >= 1, "a positive integer")
     return result

@@ -11,7 +11,8 @@ from typing import Any
 from usvnav.cli.common import SUMMARIES, seed
 
 DEMO_MISSIONS = (("portsmouth", 20.0), ("poole", 20.0), ("plymouth", 20.0), ("complex", 50.0), ("simple", 30.0))
-"""The demo's missions for the shipped generalist: each map's own, at its speed (px per step)."""
+"""The demo's missions for the shipped generalist: each map's own, at its step (px; metres on a harbour's
+scale)."""
 
 
 def add_parser(sub: Any) -> None:
@@ -45,8 +46,11 @@ def run(args: argparse.Namespace) -> int:
         # After the trainings: the ray caster's and torch's thread pools would slow the numpy learner down.
         print("planning harbour and paper missions with the shipped generalist policy (no training) ...")
         policy = api.load_policy()
-        for name, speed in DEMO_MISSIONS:
-            route = api.plan(name, policy=policy, speed=speed)
+        for name, step in DEMO_MISSIONS:
+            grid = api.load_map(name)
+            scaled = grid.has_scale
+            route = api.plan(grid, policy=policy, leg_m=step * grid.metres_per_px if scaled else None,
+                             speed=None if scaled else step)  # fmt: skip
             route.to_json(out / f"plan-{name}.json")
             route.plot(out / f"plan-{name}.png", title=f"{name}: shipped generalist")
             print(f"  {route.summary()}")

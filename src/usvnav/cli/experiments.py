@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from usvnav.cli.common import CURRENT_SPECS, SUMMARIES, CliError, bounded_int, positive_float, seed
+from usvnav.cli.common import CURRENT_SPECS, SUMMARIES, CliError, bounded_int, non_negative_float, positive_float, seed
 
 
 def add_bench_parser(sub: Any) -> None:
@@ -33,6 +33,8 @@ def add_bench_parser(sub: Any) -> None:
     bn.add_argument("--wind", metavar="SPEED,DIR", help="with it this wind (m/s, degrees it blows from): leeway")
     bn.add_argument("--vessel", choices=["paper", "otter"], default="otter",
                     help="the vessel model in a current (default otter)")  # fmt: skip
+    bn.add_argument("--clearance-m", type=non_negative_float, metavar="M", help="every method keeps this margin "
+                    "from land (m; px on maps without a scale), each arrival checked (default none)")  # fmt: skip
 
 
 def run_bench(args: argparse.Namespace) -> int:
@@ -44,7 +46,10 @@ def run_bench(args: argparse.Namespace) -> int:
     unknown = sorted(set(methods) - set(METHODS))
     if unknown:
         raise CliError(f"unknown method(s) {unknown}; known: {', '.join(METHODS)}")
-    summary = bench(args.suite, args.n, methods, args.policy, args.out, args.seed, args.maps, sea=sea)
+    if args.clearance_m and sea.active:
+        raise CliError("--clearance-m with --current is not built yet: a margin bench is in calm water")
+    summary = bench(args.suite, args.n, methods, args.policy, args.out, args.seed, args.maps, sea=sea,
+                    clearance_m=args.clearance_m)  # fmt: skip
     print((args.out / "RESULTS.md").read_text().rstrip())
     return 0 if summary else 1
 

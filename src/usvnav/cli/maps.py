@@ -51,7 +51,7 @@ def _build_parser(mb: argparse.ArgumentParser) -> None:
         type=finite,
         nargs=3,
         metavar=("LAT", "LON", "BEARING"),
-        help="mission start (compass bearing in degrees)",
+        help="mission start (the bearing true, degrees clockwise from true north)",
     )
     mb.add_argument("--goal", type=finite, nargs=2, metavar=("LAT", "LON"), help="mission goal")
     mb.add_argument("--goal-half-m", type=positive_float, default=200.0, help="goal area half-size (m)")
@@ -99,12 +99,38 @@ def _show(args: argparse.Namespace) -> int:
             write(grid, path)
             print(f"wrote {path}")
     if not (args.png or args.npy or args.figure):
-        s = grid.scenario
-        print(f"{grid.name}: {grid.width} x {grid.height} px, {float(grid.occ.mean()):.1%} obstacle, "
-              f"{grid.metres_per_px:g} m/px")  # fmt: skip
-        if s:
-            print(f"start {s.start[:2]} heading {math.degrees(s.start[2]):.0f} deg; goal {s.goal} +/- {s.goal_half:g}")
+        print(_describe(grid))
     return 0
+
+
+def _describe(grid: Any) -> str:
+    """What ``maps show NAME`` prints: size, land, scale, the extent in metres and latitude/longitude, and the
+    mission (in lat/lon and a true bearing where georeferenced)."""
+    lines = [f"{grid.name}: {grid.width} x {grid.height} px, {float(grid.occ.mean()):.1%} obstacle, "
+             f"{grid.metres_per_px:g} m/px"]  # fmt: skip
+    if grid.has_scale:
+        w, h = grid.width * grid.metres_per_px, grid.height * grid.metres_per_px
+        lines.append(f"extent {w / 1000:.2f} x {h / 1000:.2f} km")
+    box = (grid.georef or {}).get("bbox")
+    if box:
+        lines.append(f"latitude {box['lat_min']:g} to {box['lat_max']:g}, longitude {box['lon_min']:g} to "
+                     f"{box['lon_max']:g} ({grid.georef.get('crs')})")  # fmt: skip
+    s = grid.scenario
+    if s and grid.georef is not None and "transform" in grid.georef:
+        import numpy as np
+
+        from usvnav.maps.harbour import Georef, lat_lon_text
+
+        g = Georef(grid.georef, grid.height)
+        lon, lat = g.px_to_lonlat(np.array([s.start[0], s.goal[0]]), np.array([s.start[1], s.goal[1]]))
+        bearing = float(g.true_bearing(np.array([s.start[0]]), np.array([s.start[1]]), np.array([s.start[2]]))[0])
+        lines.append(f"start {lat_lon_text(lat[0], lon[0])}, bearing {bearing:.1f} deg true; goal "
+                     f"{lat_lon_text(lat[1], lon[1])} +/- {s.goal_half * grid.metres_per_px:.0f} m")  # fmt: skip
+    elif s:
+        lines.append(
+            f"start {s.start[:2]} heading {math.degrees(s.start[2]):.0f} deg; goal {s.goal} +/- {s.goal_half:g}"
+        )
+    return "\n".join(lines)
 
 
 def _build(args: argparse.Namespace) -> int:

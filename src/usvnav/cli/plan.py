@@ -6,7 +6,17 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from usvnav.cli.common import SUMMARIES, CliError, add_sea_flags, bounded_int, finite, positive_float, step_px
+from usvnav.cli.common import (
+    SUMMARIES,
+    CliError,
+    add_sea_flags,
+    bounded_int,
+    finite,
+    non_negative_float,
+    positive_float,
+    step_px,
+)
+from usvnav.planners import DEFAULT_CLEARANCE_M, DEFAULT_CLEARANCE_PX
 
 
 def add_parser(sub: Any) -> None:
@@ -31,7 +41,7 @@ def add_parser(sub: Any) -> None:
         type=finite,
         nargs=3,
         metavar=("LAT", "LON", "BEARING_DEG"),
-        help="start on a georeferenced map (WGS84; compass bearing, clockwise from north)",
+        help="start on a georeferenced map (WGS84; true bearing, clockwise from true north)",
     )
     pn.add_argument("--goal-geo", type=finite, nargs=2, metavar=("LAT", "LON"), help="goal on a georeferenced map")
     pn.add_argument("--goal-half-m", type=positive_float, metavar="M", help="goal area half-size in metres")
@@ -40,15 +50,7 @@ def add_parser(sub: Any) -> None:
         "--scenario", help="a paper experiment (sets map and speed; `usvnav train single --help` lists them)"
     )
     psrc.add_argument("--map", help="named map or a .png/.npy file (default: complex)")
-    pn.add_argument(
-        "--speed", type=step_px, help="step length (px): the policy's for rl, the turn-feasibility count's for fmm, "
-        "astar and apf (time-optimal sails at the vessel's speed)",
-    )  # fmt: skip
-    pn.add_argument(
-        "--margin",
-        type=bounded_int(0, 1000, "a whole number of px"),
-        help="fmm, astar, apf, time-optimal: inflate land by this many px before planning (default 2)",
-    )
+    add_unit_flags(pn)
     pn.add_argument(
         "--lookahead",
         type=bounded_int(0, 1000, "a whole number of steps"),
@@ -57,8 +59,44 @@ def add_parser(sub: Any) -> None:
     )
     pn.add_argument("--json", type=Path, help="write the path JSON (the shape of usvnav eval)")
     pn.add_argument("--plot", type=Path, help="write the path figure")
+    add_export_flags(pn)
     add_sea_flags(pn, "time-optimal", vessel_default=None, shown="otter")
     pn.add_argument("--depart-h", type=finite, metavar="H", help="time-optimal: departure time (h; default 0)")
+
+
+def add_unit_flags(pn: Any) -> None:
+    """The step, speed and safety-margin flags: SI on a map with a scale, px on one without."""
+    pn.add_argument(
+        "--speed", type=step_px, help="maps without a scale: step length (px), the policy's for rl, the "
+        "turn-feasibility count's for fmm, astar and apf (on a map with a scale: --leg-m or --step-s)",
+    )  # fmt: skip
+    pn.add_argument("--leg-m", type=positive_float, metavar="M", help="maps with a scale: step length in metres")
+    pn.add_argument(
+        "--step-s", type=positive_float, metavar="S", help="maps with a scale: decision interval in s (the step is "
+        "the speed times it)",
+    )  # fmt: skip
+    speed = pn.add_mutually_exclusive_group()
+    speed.add_argument("--speed-kn", type=positive_float, metavar="KN", help="speed over ground in knots (times "
+                       "the route; default the Otter's 3 m/s)")  # fmt: skip
+    speed.add_argument("--speed-mps", type=positive_float, metavar="MPS", help="speed over ground in m/s")
+    margin = pn.add_mutually_exclusive_group()
+    margin.add_argument(
+        "--clearance-m", type=non_negative_float, metavar="M", help=f"safety margin every planner keeps from land "
+        f"along the whole route, metres (default {DEFAULT_CLEARANCE_M:g} m on a map with a scale; 0: none)",
+    )  # fmt: skip
+    margin.add_argument(
+        "--clearance-px", type=non_negative_float, metavar="PX", help="maps without a scale: the margin in px "
+        f"(default {DEFAULT_CLEARANCE_PX:g})",
+    )  # fmt: skip
+
+
+def add_export_flags(pn: Any) -> None:
+    """``--export-*``: the route written for a vehicle or a chart plotter straight from ``plan``."""
+    pn.add_argument("--export-gpx", type=Path, metavar="FILE", help="write the route as GPX 1.1 (chart plotters)")
+    pn.add_argument("--export-geojson", type=Path, metavar="FILE", help="write the route as GeoJSON, with times")
+    pn.add_argument("--export-qgc", type=Path, metavar="FILE", help="write a QGroundControl WPL mission")
+    pn.add_argument("--export-csv", type=Path, metavar="FILE", help="write the trajectory as CSV: t, lat, lon, "
+                    "true heading, speed every second (a map without a scale: the route's points in px)")  # fmt: skip
 
 
 def mission_points(args: argparse.Namespace, load_grid: Any) -> tuple[Any, Any, float | None]:
@@ -100,24 +138,61 @@ def run(args: argparse.Namespace) -> int:
     name = args.map or (_scenario_map(args.scenario) if args.scenario else DEFAULT_MAP)
     start, goal, goal_half = mission_points(args, lambda: api.load_map(name))
     options = {
-        "policy": args.policy, "lookahead": args.lookahead, "margin": args.margin, "current": args.current,
-        "wind": args.wind, "vessel": args.vessel, "depart_h": args.depart_h,
+        "policy": args.policy, "lookahead": args.lookahead, "current": args.current, "wind": args.wind,
+        "vessel": args.vessel, "depart_h": args.depart_h, "speed": args.speed, "leg_m": args.leg_m,
+        "step_s": args.step_s, "speed_kn": args.speed_kn, "speed_mps": args.speed_mps,
     }  # fmt: skip
     given = {k: v for k, v in options.items() if v is not None}
     unused = [f"--{k.replace('_', '-')}" for k in given if k not in METHOD_OPTIONS[args.method]]
-    if args.method == "time-optimal" and args.speed is not None:
-        unused.insert(0, "--speed (the vessel sails at its own)")
     if unused:
-        raise CliError(f"{', '.join(unused)}: not an option of {args.method} planning")
-    route = api.plan(args.scenario or args.map or DEFAULT_MAP, start, goal, args.method, speed=args.speed,
-                     goal_half=goal_half, **given)  # fmt: skip
+        why = " (the vessel sails at its own speed)" if args.method == "time-optimal" else ""
+        raise CliError(f"{', '.join(unused)}: not an option of {args.method} planning{why}")
+    try:
+        route = api.plan(args.scenario or args.map or DEFAULT_MAP, start, goal, args.method, goal_half=goal_half,
+                         clearance_m=args.clearance_m, clearance_px=args.clearance_px, **given)  # fmt: skip
+    except ValueError as error:  # the units' and options' checks of the API: one line, exit 2
+        from usvnav.maps.grid import MapError
+
+        if isinstance(error, MapError):
+            raise
+        raise CliError(_flag_names(str(error))) from None
     if args.json:
         route.to_json(args.json)
     if args.plot:
         title = f"{route.result['map']}: {'generalist' if args.method == 'rl' else args.method}"
         route.plot(args.plot, title=title)
     print(route.summary())
+    if route.success:
+        for path in export_route(route, args):
+            print(f"wrote {path}")
+    elif any(getattr(args, f"export_{k}") for k in EXPORTS):
+        print("no export: the route does not arrive")
     return 0 if route.success else 1
+
+
+EXPORTS = ("gpx", "geojson", "qgc", "csv")
+
+
+def export_route(route: Any, args: argparse.Namespace) -> list[Path]:
+    """The files of ``--export-*`` written from ``route``."""
+    written = []
+    csv = route.to_trajectory_csv if route.grid.has_scale else route.to_csv  # timed samples need metres
+    writers = {"gpx": route.to_gpx, "geojson": route.to_geojson, "qgc": route.to_qgc_wpl, "csv": csv}
+    for kind in EXPORTS:
+        path = getattr(args, f"export_{kind}")
+        if path is not None:
+            writers[kind](path)
+            written.append(path)
+    return written
+
+
+def _flag_names(message: str) -> str:
+    """An API message with its option names as the command line spells them."""
+    import re
+
+    names = ("speed_mps", "speed_kn", "leg_m", "step_s", "clearance_m", "clearance_px", "speed")
+    message = re.sub(r"^vessel\b", "--vessel", message)  # the option, where a message starts with it
+    return re.sub(r"\b(" + "|".join(names) + r")\b", lambda m: "--" + m.group(1).replace("_", "-"), message)
 
 
 def _scenario_map(name: str) -> str:

@@ -26,8 +26,9 @@ def add_plot_parser(sub: Any) -> None:
 
 def add_export_parser(sub: Any) -> None:
     ex = sub.add_parser("export", help=SUMMARIES["export"])
-    ex.add_argument("run", type=Path, help="run directory (from usvnav train)")
+    ex.add_argument("run", type=Path, help="run directory (from usvnav train) or plan JSON (usvnav plan --json)")
     ex.add_argument("--geojson", type=Path, help="write the route as GeoJSON (lon/lat; georeferenced maps)")
+    ex.add_argument("--gpx", type=Path, help="write the route as GPX 1.1 (chart plotters, OpenCPN)")
     ex.add_argument("--waypoints", type=Path, help="ArduPilot / QGroundControl mission (QGC WPL 110)")
     ex.add_argument("--csv", type=Path, help="write the route as CSV (px, and lat/lon and metres where georeferenced)"
                     " with the heading command of every step")  # fmt: skip
@@ -104,11 +105,36 @@ def run_export(args: argparse.Namespace) -> int:
     from usvnav.evaluation.evaluate import evaluate_run
     from usvnav.evaluation.export import export
 
-    if not (args.geojson or args.waypoints or args.csv):
-        raise CliError("nothing to export: give --geojson, --waypoints and/or --csv")
-    result, grid = evaluate_run(args.run)
+    if not (args.geojson or args.waypoints or args.csv or args.gpx):
+        raise CliError("nothing to export: give --geojson, --gpx, --waypoints and/or --csv")
+    if args.run.is_file():
+        result, grid = _plan_file(args.run)
+    else:
+        result, grid = evaluate_run(args.run)
     if args.speed_mps is not None and not grid.has_scale:
         raise CliError(f"--speed-mps needs a map with a scale in metres; {result['map']!r} has none")
-    for path in export(result, grid.metres_per_px, args.geojson, args.waypoints, args.csv, args.speed_mps):
+    if (args.waypoints or args.gpx) and not result.get("success", False):
+        raise CliError(f"the route of {args.run} does not arrive collision-free: no mission to hand to a vehicle")
+    paths = export(result, grid.metres_per_px, args.geojson, args.waypoints, args.csv, args.speed_mps, args.gpx)
+    for path in paths:
         print(f"wrote {path}")
     return 0
+
+
+def _plan_file(path: Path) -> tuple[dict[str, Any], Any]:
+    """A plan JSON of ``usvnav plan --json`` and its map (by the name it records)."""
+    import json
+
+    from usvnav.maps import load_map
+    from usvnav.maps.grid import MapError
+
+    try:
+        result = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise CliError(f"{path}: not a plan JSON ({error})") from None
+    if not isinstance(result, dict) or result.get("kind") != "plan" or not result.get("vessels"):
+        raise CliError(f"{path}: not a plan JSON of usvnav plan --json (nor a run directory)")
+    try:
+        return result, load_map(str(result["map"]))
+    except MapError as error:
+        raise CliError(f"{path}: its map {result['map']!r} cannot be loaded ({error})") from None

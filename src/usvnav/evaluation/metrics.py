@@ -14,23 +14,21 @@ from usvnav.envs.core import BatchedCore
 from usvnav.envs.formation import JOINT_TABLE, VESSEL_ACTIONS_DEG, VESSEL_NAMES, FormationCore
 from usvnav.envs.shape import pair_distances, range_error
 from usvnav.envs.single import SINGLE_ACTIONS_DEG
-from usvnav.maps.geometry import CollisionRaster
 from usvnav.maps.grid import OccupancyGrid
+from usvnav.maps.margin import route_clearance
 from usvnav.sea.kinematics import wrap_angle
 from usvnav.training.rollout import Rollout
 
 PAIR_NAMES = ("leader-follower_1", "leader-follower_2", "follower_1-follower_2")
 
 
-def path_metrics(
-    grid: OccupancyGrid, path: NDArray[np.float64], raster: CollisionRaster | None = None
-) -> dict[str, Any]:
-    """Length, clearance and smoothness of one vessel's path ``(T, 3)`` of ``(x, y, phi)``."""
-    raster = raster or CollisionRaster.build(grid)
+def path_metrics(grid: OccupancyGrid, path: NDArray[np.float64]) -> dict[str, Any]:
+    """Length, clearance and smoothness of one vessel's path ``(T, 3)`` of ``(x, y, phi)``; the clearance is the
+    exact least distance from every segment to land or the map's edge (:func:`usvnav.maps.margin.route_clearance`)."""
     xy = path[:, :2]
     seg = np.diff(xy, axis=0)
     length = float(np.hypot(seg[:, 0], seg[:, 1]).sum())
-    clearance = raster.path_clearance(xy)  # sampled every 0.5 px along the path
+    clearance = route_clearance(grid, xy)
     turns = np.degrees(np.abs(wrap_angle(np.diff(path[:, 2]))))
     mpp = grid.metres_per_px
     return {
@@ -132,7 +130,7 @@ def _single_extra(core: BatchedCore, ro: Rollout, metrics: dict[str, Any]) -> No
 def _formation_extra(core: BatchedCore, ro: Rollout, metrics: dict[str, Any]) -> None:
     assert isinstance(core, FormationCore)
     grid = core.grid
-    metrics["vessels"] = {name: path_metrics(grid, ro.path[:, k], core.raster) for k, name in enumerate(VESSEL_NAMES)}
+    metrics["vessels"] = {name: path_metrics(grid, ro.path[:, k]) for k, name in enumerate(VESSEL_NAMES)}
     # Clearance of the formation = of its closest vessel (the path length stays the leader's, as in the paper).
     metrics["min_clearance_px"] = min(m["min_clearance_px"] for m in metrics["vessels"].values())
     metrics["min_clearance_m"] = metrics["min_clearance_px"] * grid.metres_per_px
@@ -150,7 +148,7 @@ TASK_METRICS: dict[str, Callable[[BatchedCore, Rollout, dict[str, Any]], None]] 
 def rollout_metrics(core: BatchedCore, ro: Rollout) -> dict[str, Any]:
     """The ``metrics`` object of an eval JSON: the first vessel's path metrics, whether the rollout solves the
     task, and what the task adds."""
-    metrics = path_metrics(core.grid, ro.path[:, 0], core.raster)
+    metrics = path_metrics(core.grid, ro.path[:, 0])
     metrics["solved"] = core.solves(ro.success, ro.path)
     TASK_METRICS[core.kind](core, ro, metrics)
     return metrics

@@ -275,3 +275,96 @@ def plot_performance_profiles(profiles: dict[str, np.ndarray], path: str | Path)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     _save(fig, path)
+
+
+def plot_route(grid: OccupancyGrid, result: dict[str, Any], path: str | Path, title: str | None = None) -> None:
+    """A planned route as a skipper reads it (:func:`draw_chart`)."""
+    fig, ax = plt.subplots(figsize=(6.6, 5.6))
+    draw_chart(ax, grid, result)
+    ax.set_title(title or f"{result.get('map', grid.name)}: {result.get('method', '')}")
+    _save(fig, path)
+
+
+def draw_chart(ax: Axes, grid: OccupancyGrid, result: dict[str, Any]) -> None:
+    """The route of a plan JSON on its chart: land black, the safety margin shaded, the route coloured by its exact
+    clearance from land (metres on a map with a scale), the start a green dot with an arrow along its heading and
+    the goal area yellow with a star; axes in km (latitude and longitude on a georeferenced map), a scale bar and
+    a north arrow (true north)."""
+    from matplotlib.collections import LineCollection
+
+    from usvnav.maps.margin import segment_clearances
+
+    draw_map(ax, grid, result.get("goal"), result.get("goal_half"))
+    margin = (result.get("metrics") or {}).get("margin")
+    if margin and margin.get("clearance_px"):
+        from usvnav.maps.margin import MarginMap
+
+        zone = MarginMap.build(grid, float(margin["clearance_px"])).occ
+        shade = np.where(zone & ~np.kron(grid.occ, np.ones((zone.shape[0] // grid.height,) * 2, bool)), 1.0, np.nan)
+        ax.imshow(shade, origin="lower", cmap=ListedColormap(["orange"]), alpha=0.45, interpolation="nearest",
+                  extent=(0, grid.width, 0, grid.height), zorder=1)  # fmt: skip
+    p = np.asarray(result["vessels"][0]["path"], np.float64)
+    scale = grid.metres_per_px if grid.has_scale else 1.0
+    if len(p) > 1:
+        clear = segment_clearances(grid, p[:, :2]) * scale
+        segments = list(np.stack([p[:-1, :2], p[1:, :2]], axis=1))
+        lines = LineCollection(segments, array=clear, cmap="viridis", linewidths=2.2, zorder=5)
+        ax.add_collection(lines)
+        unit = "m" if grid.has_scale else "px"
+        ax.figure.colorbar(lines, ax=ax, fraction=0.046, pad=0.02, label=f"clearance from land ({unit})")
+    x, y, phi = p[0]
+    r = 0.05 * max(grid.width, grid.height)
+    ax.annotate("", xy=(x + r * np.cos(phi), y + r * np.sin(phi)), xytext=(x, y), zorder=7,
+                arrowprops={"arrowstyle": "-|>", "color": "green", "lw": 2.0})  # fmt: skip
+    ax.plot(x, y, "o", color="limegreen", markersize=9, markeredgecolor="black", zorder=7, linestyle="none",
+            label="start (arrow: heading)")  # fmt: skip
+    goal = result.get("goal")
+    if goal is not None:
+        ax.plot(goal[0], goal[1], "*", color="red", markersize=13, markeredgecolor="black", zorder=7, label="goal")
+    ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    _chart_axes(ax, grid)
+
+
+def _chart_axes(ax: Axes, grid: OccupancyGrid) -> None:
+    """Ticks in km from the south-west corner, or latitude / longitude along the left and bottom edges of a
+    georeferenced map; a scale bar (matplotlib's ``AnchoredSizeBar``) and a north arrow where the map has a scale."""
+    from matplotlib.ticker import FuncFormatter
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    if not grid.has_scale:
+        return
+    mpp = grid.metres_per_px
+    geo = grid.georef is not None and "transform" in grid.georef
+    if geo:
+        from usvnav.maps.harbour import Georef
+
+        g = Georef(grid.georef or {}, grid.height)
+        ax.xaxis.set_major_formatter(
+            FuncFormatter(lambda v, _: f"{float(g.px_to_lonlat(np.array([v]), np.array([0.0]))[0][0]):.3f}")
+        )  # noqa: E501
+        ax.yaxis.set_major_formatter(
+            FuncFormatter(lambda v, _: f"{float(g.px_to_lonlat(np.array([0.0]), np.array([v]))[1][0]):.3f}")
+        )  # noqa: E501
+        ax.set_xlabel("longitude (deg E, along the south edge)")
+        ax.set_ylabel("latitude (deg N, along the west edge)")
+        north = float(g.true_bearing(np.array([grid.width / 2]), np.array([grid.height / 2]), np.array([np.pi / 2]))[0])
+    else:
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v * mpp / 1000:g}"))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v * mpp / 1000:g}"))
+        ax.set_xlabel("east (km)")
+        ax.set_ylabel("north (km)")
+        north = 0.0
+    width_m = grid.width * mpp
+    bar_m = float(10 ** np.floor(np.log10(width_m / 4)))
+    bar_m *= 5 if width_m / 4 >= 5 * bar_m else (2 if width_m / 4 >= 2 * bar_m else 1)
+    label = f"{bar_m / 1000:g} km" if bar_m >= 1000 else f"{bar_m:g} m"
+    ax.add_artist(AnchoredSizeBar(ax.transData, bar_m / mpp, label, "lower right", pad=0.5, frameon=True,
+                                  size_vertical=grid.height / 150))  # fmt: skip
+    # true north: grid north turned by minus its own true bearing
+    a = np.radians(90.0 + north)
+    cx, cy, r = grid.width * 0.91, grid.height * 0.84, grid.height * 0.06
+    ax.add_patch(plt.Circle((cx, cy), 1.7 * r, facecolor="white", edgecolor="black", alpha=0.9, zorder=7))
+    ax.annotate("", xy=(cx + r * np.cos(a), cy + r * np.sin(a)), xytext=(cx - r * np.cos(a), cy - r * np.sin(a)),
+                arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 1.5}, zorder=8)  # fmt: skip
+    ax.text(cx + 1.4 * r * np.cos(a), cy + 1.4 * r * np.sin(a), "N", ha="center", va="center", fontsize=10,
+            fontweight="bold", zorder=8)  # fmt: skip

@@ -149,17 +149,15 @@ def bench(
     extra_maps: list[str] | None = None,
     log: Any = print,
     sea: Sea | None = None,
+    clearance_m: float | None = None,
 ) -> dict[str, Any]:
     """Run a suite and write ``out/results.json``, ``out/RESULTS.md`` and ``out/bench.png``; returns the summary.
-    ``sea``: sail every plan in that current (the module docstring)."""
+    ``sea``: sail every plan in that current (the module docstring). ``clearance_m``: every method keeps this
+    margin from land (px on maps without a scale), each arrival checked independently (:func:`_run_margin`)."""
     from usvnav.evaluation.plots import plot_bench
 
     sea = sea if sea is not None and sea.active else None
-    if sea is not None and {"rl", "rl-lookahead"} & set(methods):
-        raise ValueError("the generalist does not observe a current yet: in a current bench "
-                         f"{', '.join(SEA_METHODS)}")  # fmt: skip
-    if sea is None and "time-optimal" in methods:
-        raise ValueError("time-optimal is the bench's reference in a current: give --current (or --wind)")
+    _check_methods(methods, sea)
     maps = suite_maps(suite, extra_maps)
     counts = [n // len(maps) + (1 if k < n % len(maps) else 0) for k in range(len(maps))]
     rows: list[dict[str, Any]] = []
@@ -169,29 +167,44 @@ def bench(
         if count == 0:
             continue
         mission_set, geodesic = mission_set_with_geodesics(sm.grid, count, seed * 1000 + k, sm.speed)
+        shared: dict[str, Any] = {}  # the margin's missions and fast marching's plans, once per map
         reference = _time_optimal(sm, mission_set, sea) if sea is not None else None
         for method in methods:
             t0 = time.perf_counter()
             if sea is not None:
                 assert reference is not None
                 rows += _run_sea(method, sm, mission_set, geodesic, sea, reference)
+            elif clearance_m:
+                rows += _run_margin(method, sm, mission_set, clearance_m / sm.grid.metres_per_px, agent, cfg, shared)
             else:
                 rows += _run(method, sm, mission_set, geodesic, agent, cfg)
             log(f"{suite}: {sm.name} {method}: {count} missions in {time.perf_counter() - t0:.1f} s")
     summary = {m: _summarise([r for r in rows if r["method"] == m]) for m in methods}
-    per_map = {
-        sm.name: {m: _summarise([r for r in rows if r["method"] == m and r["map"] == sm.name]) for m in methods}
-        for sm, count in zip(maps, counts)
-        if count
-    }
+    per_map = {sm.name: {m: _summarise([r for r in rows if r["method"] == m and r["map"] == sm.name])
+                         for m in methods} for sm, count in zip(maps, counts) if count}  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
-    results = {"suite": suite, "n": n, "seed": seed, "summary": summary, "per_map": per_map, "missions": rows}
+    results: dict[str, Any] = {"suite": suite, "n": n, "seed": seed, "summary": summary, "per_map": per_map,
+                               "missions": rows}  # fmt: skip
     if sea is not None:
         results["sea"] = {"vessel": sea.vessel, "current": sea.current, "wind": sea.wind}
+    if clearance_m:
+        results["clearance_m"] = clearance_m
+        results["margin"] = _margin_summary(rows, methods)
     atomic_write_json(out / "results.json", results)
-    (out / "RESULTS.md").write_text(_table(suite, n, seed, summary, per_map, sea))
+    text = _table(suite, n, seed, summary, per_map, sea)
+    if clearance_m:
+        text += _margin_table(results["margin"], clearance_m)
+    (out / "RESULTS.md").write_text(text)
     plot_bench(results, out / "bench.png")
     return summary
+
+
+def _check_methods(methods: list[str], sea: Sea | None) -> None:
+    if sea is not None and {"rl", "rl-lookahead"} & set(methods):
+        raise ValueError("the generalist does not observe a current yet: in a current bench "
+                         f"{', '.join(SEA_METHODS)}")  # fmt: skip
+    if sea is None and "time-optimal" in methods:
+        raise ValueError("time-optimal is the bench's reference in a current: give --current (or --wind)")
 
 
 def _run(
@@ -223,6 +236,107 @@ def _run(
         m = path_metrics(sm.grid, with_headings(plan.points, sc.start[2])) if plan.success else {}
         rows.append(_row(sm, method, sc, plan.success, plan.collision, m, g, plan.planning_s))
     return rows
+
+
+def _run_margin(
+    method: str, sm: SuiteMap, mission_set: list[Scenario], clearance_px: float, agent: Any, cfg: Any,
+    shared: dict[str, Any],
+) -> list[dict[str, Any]]:  # fmt: skip
+    """The missions of one map keeping ``clearance_px`` from land (:mod:`usvnav.planners.clearance`): the rl
+    methods sail each mission's ``inner`` mission with the margin as land, the search planners plan on the
+    margin's raster. Each row also says whether fast marching finds a route keeping the margin (``feasible``,
+    the rl methods' yardstick), the route's least exact clearance (``kept_px``, from
+    :func:`usvnav.maps.margin.route_clearance`, not the planner's own test) and its length against the
+    margin-keeping geodesic."""
+    from usvnav.evaluation.metrics import path_metrics
+    from usvnav.planners.clearance import margin_report, search_on_margin, with_leads
+    from usvnav.planners.common import polyline_collides, with_headings
+
+    rows = []
+    if not shared:
+        shared.update(_margin_missions(sm, mission_set, clearance_px))
+    inner, kept_missions, geodesics = shared["inner"], shared["missions"], shared["geodesics"]
+    for sc, why in shared["refused"]:
+        rows.append({**_row(sm, method, sc, False, False, {}, math.nan, 0.0), "feasible": False, "kept_px": None,
+                     "clearance_px": clearance_px, "reason": why})  # fmt: skip
+    fmm = shared["fmm"]
+    if method in ("rl", "rl-lookahead") and inner:
+        from usvnav.planners import LOOKAHEAD
+        from usvnav.planners.rl import plan_missions
+
+        lookahead = LOOKAHEAD if method == "rl-lookahead" else 0
+        ro, _ = plan_missions(agent, cfg, sm.grid, [mm.inner for mm in inner], sm.speed, lookahead, clearance_px)
+        per_step = ro.decision_s / max(int(ro.steps.max()), 1) / len(inner)
+        results = [(with_leads(mm, ro.paths[: ro.steps[i] + 1, i, :2], bool(ro.success[i])), bool(ro.success[i]),
+                    per_step) for i, mm in enumerate(inner)]  # fmt: skip
+        reasons = ["" if ro.success[i] else "ran into the margin" if ro.collision[i] else "out of steps"
+                   for i in range(len(inner))]  # fmt: skip
+    else:
+        plans = fmm if method == "fmm" else [search_on_margin(method, mm) for mm in inner]
+        results = [(with_leads(mm, p.points, p.success), p.success, p.planning_s) for mm, p in zip(inner, plans)]
+        reasons = ["" if p.success else "touched land" if p.collision else "no path" for p in plans]
+    for i, (mm, sc, (pts, ok, seconds)) in enumerate(zip(inner, kept_missions, results)):
+        collision = polyline_collides(sm.grid, np.asarray(pts, np.float64))
+        m = path_metrics(sm.grid, with_headings(pts, sc.start[2])) if ok and not collision else {}
+        kept = margin_report(mm, sm.grid, pts, ok)["clearance_kept_px"] if m else None  # between leaving and entering
+        row = _row(sm, method, sc, ok and not collision, collision, m, geodesics[i], seconds)
+        rows.append({**row, "feasible": bool(fmm[i].success), "kept_px": kept, "clearance_px": clearance_px,
+                     "reason": reasons[i] if not row["success"] else ""})  # fmt: skip
+    return rows
+
+
+def _margin_missions(sm: SuiteMap, mission_set: list[Scenario], clearance_px: float) -> dict[str, Any]:
+    """What every method of a margin bench shares on one map: the missions inside the margin, those refused (with
+    the reason), their margin-keeping geodesics and fast marching's plans."""
+    from usvnav.planners.clearance import MarginError, margin_geodesic_at_start, margin_mission, search_on_margin
+
+    inner, kept, refused = [], [], []
+    for sc in mission_set:
+        try:
+            inner.append(margin_mission(sm.grid, sc, clearance_px))
+            kept.append(sc)
+        except MarginError as error:
+            refused.append((sc, str(error)))
+    return {"inner": inner, "missions": kept, "refused": refused,
+            "geodesics": [margin_geodesic_at_start(mm) for mm in inner],
+            "fmm": [search_on_margin("fmm", mm) for mm in inner]}  # fmt: skip
+
+
+def _margin_summary(rows: list[dict[str, Any]], methods: list[str]) -> dict[str, Any]:
+    """Per method: arrivals among the missions on which fast marching keeps the margin, the arrivals that fall
+    short of the margin by the independent exact clearance (must be none), and the median path over the
+    margin-keeping geodesic."""
+    out = {}
+    for method in methods:
+        mine = [r for r in rows if r["method"] == method]
+        feasible = [r for r in mine if r["feasible"]]
+        arrived = [r for r in mine if r["success"]]
+        short = [r for r in arrived if r["kept_px"] is None or r["kept_px"] < r["clearance_px"] * (1 - 1e-9)]
+        ratios = [r["ratio"] for r in arrived if math.isfinite(r["ratio"])]
+        out[method] = {
+            "missions": len(mine),
+            "fmm_keeps_margin": len(feasible),
+            "arrived_where_fmm_does": sum(r["success"] for r in feasible),
+            "arrived_where_fmm_does_rate": sum(r["success"] for r in feasible) / len(feasible) if feasible else None,
+            "arrivals_short_of_margin": len(short),
+            "median_ratio_to_margin_geodesic": float(np.median(ratios)) if ratios else None,
+        }
+    return out
+
+
+def _margin_table(margin: dict[str, Any], clearance_m: float) -> str:
+    lines = ["", f"Keeping {clearance_m:g} m from land (independent exact clearance of every arrival):", "",
+             "| method | missions | fmm keeps the margin | arrived there | arrivals short of the margin | "
+             "median path / margin geodesic |", "|---|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for method, m in margin.items():
+        rate = m["arrived_where_fmm_does_rate"]
+        ratio = m["median_ratio_to_margin_geodesic"]
+        share = f" ({rate:.1%})" if rate is not None else ""
+        lines.append(
+            f"| {method} | {m['missions']} | {m['fmm_keeps_margin']} | {m['arrived_where_fmm_does']}{share} | "
+            f"{m['arrivals_short_of_margin']} | " + (f"{ratio:.3f} |" if ratio is not None else "- |")
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _time_optimal(sm: SuiteMap, mission_set: list[Scenario], sea: Sea) -> list[Any]:
