@@ -42,7 +42,10 @@ def test_plan_poole_with_the_shipped_policy_in_metres_and_lat_lon():
     assert path.shape == (route.steps + 1, 3) and route.lat_lon.shape == (route.steps + 1, 2)
     assert route.length_px == pytest.approx(np.hypot(*np.diff(path[:, :2], axis=0).T).sum())
     assert 50.6 < route.lat_lon[:, 0].min() and route.lat_lon[:, 0].max() < 50.8  # Poole Harbour
-    assert route.times_s is None  # a policy's steps carry no time
+    # timed at the Otter's 3 m/s by default, from departure
+    assert route.times_s == pytest.approx(np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path[:, :2], axis=0).T))])
+                                          * grid.metres_per_px / 3.0)  # fmt: skip
+    assert route.margin["clearance_m"] == pytest.approx(25.0) and route.margin["clearance_kept_m"] >= 25.0
     assert route.summary().startswith("rl on poole: success in ")
 
 
@@ -96,8 +99,10 @@ def test_a_scenario_name_sets_the_map_and_the_speed():
 def test_options_a_method_does_not_use_are_refused():
     with pytest.raises(ValueError, match="fmm planning does not use lookahead"):
         usvnav.plan("simple", method="fmm", lookahead=3)
-    with pytest.raises(ValueError, match="rl planning does not use current, margin"):
-        usvnav.plan("simple", margin=4, current="uniform:1,90")
+    with pytest.raises(ValueError, match="rl planning does not use current, depart_h"):
+        usvnav.plan("simple", depart_h=4, current="uniform:1,90")
+    with pytest.raises(ValueError, match="time-optimal planning does not use speed_mps .*its own speed"):
+        usvnav.plan("portsmouth", method="time-optimal", speed_mps=2.0)
     with pytest.raises(ValueError, match="method must be one of"):
         usvnav.plan("simple", method="dijkstra")
 
@@ -158,7 +163,7 @@ def test_the_generalist_id_builds_its_training_distribution_by_default():
 
 def test_a_route_that_does_not_arrive_is_no_mission():
     route = usvnav.plan("poole", method="apf")  # the potential field stalls in Poole's channels
-    assert not route.success and route.outcome == "no path" and route.summary().startswith("apf: no path (")
+    assert not route.success and route.outcome == "no path" and route.summary() == "apf on poole: no path"
     with pytest.raises(MapError, match="does not arrive .*no mission to hand to a vehicle"):
         route.to_qgc_wpl()
     ok = usvnav.plan("poole", method="fmm")

@@ -277,16 +277,18 @@ def test_formation_clearance_is_the_closest_vessels_in_px_and_m(tmp_path):
 @pytest.mark.parametrize(
     "argv, flag",
     [
-        (["plan", "rl", "--map", "simple", "--margin", "3"], "--margin"),
+        (["plan", "rl", "--map", "simple", "--depart-h", "3"], "--depart-h"),
+        (["plan", "time-optimal", "--map", "portsmouth", "--speed-kn", "5"], "--speed-kn"),
         (["plan", "fmm", "--map", "simple", "--current", "uniform:1,0"], "--current"),
         (["plan", "astar", "--map", "simple", "--lookahead", "4"], "--lookahead"),
-        (["plan", "rl", "--map", "simple", "--vessel", "otter"], "--vessel"),
+        (["plan", "rl", "--map", "simple", "--wind", "5,90"], "--wind"),
     ],
 )
 def test_plan_refuses_an_option_its_method_does_not_use(argv, flag, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert err == f"usvnav: error: {flag}: not an option of {argv[1]} planning"
+    why = " (the vessel sails at its own speed)" if argv[1] == "time-optimal" else ""
+    assert err == f"usvnav: error: {flag}: not an option of {argv[1]} planning{why}"
 
 
 def test_only_the_chosen_command_is_built_and_every_one_has_its_summary():

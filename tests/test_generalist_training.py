@@ -181,7 +181,7 @@ def test_a_device_that_is_not_there_is_one_line_and_exit_2(tmp_path):
 
 def test_shipped_policy_plans_a_harbour_mission_given_in_lat_lon(tmp_path):
     out = tmp_path / "p.json"
-    r = cli("plan", "rl", "--map", "plymouth", "--speed", "20", "--start-geo", "50.31802", "-4.14896", "0",
+    r = cli("plan", "rl", "--map", "plymouth", "--leg-m", "260", "--start-geo", "50.31802", "-4.14896", "0",
             "--goal-geo", "50.35074", "-4.14974", "--json", str(out))  # fmt: skip
     assert r.returncode in (0, 1), r.stderr
     result = json.loads(out.read_text())

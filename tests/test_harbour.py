@@ -191,36 +191,29 @@ def test_eval_and_export_of_a_harbour_run(tmp_path):
     v = ev["vessels"][0]
     assert len(v["lat_lon"]) == len(v["path"]) and "length_m" in v and ev["crs"] == "EPSG:32630"
     assert ev["metrics"]["path_length_m"] == pytest.approx(ev["metrics"]["path_length_px"] * ev["metres_per_px"])
-    r = cli(
-        "export",
-        str(run),
-        "--geojson",
-        str(tmp_path / "a.geojson"),
-        "--waypoints",
-        str(tmp_path / "a.txt"),
-        "--csv",
-        str(tmp_path / "a.csv"),
-    )
+    r = cli("export", str(run), "--geojson", str(tmp_path / "a.geojson"), "--csv", str(tmp_path / "a.csv"))
     assert r.returncode == 0, r.stderr
-    assert (tmp_path / "a.txt").read_text().startswith("QGC WPL 110\n")
+    r = cli("export", str(run), "--waypoints", str(tmp_path / "a.txt"))
+    if ev["success"]:
+        assert r.returncode == 0, r.stderr
+        assert (tmp_path / "a.txt").read_text().startswith("QGC WPL 110\n")
+    else:  # a rollout that collides is no mission to hand to a vehicle
+        assert r.returncode == 2 and "does not arrive collision-free" in r.stderr and not (tmp_path / "a.txt").exists()
 
 
 def test_the_mission_carries_each_waypoint_course_and_the_speed_command(tmp_path):
-    import math
-
     from pymavlink import mavwp
 
     from usvnav.evaluation.export import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT
 
-    (tmp_path / "m.waypoints").write_text(
-        qgc_wpl([[50.0, -1.0], [50.001, -1.0], [50.001, -0.999]], [0.0, math.pi / 2, 0.0], speed_mps=2.5)
-    )
+    (tmp_path / "m.waypoints").write_text(qgc_wpl([[50.0, -1.0], [50.001, -1.0], [50.001, -0.999]], speed_mps=2.5))
     loader = mavwp.MAVWPLoader()
     assert loader.load(str(tmp_path / "m.waypoints")) == 4
     wps = [loader.wp(i) for i in range(4)]
     assert [w.command for w in wps] == [MAV_CMD_NAV_WAYPOINT, MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT,
                                         MAV_CMD_NAV_WAYPOINT]  # fmt: skip
     assert (wps[1].param1, wps[1].param2) == (1, 2.5)  # ground speed, m/s
-    assert [wps[2].param4, wps[3].param4] == [0.0, 90.0]  # north, then east: courses clockwise from north
+    # north, then east: true courses clockwise from true north (east along a parallel starts 0.0004 deg left of 90)
+    assert wps[2].param4 == 0.0 and wps[3].param4 == pytest.approx(90.0, abs=1e-3)
     assert [(round(w.x, 6), round(w.y, 6)) for w in (wps[0], wps[2], wps[3])] == [(50.0, -1.0), (50.001, -1.0),
                                                                                  (50.001, -0.999)]  # fmt: skip

@@ -94,8 +94,11 @@ def test_no_bench_mission_starts_doomed_even_where_the_first_headings_are():
 
 
 def test_plan_rl_looks_ahead_by_default_and_says_so(tmp_path):
-    argv = [sys.executable, "-m", "usvnav.cli", "plan", "rl", "--map", "falmouth", "--speed", "20", "--start", "263.37",
-            "134.09", "100.41", "--goal", "462.5", "254.5"]  # fmt: skip
+    from usvnav.maps import load_map
+
+    step_m = str(20 * load_map("falmouth").metres_per_px)  # 20 px; without a margin, as the policy was measured
+    argv = [sys.executable, "-m", "usvnav.cli", "plan", "rl", "--map", "falmouth", "--leg-m", step_m, "--clearance-m",
+            "0", "--start", "263.37", "134.09", "100.41", "--goal", "462.5", "254.5"]  # fmt: skip
     runs = {}
     for extra in ([], ["--lookahead", "0"]):
         out = tmp_path / f"plan{len(extra)}.json"
