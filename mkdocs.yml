@@ -120,6 +120,7 @@ nav:
       - SAC: measurements/sac.md
       - The sea: measurements/sea.md
       - The generalist: measurements/generalist.md
+      - Safe routes: measurements/routes.md
       - Sweeps: measurements/sweeps.md
       - Reproduction: measurements/reproduction.md
       - Raw results:
@@ -128,6 +129,10 @@ nav:
           - "bench paper, seed 0": results/bench_paper_seed0.md
           - "bench paper, seed 5 (unseen)": results/bench_paper_seed5_unseen.md
           - "bench paper in vortices": results/bench_paper_vortices.md
+          - "bench harbours, 25 m margin, seed 0": results/bench_harbours_margin25_seed0.md
+          - "bench harbours, 25 m margin, seed 1": results/bench_harbours_margin25_seed1.md
+          - "bench harbours, 25 m margin, seed 2": results/bench_harbours_margin25_seed2.md
+          - "bench harbours, 25 m margin, held-out harbours": results/bench_harbours_margin25_heldout_seed5.md
           - "bench harbours, seed 0": results/bench_harbours_seed0.md
           - "bench harbours, seed 1": results/bench_harbours_seed1.md
           - "bench harbours, seed 2": results/bench_harbours_seed2.md
