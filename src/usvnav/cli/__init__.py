@@ -16,6 +16,7 @@ from importlib import import_module
 from typing import Any
 
 from usvnav.cli.common import EXIT_DIVERGED, EXIT_USAGE, SUMMARIES, CliError, Parser
+from usvnav.io import WriteError
 
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "train": ("usvnav.cli.train", "add_parser", "run"),
@@ -32,6 +33,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
 """Command -> (its module, the function adding its parser, the function running it)."""
 ERRORS = (
     CliError,
+    WriteError,
     ValueError,
     FileExistsError,
     FileNotFoundError,
@@ -39,7 +41,8 @@ ERRORS = (
     NotADirectoryError,
     PermissionError,
 )
-"""What a user's input can raise (:class:`usvnav.maps.MapError` and the run errors are ValueErrors): one line."""
+"""What a user's input can raise (:class:`usvnav.maps.MapError` and the run errors are ValueErrors; a file the
+system would not let usvnav write is a :class:`usvnav.io.WriteError`): one line."""
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
@@ -81,6 +84,14 @@ def main(argv: list[str] | None = None) -> int:
             raise
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"usvnav: error: {msg}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:  # the file system refused (read-only, full, I/O error) where no writer named the file
+        if os.environ.get("USVNAV_DEBUG"):
+            raise
+        from usvnav.io import cause
+
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"usvnav: error: {where}{cause(exc)}", file=sys.stderr)
         return EXIT_USAGE
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 from typing import Any, NoReturn
 
 from usvnav.validate import MAX_STEP_PX as MAX_SIDE
@@ -105,3 +106,21 @@ def add_sea_flags(
     default = f"default {vessel_default or shown}"
     p.add_argument("--vessel", choices=VESSEL_CHOICES, default=vessel_default,
                    help=f"{what}: the vessel model ({default})")  # fmt: skip
+
+
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff", ".webp")
+"""The figure formats a ``--plot``/``--figure`` file may name (matplotlib's, by suffix)."""
+
+
+def check_outputs(outputs: dict[str, Any], figures: tuple[str, ...] = ()) -> None:
+    """Check, before any work starts, every output file the options name (flag -> path or None): its folder can
+    be written and, for the ``figures`` flags, the suffix is a figure format; one line naming the flag otherwise
+    (a plan, a bench or a build never runs to fail at its end)."""
+    from usvnav.io import writable
+
+    for flag, path in outputs.items():
+        if path is None:
+            continue
+        if flag in figures and Path(path).suffix.lower() not in FIGURE_SUFFIXES:
+            raise CliError(f"{flag} {path}: a figure is one of {', '.join(FIGURE_SUFFIXES)}")
+        writable(path, flag)

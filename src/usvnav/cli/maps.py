@@ -8,7 +8,17 @@ import re
 from pathlib import Path
 from typing import Any
 
-from usvnav.cli.common import CURRENT_SPECS, MAX_SIDE, SUMMARIES, CliError, Parser, bounded_int, finite, positive_float
+from usvnav.cli.common import (
+    CURRENT_SPECS,
+    MAX_SIDE,
+    SUMMARIES,
+    CliError,
+    Parser,
+    bounded_int,
+    check_outputs,
+    finite,
+    positive_float,
+)
 
 
 def add_parser(sub: Any) -> None:
@@ -82,6 +92,7 @@ def _show(args: argparse.Namespace) -> int:
     from usvnav.evaluation.plots import plot_map
     from usvnav.maps import save_npy, save_png
 
+    check_outputs({"--png": args.png, "--npy": args.npy, "--figure": args.figure}, figures=("--figure",))
     grid = load_map(args.name)
     if args.current or args.wind:
         from usvnav.sea.currents import parse_current
@@ -139,6 +150,7 @@ def _build(args: argparse.Namespace) -> int:
 
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", args.name) or ".." in args.name:
         raise CliError(f"map name {args.name!r} must be a plain file name (letters, digits, '-', '_', '.')")
+    check_outputs({"--out": args.out / f"{args.name}.png"})  # before the coastline is read and rasterised
     preset = HARBOUR_PRESETS.get(args.name)
     if args.bbox is None and preset is None:
         raise CliError(f"--bbox LAT_MIN LAT_MAX LON_MIN LON_MAX is required for a new map {args.name!r}")

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from usvnav.cli.common import SUMMARIES, CliError, add_sea_flags, positive_float, positive_int
+from usvnav.cli.common import SUMMARIES, CliError, add_sea_flags, check_outputs, positive_float, positive_int
 
 
 def add_eval_parser(sub: Any) -> None:
@@ -79,6 +79,8 @@ def run_eval(args: argparse.Namespace) -> int:
         raise CliError("evaluating in another sea than the run's: give --json F (RUN/eval.json keeps the run's own)")
     if any(sea.values()) and args.plot is None:
         args.plot = args.json.with_suffix(".png")
+    check_outputs({"--json": args.json or args.run / "eval.json", "--plot": args.plot or args.run / "trajectory.png"},
+                  figures=("--plot",))  # fmt: skip
     result = write_eval(args.run, args.json, args.plot, sea)
     print(describe(result))
     print(f"wrote {args.json or args.run / 'eval.json'} and {args.plot or args.run / 'trajectory.png'}")
@@ -94,6 +96,7 @@ def run_plot(args: argparse.Namespace) -> int:
     metrics = args.run / runs.METRICS
     if not metrics.is_file():
         raise CliError(f"{metrics} not found")
+    check_outputs({"the training curve": args.run / "training_curve.png"})
     plot_training_curve(metrics, args.run / "training_curve.png", window=args.window)
     print(f"wrote {args.run / 'training_curve.png'}")
     if (args.run / runs.POLICY).is_file():
@@ -107,6 +110,7 @@ def run_export(args: argparse.Namespace) -> int:
 
     if not (args.geojson or args.waypoints or args.csv or args.gpx):
         raise CliError("nothing to export: give --geojson, --gpx, --waypoints and/or --csv")
+    check_outputs({"--geojson": args.geojson, "--gpx": args.gpx, "--waypoints": args.waypoints, "--csv": args.csv})
     if args.run.is_file():
         result, grid = _plan_file(args.run)
     else:

@@ -20,13 +20,12 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from usvnav.io import atomic_write_bytes
+from usvnav.io import atomic_write_bytes, json_bytes
 from usvnav.maps.grid import MapError, OccupancyGrid
 
 MAV_CMD_NAV_WAYPOINT = 16
@@ -205,7 +204,7 @@ def export(
     ``speed_mps``: the vessel's speed, for the times in the CSV and the mission's speed command."""
     written = []
     if geojson_path is not None:
-        atomic_write_bytes(geojson_path, (json.dumps(geojson(result), indent=1) + "\n").encode())
+        atomic_write_bytes(geojson_path, json_bytes(geojson(result), indent=1))
         written.append(geojson_path)
     if waypoints_path is not None:
         _require_geo(result)

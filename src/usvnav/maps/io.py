@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from usvnav.io import atomic_write_bytes
+from usvnav.io import atomic_write_files, json_bytes
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
 from usvnav.validate import MAX_STEP_PX
 
@@ -52,10 +52,14 @@ def load_npy(path: str | Path, name: str | None = None) -> OccupancyGrid:
     path = Path(path)
     if not path.is_file():
         raise MapError(f"map file not found: {path}")
-    try:
+    try:  # the header first (a memory map allocates nothing): a shape beyond any map is refused unread
+        head = np.load(path, mmap_mode="r", allow_pickle=False)
+        if isinstance(head, np.ndarray) and (head.ndim != 2 or max(head.shape, default=0) > MAX_SIDE):
+            raise MapError(f"{path}: grid shape {head.shape} is not a 2-D grid of 2..{MAX_SIDE} px per side")
+        del head
         arr = np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError) as exc:
-        raise MapError(f"{path}: not a readable .npy grid ({exc})") from None
+        raise MapError(f"{path}: not a readable .npy grid ({str(exc).splitlines()[0] if str(exc) else exc})") from None
     if not isinstance(arr, np.ndarray):
         raise MapError(f"{path}: not a single .npy array")
     return _with_sidecar(_check_grid_array(arr, str(path)), path, name)
@@ -73,28 +77,36 @@ def _with_sidecar(occ: NDArray[np.bool_], path: Path, name: str | None) -> Occup
 
 
 def save_npy(grid: OccupancyGrid, path: str | Path, sidecar: bool = True) -> None:
-    """Write ``occ[iy, ix]`` (row 0 = south) as a bool ``.npy``, atomically, plus its sidecar (see
-    :func:`write_sidecar`)."""
+    """Write ``occ[iy, ix]`` (row 0 = south) as a bool ``.npy`` and its sidecar (see :func:`sidecar_json`) as one
+    atomic unit: both files or neither."""
     import io
 
     buf = io.BytesIO()
     np.save(buf, grid.occ, allow_pickle=False)
-    atomic_write_bytes(Path(path), buf.getvalue())
-    if sidecar:
-        write_sidecar(grid, Path(path))
+    _write_map(Path(path), buf.getvalue(), grid if sidecar else None)
 
 
-def write_sidecar(grid: OccupancyGrid, path: Path) -> None:
-    """``NAME.json`` beside the map file ``path`` when the grid has a georeference or a mission, so the file loads
-    back as the same map with the same mission (nothing is written for a bare grid)."""
+def _write_map(path: Path, data: bytes, grid: OccupancyGrid | None) -> None:
+    """The map file ``path`` and, for ``grid`` with a georeference or a mission, its sidecar ``NAME.json``, written
+    as one unit (:func:`usvnav.io.atomic_write_files`): a full disk never leaves one without the other."""
+    files: dict[Path, bytes] = {path: data}
+    meta = sidecar_json(grid) if grid is not None else None
+    if meta is not None:
+        files[path.with_suffix(".json")] = json_bytes(meta)
+    atomic_write_files(files)
+
+
+def sidecar_json(grid: OccupancyGrid) -> dict[str, Any] | None:
+    """The sidecar of a map file: what makes the file load back as the same map with the same mission (its
+    georeference or scale, and its scenario); None for a bare grid (no sidecar is written)."""
     if grid.georef is None and grid.scenario is None:
-        return
+        return None
     meta = dict(grid.georef or {})
     if grid.georef is None and grid.metres_per_px != 1.0:
         meta["metres_per_px"] = grid.metres_per_px
     if grid.scenario is not None:
         meta["scenario"] = scenario_to_json(grid.scenario)
-    atomic_write_bytes(path.with_suffix(".json"), (json.dumps(meta, indent=2) + "\n").encode())
+    return meta
 
 
 def _image_to_occ(img: Any, where: str) -> NDArray[np.bool_]:
@@ -145,7 +157,8 @@ def load_png(path: str | Path, name: str | None = None) -> OccupancyGrid:
 
 
 def save_png(grid: OccupancyGrid, path: str | Path, sidecar: bool = True) -> None:
-    """Write the grid as a north-up black/white PNG (atomically), plus its sidecar (see :func:`write_sidecar`)."""
+    """Write the grid as a north-up black/white PNG and its sidecar (see :func:`sidecar_json`) as one atomic
+    unit."""
     import io
 
     from PIL import Image
@@ -153,10 +166,7 @@ def save_png(grid: OccupancyGrid, path: str | Path, sidecar: bool = True) -> Non
     img = Image.fromarray(np.where(grid.occ[::-1], 0, 255).astype(np.uint8), mode="L")
     buf = io.BytesIO()
     img.save(buf, format="PNG", optimize=True)
-    path = Path(path)
-    atomic_write_bytes(path, buf.getvalue())
-    if sidecar:
-        write_sidecar(grid, path)
+    _write_map(Path(path), buf.getvalue(), grid if sidecar else None)
 
 
 def scenario_to_json(s: Scenario) -> dict[str, Any]:
@@ -174,16 +184,39 @@ def _finite_list(value: Any, n: int, key: str, where: str) -> list[float]:
     return out
 
 
+def _no_constant(name: str) -> None:
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def _checked_crs(crs: Any, where: str) -> str:
+    """The sidecar's ``crs`` when pyproj knows it; MapError otherwise (an unknown CRS is refused, never replaced)."""
+    import pyproj
+
+    if not isinstance(crs, str | int) or isinstance(crs, bool):
+        raise MapError(f"{where}: 'crs' must be a string such as \"EPSG:32630\", got {crs!r}")
+    try:
+        pyproj.CRS.from_user_input(crs)
+    except pyproj.exceptions.CRSError:
+        raise MapError(f'{where}: unknown CRS {crs!r} (give an EPSG code such as "EPSG:32630", or WKT)') from None
+    return str(crs) if isinstance(crs, str) else f"EPSG:{crs}"
+
+
 def read_sidecar(path: str | Path) -> dict[str, Any]:
     """Read and validate a map sidecar JSON. Returns a dict; ``scenario`` (if any) is a :class:`Scenario`."""
     path = Path(path)
     try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        meta = json.loads(path.read_text(encoding="utf-8"), parse_constant=_no_constant)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError is a ValueError
         raise MapError(f"{path}: not a readable JSON sidecar ({exc})") from None
+    except RecursionError:
+        raise MapError(f"{path}: not a readable JSON sidecar (nested too deeply)") from None
     if not isinstance(meta, dict):
         raise MapError(f"{path}: sidecar must be a JSON object")
     where = str(path)
+    if "crs" in meta:
+        meta["crs"] = _checked_crs(meta["crs"], where)
+    if "transform" in meta and "crs" not in meta:
+        raise MapError(f"{where}: a 'transform' needs its 'crs' (e.g. \"EPSG:32630\")")
     if "metres_per_px" in meta:
         mpp = meta["metres_per_px"]
         if isinstance(mpp, bool) or not isinstance(mpp, int | float) or not (np.isfinite(mpp) and mpp > 0):
