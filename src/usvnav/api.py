@@ -19,6 +19,7 @@ from typing import Any
 from usvnav.maps import DEFAULT_MAP, LatLon, MapError, OccupancyGrid, load_map
 from usvnav.maps.grid import Scenario
 from usvnav.planners import LOOKAHEAD, METHOD_OPTIONS, METHODS
+from usvnav.planners.memory import DEFAULT_PLAN_BUDGET_GB, check_plan_memory
 from usvnav.planners.route import Route
 from usvnav.training.config import TrainConfig
 from usvnav.validate import MAX_STEP_PX
@@ -142,6 +143,7 @@ def plan(
     wind: str | None = None,
     vessel: str | None = None,
     depart_h: float | None = None,
+    memory_budget_gb: float = DEFAULT_PLAN_BUDGET_GB,
 ) -> Route:
     """Plan one mission on ``map`` (a map, its name or path, or a paper scenario's name, which also sets the speed).
 
@@ -154,15 +156,14 @@ def plan(
     ``vessel`` in ``current`` and ``wind``, departing ``depart_h`` h into the field's time, at its own speed).
 
     Every route keeps a safety margin from land along its whole length: ``clearance_m`` metres on a map with a
-    scale (default :data:`usvnav.planners.DEFAULT_CLEARANCE_M`), ``clearance_px`` on one without
-    (default 2 px); 0 plans as before margins existed. A start or goal inside the margin is left or entered by
-    the shortest way (the route says so); a mission no route can sail keeping the margin fails with the
-    narrowest passage of the widest route and where it is.
+    scale (default :data:`usvnav.planners.DEFAULT_CLEARANCE_M`), ``clearance_px`` (default 2) on one without; 0:
+    none. A start or goal inside the margin is left or entered by the shortest way (the route says so); a mission
+    no route can sail keeping the margin fails with the narrowest passage of the widest route and where it is.
 
     Units: with a scale the step is ``leg_m`` metres, or ``speed_mps`` (or ``speed_kn``) times ``step_s`` s, and
     the route is timed at that speed (default the Otter's 3 m/s); without one the step is ``speed`` px (rl: the
-    policy's step; fmm, astar, apf: the turn-feasibility count's). An unused option, or one in the other unit, is
-    an error, as is a mission that cannot be sailed (:class:`MapError`).
+    policy's step; fmm, astar, apf: the turn-feasibility count's). An unused option, one in the other unit, a
+    mission that cannot be sailed or one over ``memory_budget_gb`` (refused before its arrays) is an error.
     """
     from usvnav.maps.missions import mission_on
     from usvnav.planners.clearance import MarginError
@@ -173,6 +174,7 @@ def plan(
                             "speed_mps": speed_mps, "speed_kn": speed_kn, "step_s": step_s})  # fmt: skip
     grid, name, scenario_speed, task = _resolve_map(map)
     units = _units(grid, method, speed, leg_m, speed_mps, speed_kn, step_s, clearance_m, clearance_px, vessel)
+    check_plan_memory(grid, method, units.clearance_px, memory_budget_gb)  # before any array of the plan
     # a start or goal within the margin is left and entered by the shortest way: plain water suffices here
     mission = mission_on(grid, start, goal, goal_half, margin=0 if units.clearance_px > 0 else 2)
     try:
@@ -197,6 +199,10 @@ def _dispatch(
     grid: OccupancyGrid, mission: Scenario, name: str, method: str, step: float | None, clearance_px: float,
     task: str, policy: Any, lookahead: int | None, sea: tuple[Any, Any, Any, Any],
 ) -> Route:  # fmt: skip
+    if mission.in_goal(mission.start[0], mission.start[1]):  # already there: a defined case, not a 0/0
+        from usvnav.planners.route import arrived_route
+
+        return arrived_route(grid, mission, name, method)
     if method == "rl":
         return _plan_rl(grid, mission, name, step or RL_SPEED_PX, policy, lookahead, clearance_px)
     if method == "time-optimal":

@@ -11,12 +11,14 @@ from usvnav.cli.common import (
     CliError,
     add_sea_flags,
     bounded_int,
+    check_outputs,
     finite,
     non_negative_float,
     positive_float,
     step_px,
 )
 from usvnav.planners import DEFAULT_CLEARANCE_M, DEFAULT_CLEARANCE_PX
+from usvnav.planners.memory import DEFAULT_PLAN_BUDGET_GB
 
 
 def add_parser(sub: Any) -> None:
@@ -57,6 +59,9 @@ def add_parser(sub: Any) -> None:
         metavar="STEPS",
         help=f"rl: simulate each move this many steps ahead before deciding (default {LOOKAHEAD}; 0: the policy alone)",
     )
+    pn.add_argument("--memory-budget", type=positive_float, metavar="GB", default=DEFAULT_PLAN_BUDGET_GB,
+                    help="refuse, before allocating, a plan estimated to need more memory (default "
+                    f"{DEFAULT_PLAN_BUDGET_GB:g} GB)")  # fmt: skip
     pn.add_argument("--json", type=Path, help="write the path JSON (the shape of usvnav eval)")
     pn.add_argument("--plot", type=Path, help="write the path figure")
     add_export_flags(pn)
@@ -147,9 +152,16 @@ def run(args: argparse.Namespace) -> int:
     if unused:
         why = " (the vessel sails at its own speed)" if args.method == "time-optimal" else ""
         raise CliError(f"{', '.join(unused)}: not an option of {args.method} planning{why}")
+    outputs = {
+        "--json": args.json,
+        "--plot": args.plot,
+        **{f"--export-{k}": getattr(args, f"export_{k}") for k in EXPORTS},
+    }
+    check_outputs(outputs, figures=("--plot",))
     try:
         route = api.plan(args.scenario or args.map or DEFAULT_MAP, start, goal, args.method, goal_half=goal_half,
-                         clearance_m=args.clearance_m, clearance_px=args.clearance_px, **given)  # fmt: skip
+                         clearance_m=args.clearance_m, clearance_px=args.clearance_px,
+                         memory_budget_gb=args.memory_budget, **given)  # fmt: skip
     except ValueError as error:  # the units' and options' checks of the API: one line, exit 2
         from usvnav.maps.grid import MapError
 
@@ -191,6 +203,7 @@ def _flag_names(message: str) -> str:
     import re
 
     names = ("speed_mps", "speed_kn", "leg_m", "step_s", "clearance_m", "clearance_px", "speed")
+    message = message.replace("memory_budget_gb: ", "")
     message = re.sub(r"^vessel\b", "--vessel", message)  # the option, where a message starts with it
     return re.sub(r"\b(" + "|".join(names) + r")\b", lambda m: "--" + m.group(1).replace("_", "-"), message)
 

@@ -41,6 +41,10 @@ class Scenario:
     goal: tuple[float, float]
     goal_half: float = 20.0
 
+    def in_goal(self, x: float, y: float) -> bool:
+        """Whether the point ``(x, y)`` px lies in the goal area (the closed square)."""
+        return abs(x - self.goal[0]) <= self.goal_half and abs(y - self.goal[1]) <= self.goal_half
+
 
 @dataclass(frozen=True, eq=False)
 class OccupancyGrid:

@@ -78,8 +78,13 @@ def coast_cells(occ: BoolArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
 
 def scale_for(grid: OccupancyGrid) -> int:
     """Fine cells per px of ``grid``'s margin raster: :data:`SCALE`, fewer on very large maps."""
+    return scale_for_size(grid.width, grid.height)
+
+
+def scale_for_size(width: int, height: int) -> int:
+    """Fine cells per px of the margin raster of a ``width`` x ``height`` px map (:func:`scale_for`)."""
     k = SCALE
-    while k > 1 and grid.width * grid.height * k * k > MAX_FINE_CELLS:
+    while k > 1 and width * height * k * k > MAX_FINE_CELLS:
         k -= 1
     return k
 

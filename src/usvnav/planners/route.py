@@ -267,6 +267,8 @@ class Route:
         m = self.result["metrics"]
         if not self.success:
             return f"{self.method} on {self.result['map']}: {self.outcome}"
+        if m.get("note") == ALREADY_THERE:
+            return f"{self.method} on {self.result['map']}: success, {ALREADY_THERE} (0 steps, path 0 px)"
         return self._summary(m) + self._margin_text() + self._time_text() + self._trajectory_text()
 
     def _trajectory_text(self) -> str:
@@ -405,3 +407,26 @@ def failed_route(grid: OccupancyGrid, mission: Scenario, name: str, method: str,
                     "planning_s": 0.0},
     }  # fmt: skip
     return Route(add_lat_lon(result, grid), grid, mission)
+
+
+def arrived_route(grid: OccupancyGrid, mission: Scenario, name: str, method: str) -> Route:
+    """The route of a mission whose start lies inside its goal area (a start equal to the goal among them): the
+    vessel is already there. Success with no move: the path is the start alone, its length and the geodesic 0,
+    and the ratio of the two undefined (``null``), as is a heading change."""
+    from usvnav.evaluation.export import add_lat_lon
+    from usvnav.maps.margin import route_clearance
+
+    start = [float(v) for v in mission.start]
+    clearance = route_clearance(grid, np.asarray([start[:2]], np.float64))
+    result = {
+        "map": name, "kind": "plan", "method": method, "goal": list(mission.goal), "goal_half": mission.goal_half,
+        "success": True, "collision": False, "steps": 0,
+        "vessels": [{"name": "usv", "path": [start]}],
+        "metrics": {"method": method, "note": ALREADY_THERE, "path_length_px": 0.0, "geodesic_px": 0.0,
+                    "ratio_to_geodesic": None, "min_clearance_px": clearance, "planning_s": 0.0},
+    }  # fmt: skip
+    return Route(add_lat_lon(result, grid), grid, mission)
+
+
+ALREADY_THERE = "the start is inside the goal area: no move is needed"
+"""The note of :func:`arrived_route`."""
