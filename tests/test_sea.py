@@ -125,7 +125,7 @@ def test_a_tidal_stream_needs_two_open_boundaries():
     "spec, message",
     [
         ("uniform:1", "2-2 finite numbers"),
-        ("uniform:-1,0", "speed must be >= 0"),
+        ("uniform:-1,0", "the speed must be 0 to 15 m/s"),
         ("uniform:nan,0", "finite numbers"),
         ("vortices:0,1", "N must be an integer"),
         ("vortices:2.5,1", "N must be an integer"),

@@ -11,6 +11,7 @@ of coastlines without polygons is refused. Needs the optional extra ``pip instal
 from __future__ import annotations
 
 import hashlib
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -41,13 +42,15 @@ def read_land(path: Path, epsg: int) -> Any:
     if not path.is_file():
         raise MapError(f"chart file not found: {path}")
     try:
-        meta, _, wkb, _ = pyogrio.raw.read(path, read_geometry=True)
+        with warnings.catch_warnings():  # GDAL's notes on a broken geometry: the checks below name the feature
+            warnings.simplefilter("ignore", RuntimeWarning)
+            meta, _, wkb, _ = pyogrio.raw.read(path, read_geometry=True)
     except Exception as exc:  # GDAL's errors come in many types; each is one line about this file
         raise MapError(f"{path}: not a readable chart ({str(exc).splitlines()[0] if str(exc) else exc})") from None
-    geoms = shapely.from_wkb(wkb) if wkb is not None else np.empty(0, object)
-    polys = geoms[np.isin(shapely.get_type_id(geoms), POLYGONAL)] if geoms.size else geoms
+    polys = _polygons(path, wkb if wkb is not None else [], shapely)
     if polys.size == 0:
         raise MapError(f"{path}: no polygons (land areas); a coastline of lines cannot say which side is land")
+    check_declared_crs(path)
     if not meta.get("crs"):
         raise MapError(f"{path}: no coordinate reference system; give the file one (e.g. ogr2ogr -a_srs EPSG:4326)")
     try:
@@ -58,9 +61,69 @@ def read_land(path: Path, epsg: int) -> Any:
     def project(xy: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.column_stack(to_utm.transform(xy[:, 0], xy[:, 1]))
 
-    land = shapely.union_all(shapely.make_valid(shapely.transform(polys, project)))
+    try:
+        land = shapely.union_all(shapely.make_valid(shapely.transform(polys, project)))
+    except shapely.errors.GEOSException as exc:  # pragma: no cover - every known cause is refused above
+        raise MapError(f"{path}: the land polygons cannot be combined ({exc})") from None
     shapely.prepare(land)
     return land
+
+
+def _polygons(path: Path, wkb: Any, shapely: Any) -> NDArray[np.object_]:
+    """The file's polygons, each decoded and checked on its own so that a broken one is named by its feature
+    number: a ring of fewer than 4 points, or a coordinate that is not a finite number, is refused."""
+    out = []
+    for i, blob in enumerate(wkb):
+        if blob is None:
+            continue
+        try:
+            with np.errstate(invalid="ignore"):  # a NaN coordinate: refused below, by its feature number
+                geom = shapely.from_wkb(blob)
+        except shapely.errors.GEOSException as exc:
+            raise MapError(f"{path}: feature {i + 1} is not a valid geometry ({str(exc).strip()})") from None
+        if shapely.get_type_id(geom) not in POLYGONAL:
+            continue
+        if not np.isfinite(shapely.get_coordinates(geom)).all():
+            raise MapError(f"{path}: feature {i + 1} has a coordinate that is not a finite number (NaN or infinity)")
+        rings = shapely.get_rings(geom)
+        short = [r for r in rings if shapely.get_num_coordinates(r) < 4]
+        if short:
+            raise MapError(f"{path}: feature {i + 1} has a ring of {shapely.get_num_coordinates(short[0])} points "
+                           "(a polygon's ring needs at least 4, the last equal to the first)")  # fmt: skip
+        out.append(geom)
+    return np.asarray(out, dtype=object)
+
+
+def check_declared_crs(path: Path) -> None:
+    """A GeoJSON file's own ``crs`` member (the 2008 form: ``{"type": "name", "properties": {"name": ...}}``),
+    refused when pyproj does not know it: GDAL would silently read the file as WGS84 instead."""
+    import json
+
+    import pyproj
+
+    if path.suffix.lower() not in (".geojson", ".json"):
+        return
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"), parse_constant=lambda c: None)
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return  # GDAL read it; what it could not say about the CRS it has said already
+    crs = doc.get("crs") if isinstance(doc, dict) else None
+    if crs is None:
+        return
+    name = (
+        crs.get("properties", {}).get("name")
+        if isinstance(crs, dict) and isinstance(crs.get("properties"), dict)
+        else None
+    )
+    if not isinstance(name, str):
+        raise MapError(f"{path}: its 'crs' member names no CRS (expected {{\"type\": \"name\", \"properties\": "
+                       "{\"name\": \"EPSG:4326\"}})")  # fmt: skip
+    try:
+        pyproj.CRS.from_user_input(name)
+    except pyproj.exceptions.CRSError:
+        raise MapError(
+            f"{path}: unknown CRS {name!r} in its 'crs' member (refused rather than read as WGS84)"
+        ) from None
 
 
 CHART_SUFFIXES = (".geojson", ".json", ".gpkg", ".shp", ".kml", ".gml", ".fgb", ".sqlite")
@@ -79,9 +142,12 @@ def chart_bbox(path: Path, pad: float = 0.02) -> tuple[float, float, float, floa
         info = pyogrio.read_info(path)
     except Exception as exc:  # GDAL's errors come in many types; each is one line about this file
         raise MapError(f"{path}: not a readable chart ({str(exc).splitlines()[0] if str(exc) else exc})") from None
+    check_declared_crs(path)
     if not info.get("crs"):
         raise MapError(f"{path}: no coordinate reference system; give the file one (e.g. ogr2ogr -a_srs EPSG:4326)")
     x0, y0, x1, y1 = (float(v) for v in info["total_bounds"])
+    if not all(np.isfinite((x0, y0, x1, y1))):
+        raise MapError(f"{path}: the features' extent is not finite (a coordinate is NaN or infinite)")
     to_geo = pyproj.Transformer.from_crs(info["crs"], 4326, always_xy=True)
     lon0, lat0, lon1, lat1 = to_geo.transform_bounds(x0, y0, x1, y1)
     dlat, dlon = (lat1 - lat0) * pad, (lon1 - lon0) * pad

@@ -435,6 +435,10 @@ def load_gridded(path: str | Path, grid: OccupancyGrid) -> GriddedField:
     (name_a, a), (name_b, b) = axes
     if not (np.isfinite(u).all() and np.isfinite(v).all()):
         raise CurrentError(f"{where}: u and v must be finite numbers (m/s); the file holds NaN or infinity")
+    fastest = float(np.hypot(u, v).max())
+    if fastest > MAX_CURRENT_MPS:
+        raise CurrentError(f"{where}: a current of {fastest:.3g} m/s is beyond any sea's ({MAX_CURRENT_MPS:g} m/s at "
+                           "most; is the unit m/s?)")  # fmt: skip
     iy, ix = np.mgrid[0 : grid.height, 0 : grid.width]
     if name_a == "y":
         qa, qb = iy + 0.5, ix + 0.5
@@ -463,10 +467,15 @@ def _regular(values: FloatArray, name: str, where: str) -> FloatArray:
 
 
 def _read_csv(p: Path, where: str) -> tuple[list[tuple[str, FloatArray]], FloatArray, FloatArray]:
+    import warnings
+
     try:
-        data = np.genfromtxt(p, delimiter=",", names=True, dtype=np.float64, encoding="utf-8")
-    except (ValueError, OSError) as exc:
-        raise CurrentError(f"{where}: not a readable CSV ({exc})") from None
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # numpy warns of an empty file and returns nothing: refused here
+            data = np.genfromtxt(p, delimiter=",", names=True, dtype=np.float64, encoding="utf-8")
+    except (ValueError, OSError, IndexError, UnicodeDecodeError, UserWarning) as exc:
+        first = "; ".join(line.strip() for line in str(exc).strip().splitlines()[:2]) or "the file is empty"
+        raise CurrentError(f"{where}: not a readable CSV ({first})") from None
     names = tuple(n.lower() for n in (data.dtype.names or ()))
     if {"u", "v"} - set(names) or not ({"x", "y"} <= set(names) or {"lat", "lon"} <= set(names)):
         raise CurrentError(f"{where}: expected columns x,y,u,v (map px) or lat,lon,u,v (degrees), got {names}")
@@ -522,6 +531,19 @@ def _read_netcdf(p: Path, where: str) -> tuple[list[tuple[str, FloatArray]], Flo
 
 
 # ------------------------------------------------------------------------------------------------------ specs
+MAX_CURRENT_MPS = 15.0
+"""The fastest current accepted (m/s): the strongest tidal races (Saltstraumen, the Moskstraumen) run at
+about 10 m/s; anything faster is a unit mistake, and far faster overflows the arithmetic."""
+MAX_WIND_MPS = 80.0
+"""The strongest wind accepted (m/s): above the strongest gusts a tropical cyclone has been measured to bring."""
+
+
+def _speed(value: float, spec: str, what: str, limit: float = MAX_CURRENT_MPS) -> float:
+    if not 0 <= value <= limit:
+        raise CurrentError(f"{spec!r}: {what} must be 0 to {limit:g} m/s, got {value:g}")
+    return value
+
+
 def _numbers(text: str, spec: str, n_min: int, n_max: int) -> list[float]:
     parts = [s for s in text.split(",") if s.strip()]
     try:
@@ -544,8 +566,7 @@ def parse_current(spec: str | None, grid: OccupancyGrid, wind: str | None = None
         fields.append(_parse_one(spec.strip(), grid))
     if wind:
         speed, frm = _numbers(wind, f"wind {wind}", 2, 2)
-        if speed < 0:
-            raise CurrentError(f"wind {wind!r}: the speed must be >= 0 m/s")
+        _speed(speed, f"wind {wind}", "the wind speed", MAX_WIND_MPS)
         fields.append(Uniform(LEEWAY * speed, (frm + 180.0) % 360.0, f"leeway of wind {wind}"))
     if not fields:
         return None
@@ -561,8 +582,7 @@ def _parse_one(spec: str, grid: OccupancyGrid) -> CurrentField:
         raise CurrentError(f"current {spec!r}: expected KIND:ARGS, one of {', '.join(CURRENT_KINDS)}")
     if kind == "uniform":
         speed, direction = _numbers(rest, spec, 2, 2)
-        if speed < 0:
-            raise CurrentError(f"current {spec!r}: the speed must be >= 0 m/s")
+        _speed(speed, f"current {spec}", "the speed")
         return Uniform(speed, direction % 360.0, spec)
     if kind == "vortices":
         values = _numbers(rest, spec, 2, 3)
@@ -572,10 +592,11 @@ def _parse_one(spec: str, grid: OccupancyGrid) -> CurrentField:
         edge = values[2] if len(values) > 2 else 1.0
         if edge <= 0:
             raise CurrentError(f"current {spec!r}: the edge speed must be > 0 m/s")
+        _speed(edge, f"current {spec}", "the edge speed")
         return random_vortices(grid, int(n), int(seed), edge, spec)
     if kind == "tidal":
         peak_text, _, phase_text = rest.partition(",")
-        peak = _numbers(peak_text, spec, 1, 1)[0]
+        peak = _speed(_numbers(peak_text, spec, 1, 1)[0], f"current {spec}", "the peak speed")
         phase_text = phase_text.strip().lower() or "flood"
         if phase_text in ("flood", "ebb"):
             phase_h = 0.0 if phase_text == "flood" else M2_PERIOD_S / 7200.0
