@@ -4,6 +4,7 @@ exports validated by their own tools; every plan option used or refused."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import shutil
@@ -362,6 +363,9 @@ def test_every_plan_option_changes_the_result_of_its_method_or_is_refused(method
     tensors = load_file(run / "policy.safetensors")
     save_file({k: v + 0.05 * RNG.standard_normal(v.shape).astype(v.dtype) for k, v in tensors.items()},
               str(run / "policy.safetensors"))  # fmt: skip
+    meta = json.loads((run / "policy.json").read_text())  # another policy, whole: its metadata holds its hash
+    meta["sha256"] = hashlib.sha256((run / "policy.safetensors").read_bytes()).hexdigest()
+    (run / "policy.json").write_text(json.dumps(meta))
     values = {**OPTIONS, "policy": run}
     scaled = usvnav.load_map("portsmouth")
     mission = ((150.5, 40.5, 0.0), (350.5, 70.5))  # across the Solent: every planner arrives

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from usvnav.cli.common import EXIT_DIVERGED, EXIT_USAGE, SUMMARIES, CliError, Parser, positive_float
+from usvnav.io import WriteError
 
 TASKS = {
     "single": "one USV on one map and mission",
@@ -46,6 +47,11 @@ def _task_parser(t: argparse.ArgumentParser, kind: str) -> None:
     t.add_argument("--preset", choices=presets, help="hyperparameter set (default: usvnav)")
     t.add_argument("--out", type=Path, help="run directory to create")
     t.add_argument("--resume", type=Path, metavar="RUN", help="continue an interrupted run from its checkpoint")
+    t.add_argument(
+        "--accept-config-change",
+        action="store_true",
+        help="with --resume: train on the run's config.json as edited since its last checkpoint (refused otherwise)",
+    )
     t.add_argument(
         "--checkpoint-every",
         type=positive_float,
@@ -100,7 +106,11 @@ def run(args: argparse.Namespace) -> int:
         _check_resume(args)
         target, run_dir, resume = args.kind, args.resume, True
         settings = {"episodes": args.episodes}
+        if args.accept_config_change:
+            accept_config_change(run_dir)
     else:
+        if args.accept_config_change:
+            raise CliError("--accept-config-change goes with --resume RUN (a new run has no checkpoint to compare)")
         if args.out is None:
             raise CliError("--out RUN_DIR is required (or --resume RUN to continue a run)")
         target, run_dir, resume, settings = config_of(args), args.out, False, {}
@@ -123,16 +133,48 @@ def run(args: argparse.Namespace) -> int:
     except MemberFailed as exc:  # the other members stopped after their checkpoints
         print(f"usvnav: error: {exc}; continue with: usvnav train {kind} --resume {run_dir}", file=sys.stderr)
         return EXIT_DIVERGED if exc.kind == "TrainingDiverged" else EXIT_USAGE
-    except OSError as exc:  # a full disk, a vanished folder: every file is written atomically, the old ones stand
+    except (OSError, WriteError) as exc:  # a full disk, a vanished folder: every file is written atomically
         if isinstance(exc, FileExistsError | FileNotFoundError | PermissionError) or os.environ.get("USVNAV_DEBUG"):
             raise
-        where = f" ({exc.filename})" if exc.filename else ""
-        raise CliError(
-            f"cannot write the run{where}: {exc.strerror or exc}; its last checkpoint and the metrics rows before it "
-            f"are intact (continue with: usvnav train {kind} --resume {run_dir})"
-        ) from None
+        if isinstance(exc, WriteError):
+            what = str(exc)
+        else:
+            what = f"cannot write the run{f' ({exc.filename})' if exc.filename else ''}: {exc.strerror or exc}"
+        if has_checkpoint(Path(run_dir)):
+            raise CliError(
+                f"{what}; its last checkpoint and the metrics rows before it are intact (continue with: usvnav train "
+                f"{kind} --resume {run_dir})"
+            ) from None
+        raise CliError(f"{what}; no checkpoint was written, so there is nothing to resume") from None
     print_trained(result)
     return 0
+
+
+def has_checkpoint(run: Path) -> bool:
+    """Whether the run directory ``run`` holds a checkpoint to resume from (a population's: any member's)."""
+    from usvnav.training.checkpoint import FILENAME
+    from usvnav.training.population import MEMBERS
+
+    return (run / FILENAME).is_file() or any((run / MEMBERS).glob(f"*/{FILENAME}"))
+
+
+def accept_config_change(run: Path) -> None:
+    """``--resume RUN --accept-config-change``: record the run's ``config.json`` as it is now in its checkpoint (a
+    population's: in each member's that has one) and say what changed, so that the resume trains on it."""
+    from usvnav.training import checkpoint as ckpt
+    from usvnav.training import population as pop
+    from usvnav.training.runs import load_config
+
+    cfg = load_config(run)
+    if cfg.population > 1:
+        members = [(pop.member_dir(run, k), pop.member_config(cfg, k)) for k in range(cfg.population)]
+        targets = [(d, c) for d, c in members if (d / ckpt.FILENAME).is_file()]
+    else:
+        targets = [(run, cfg)]
+    for where, c in targets:
+        changes = ckpt.accept_config_change(where, c)
+        if changes:
+            print(f"usvnav: training {where} on its edited config: {', '.join(changes)}", file=sys.stderr)
 
 
 def print_trained(run: Any) -> None:

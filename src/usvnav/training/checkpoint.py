@@ -5,10 +5,18 @@ the filled part of the replay memory, the N vessels' states and episode accumula
 the best greedy policy so far) and, in its string metadata, a JSON document with the loop counters, the greedy
 evaluation history and the numpy bit-generator states. Because it is one file replaced by rename, a kill at any
 moment leaves either the previous checkpoint or the new one.
+
+Integrity: the metadata holds the SHA-256 of the whole file (``sha256``, computed with those 64 digits written as
+zeros) and the run's resolved config (``config``, without the episode budget that ``--resume --episodes`` may
+raise) with its SHA-256 (``config_sha256``, of its canonical JSON). Loading checks the file's hash and that every
+tensor is finite; resuming checks that the run's config is still the recorded one (:class:`ConfigChanged` naming
+the settings that differ, unless accepted with :func:`accept_config_change`). Checkpoints written before these
+keys load as they are, their tensors checked finite.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -18,17 +26,33 @@ import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.envs.core import BatchedCore
-from usvnav.io import atomic_write_bytes
+from usvnav.io import atomic_write_bytes, strict
 from usvnav.learners.base import Learner
 from usvnav.learners.dqn import ReplayMemory
-from usvnav.training.runs import RunError, metrics_lines
+from usvnav.training.config import TrainConfig
+from usvnav.training.runs import RunError, is_sha256, metrics_lines, non_finite, sha256_hex
 
 FORMAT = "usvnav-checkpoint-1"
 FILENAME = "checkpoint.safetensors"
 
 
+_UNSEALED = b"0" * 64
+"""The ``sha256`` of a checkpoint's metadata while the file's own hash is computed."""
+_ANCHOR = b'\\"sha256\\": \\"'
+"""What precedes the hash in the file's header: the metadata's first key, inside the JSON string ``usvnav``."""
+
+
 class CheckpointError(ValueError):
-    """A checkpoint that is missing, unreadable or does not match the run's config."""
+    """A checkpoint that is missing, unreadable, corrupted or does not match the run's config."""
+
+
+class ConfigChanged(CheckpointError):
+    """The run's config is not the one its checkpoint recorded (``config.json`` edited since): ``changes`` names
+    the settings that differ."""
+
+    def __init__(self, message: str, changes: list[str]) -> None:
+        super().__init__(message)
+        self.changes = changes
 
 
 @dataclass
@@ -71,26 +95,117 @@ def save_checkpoint(
     ep_return: NDArray[np.float64],
     ep_len: NDArray[np.int64],
     best_policy: dict[str, NDArray[np.float32]] | None,
+    config: TrainConfig | None = None,
 ) -> None:
-    from safetensors.numpy import save
-
+    """Write the run's checkpoint; ``config``: the run's config, recorded to be checked on resume."""
     tensors: dict[str, NDArray[Any]] = dict(agent.tensors())
     tensors.update({f"replay.{k}": v for k, v in memory.state().items()})
     tensors.update({f"env.{k}": v for k, v in core.state_arrays().items()})
     tensors.update({"loop.obs": obs, "loop.ep_return": ep_return, "loop.ep_len": ep_len})
     if best_policy is not None:
         tensors.update({f"best.{k}": v for k, v in best_policy.items()})
-    meta = {
+    meta: dict[str, Any] = {
         "format": FORMAT,
         "state": asdict(state),
         "rng": {name: g.bit_generator.state for name, g in rngs.items()} | {"env": core.rng.bit_generator.state},
     }
+    if config is not None:
+        record = config_record(config)
+        meta.update(config=record, config_sha256=config_sha256(record))
+    _write(run, tensors, meta)
+
+
+def _write(run: Path, tensors: dict[str, NDArray[Any]], meta: dict[str, Any]) -> None:
+    """The checkpoint file of ``tensors`` and ``meta``, sealed with its own SHA-256, written atomically."""
+    from safetensors.numpy import save
+
+    meta = {"sha256": _UNSEALED.decode(), **{k: v for k, v in meta.items() if k != "sha256"}}  # the first key
     blob = save({k: np.ascontiguousarray(v) for k, v in tensors.items()}, metadata={"usvnav": json.dumps(meta)})
-    atomic_write_bytes(run / FILENAME, blob)
+    at = blob.find(_ANCHOR + _UNSEALED, 8, 8 + int.from_bytes(blob[:8], "little"))
+    if at < 0:  # pragma: no cover - safetensors wrote its header in another form
+        raise AssertionError("cannot seal the checkpoint: its hash is not where the header keeps it")
+    at += len(_ANCHOR)
+    view = memoryview(blob)  # one copy of a large replay memory, not two
+    sealed = b"".join((view[:at], hashlib.sha256(blob).hexdigest().encode(), view[at + 64 :]))
+    del view, blob
+    atomic_write_bytes(run / FILENAME, sealed)
+
+
+def config_record(cfg: TrainConfig) -> dict[str, Any]:
+    """What a checkpoint records of its run's config: the resolved config as ``config.json`` holds it, without
+    the episode budget (which ``--resume --episodes`` may raise)."""
+    record: dict[str, Any] = strict(cfg.to_json())
+    record.pop("episodes", None)
+    return record
+
+
+def config_sha256(record: dict[str, Any]) -> str:
+    """The SHA-256 of a config record's canonical JSON (sorted keys, no spaces)."""
+    return sha256_hex(json.dumps(record, sort_keys=True, separators=(",", ":"), allow_nan=False).encode())
+
+
+def _shown(value: Any) -> str:
+    text = json.dumps(value, sort_keys=True)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def config_changes(recorded: dict[str, Any], now: dict[str, Any]) -> list[str]:
+    """The differences between two config records, one per dotted key: ``env.speed 30.0 -> 50.0``, ``env
+    (section missing)``, ``seed (missing)``, ``keep_best (new: true)``."""
+    changes = []
+    for key in sorted(set(recorded) | set(now)):
+        old, new = recorded.get(key, KeyError), now.get(key, KeyError)
+        if old is KeyError:
+            changes.append(f"{key} (new: {_shown(new)})")
+        elif new is KeyError:
+            changes.append(f"{key} ({'section ' if isinstance(old, dict) else ''}missing)")
+        elif isinstance(old, dict) and isinstance(new, dict):
+            changes += [f"{key}.{c}" for c in config_changes(old, new)]
+        elif old != new or type(old) is not type(new):
+            changes.append(f"{key} {_shown(old)} -> {_shown(new)}")
+    return changes
+
+
+def check_config(run: Path, meta: dict[str, Any], cfg: TrainConfig) -> None:
+    """:class:`ConfigChanged` if ``cfg`` is not the config that the checkpoint ``meta`` of ``run`` recorded
+    (checkpoints written before the record pass)."""
+    if "config_sha256" not in meta:
+        return
+    record = config_record(cfg)
+    if config_sha256(record) == meta["config_sha256"]:
+        return
+    recorded = meta.get("config")
+    changes = config_changes(recorded, record) if isinstance(recorded, dict) else ["(the recorded config is lost)"]
+    shown = ", ".join(changes[:8]) + (f" and {len(changes) - 8} more" if len(changes) > 8 else "")
+    raise ConfigChanged(
+        f"config.json of run {run} changed since its last checkpoint and does not match it: {shown}; resume with "
+        "--accept-config-change to train on the edited settings",
+        changes,
+    )
+
+
+def accept_config_change(run: Path, cfg: TrainConfig) -> list[str]:
+    """Record ``cfg`` as the config of the checkpoint of ``run`` (``usvnav train ... --resume RUN
+    --accept-config-change``: train on an edited ``config.json``); the changes accepted (none: nothing was
+    rewritten; a checkpoint without a recorded config gets one)."""
+    tensors, meta = read_checkpoint(run)
+    try:
+        check_config(run, meta, cfg)
+    except ConfigChanged as exc:
+        changes = exc.changes
+    else:
+        if "config_sha256" in meta:
+            return []
+        changes = []
+    record = config_record(cfg)
+    meta.update(config=record, config_sha256=config_sha256(record))
+    _write(run, tensors, meta)
+    return changes
 
 
 def read_checkpoint(run: Path) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
-    """The tensors and the metadata of a run's checkpoint; :class:`CheckpointError` if unusable."""
+    """The tensors and the metadata of a run's checkpoint, checked against its SHA-256 (if it records one) and
+    checked finite; :class:`CheckpointError` if unusable."""
     from safetensors import SafetensorError, safe_open
 
     path = Path(run) / FILENAME
@@ -99,13 +214,50 @@ def read_checkpoint(run: Path) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]
     try:
         with safe_open(str(path), framework="numpy") as f:
             raw_meta = (f.metadata() or {}).get("usvnav")
+            meta = json.loads(raw_meta) if raw_meta else None
+            if isinstance(meta, dict) and meta.get("format") == FORMAT:
+                _verify(path, meta)
             tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 - safe_open has no __iter__
-        meta = json.loads(raw_meta) if raw_meta else None
     except (SafetensorError, OSError, ValueError) as exc:
+        if isinstance(exc, CheckpointError):
+            raise
         raise CheckpointError(f"{path}: not a readable checkpoint ({exc})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not a {FORMAT} file")
+    bad = non_finite(tensors)
+    if bad is not None:
+        raise CheckpointError(
+            f"checkpoint {path} is corrupted: tensor {bad[0]!r} holds {bad[1]} NaN or infinite values"
+        )
     return tensors, meta
+
+
+def _verify(path: Path, meta: dict[str, Any]) -> None:
+    """:class:`CheckpointError` unless the file ``path`` hashes to the ``sha256`` of its metadata ``meta``
+    (computed with those 64 digits as zeros); a checkpoint written before the hash passes."""
+    if "sha256" not in meta:
+        return
+    corrupted = CheckpointError(
+        f"checkpoint {path} is corrupted: its SHA-256 does not match the one recorded in it (restore it from a "
+        "copy, or train the run again)"
+    )
+    recorded = meta["sha256"]
+    if not is_sha256(recorded):
+        raise corrupted
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        head = f.read(8)
+        header = f.read(int.from_bytes(head, "little"))
+        at = header.find(_ANCHOR)
+        if at < 0 or header[at + len(_ANCHOR) : at + len(_ANCHOR) + 64] != recorded.encode():
+            raise corrupted
+        at += len(_ANCHOR)
+        for part in (head, header[:at], _UNSEALED, header[at + 64 :]):
+            h.update(part)
+        for chunk in iter(lambda: f.read(1 << 22), b""):
+            h.update(chunk)
+    if h.hexdigest() != recorded:
+        raise corrupted
 
 
 def load_checkpoint(
@@ -114,10 +266,15 @@ def load_checkpoint(
     memory: ReplayMemory,
     core: BatchedCore,
     rngs: dict[str, np.random.Generator],
+    cfg: TrainConfig | None = None,
 ) -> Loaded:
-    """Restore a checkpoint into freshly built objects of the same config; mismatches are clear errors."""
+    """Restore a checkpoint into freshly built objects of the same config; mismatches are clear errors. With
+    ``cfg`` (the config to train on), a config other than the one the checkpoint recorded is
+    :class:`ConfigChanged`, before anything is restored."""
     tensors, meta = read_checkpoint(run)
     where = Path(run) / FILENAME
+    if cfg is not None:
+        check_config(Path(run), meta, cfg)
     try:
         agent.load_tensors(tensors)
         memory.load_state({k[len("replay.") :]: v for k, v in tensors.items() if k.startswith("replay.")})

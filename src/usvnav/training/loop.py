@@ -86,8 +86,10 @@ def train(
 ) -> TrainSummary:
     """Train a DQN policy and write the run directory (config, metrics, policy, checkpoint, summary).
 
-    ``resume=True`` continues the run in ``out_dir`` from its checkpoint (``cfg`` must be the run's config, with
-    at most a larger ``episodes`` budget). A checkpoint is written every ``checkpoint_every_s`` seconds, at the
+    ``resume=True`` continues the run in ``out_dir`` from its checkpoint (``cfg`` must be the config the
+    checkpoint recorded, with at most another ``episodes`` budget, else
+    :class:`usvnav.training.checkpoint.ConfigChanged`; :func:`usvnav.training.checkpoint.accept_config_change`
+    records an edited one). A checkpoint is written every ``checkpoint_every_s`` seconds, at the
     end, and on Ctrl-C or SIGTERM (then :class:`TrainingInterrupted` is raised). ``max_env_steps`` caps the run
     in env steps as well as episodes (benchmarks give learners equal budgets). ``tensorboard=True`` also logs
     the progress scalars to ``RUN/tensorboard`` (needs the ``tensorboard`` extra).
@@ -112,7 +114,7 @@ def _train_population(cfg: TrainConfig, out: Path, progress: bool, resume: bool,
     """``cfg.population`` members (:mod:`usvnav.training.population`), each trained by :func:`train` with the arguments
     ``each``, then the kept member's policy and metrics copied to the run directory, so that ``usvnav eval``, plots
     and exports read it as any run."""
-    from usvnav.io import atomic_write_bytes
+    from usvnav.io import atomic_write_bytes, atomic_write_files
     from usvnav.training import population as pop
 
     if resume:
@@ -141,8 +143,9 @@ def _train_population(cfg: TrainConfig, out: Path, progress: bool, resume: bool,
             raise TrainingInterrupted("training interrupted; every running member wrote its checkpoint", signum)
         best, ranked = pop.best_member(cfg, out, ranked_now)
         src = pop.member_dir(out, best.member)
-        for name in (runs.POLICY, runs.POLICY_META, runs.METRICS):
-            atomic_write_bytes(out / name, (src / name).read_bytes())
+        pair = (runs.POLICY, runs.POLICY_META)  # one unit: policy.json holds the SHA-256 of policy.safetensors
+        atomic_write_files({out / name: (src / name).read_bytes() for name in pair})
+        atomic_write_bytes(out / runs.METRICS, (src / runs.METRICS).read_bytes())
         summary = _population_summary(out, best, ranked, kept_wall=before + time.perf_counter() - t0)
         if stop.requested:
             raise TrainingInterrupted("training interrupted; every member had finished", stop.requested)
@@ -276,7 +279,7 @@ class Session:
             cfg.memory, self.core.obs_dim, n_masked, cfg.n_step, cfg.gamma, cfg.num_envs, action_dim=action_dim
         )
         if resume:
-            loaded = ckpt.load_checkpoint(out, self.agent, self.memory, self.core, self._rngs())
+            loaded = ckpt.load_checkpoint(out, self.agent, self.memory, self.core, self._rngs(), cfg)
             self.state, self.obs, self.evaluator.best_policy = loaded.state, loaded.obs, loaded.best_policy
             self.log = EpisodeLog(out / runs.METRICS, cfg.num_envs, self.state.episodes)
             self.log.ep_return[...], self.log.ep_len[...] = loaded.ep_return, loaded.ep_len
@@ -356,7 +359,7 @@ class Session:
         best = self.evaluator.best_policy
         ckpt.save_checkpoint(
             self.out, self.state, self.agent, self.memory, self.core, self._rngs(), obs,
-            self.log.ep_return, self.log.ep_len, best,
+            self.log.ep_return, self.log.ep_len, best, self.cfg,
         )  # fmt: skip
         policy = self.evaluator.kept_policy(self.agent, self.state)
         runs.save_policy(self.out, policy, self.cfg, self.agent, self.state.env_steps, self.state.episodes)

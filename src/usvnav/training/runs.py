@@ -4,11 +4,17 @@
 ``policy.safetensors`` + ``policy.json`` (the trained online network and its metadata), ``checkpoint.safetensors``
 (everything to resume, :mod:`usvnav.training.checkpoint`), ``summary.json``, and after evaluation ``eval.json`` and the
 figures. Nothing is pickled; every write is atomic.
+
+Integrity: ``policy.json`` holds the SHA-256 of ``policy.safetensors`` (``sha256``; the pair is written as one
+unit), checked whenever a policy is loaded, and every tensor loaded is checked finite; a file that fails either is
+refused in one line naming it (:class:`RunError`). Policies written before the hash (no ``sha256``) still load,
+their tensors checked finite.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from usvnav.io import atomic_write_bytes, atomic_write_json
+from usvnav.io import atomic_write_files, atomic_write_json, json_bytes
 from usvnav.learners.base import Learner, Policy
 from usvnav.training.config import TrainConfig
 
@@ -32,7 +38,28 @@ POLICY_FORMAT = "usvnav-policy-1"
 
 
 class RunError(ValueError):
-    """A run directory that cannot be used (missing or malformed files); one line naming the problem."""
+    """A run directory that cannot be used (missing, malformed or corrupted files); one line naming the problem."""
+
+
+def sha256_hex(data: bytes) -> str:
+    """The SHA-256 of ``data``, as 64 lowercase hex digits."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def is_sha256(value: Any) -> bool:
+    """Whether ``value`` is a SHA-256 as written in the metadata (64 lowercase hex digits)."""
+    return isinstance(value, str) and len(value) == 64 and all(c in "0123456789abcdef" for c in value)
+
+
+def non_finite(tensors: dict[str, NDArray[Any]]) -> tuple[str, int] | None:
+    """The first tensor (in name order) holding NaN or infinite values, and how many; None if all are finite."""
+    for name in sorted(tensors):
+        t = np.asarray(tensors[name])
+        if np.issubdtype(t.dtype, np.floating):
+            bad = int(t.size - np.count_nonzero(np.isfinite(t)))
+            if bad:
+                return name, bad
+    return None
 
 
 LOCK = ".lock"
@@ -132,23 +159,74 @@ def load_config(run_dir: str | Path) -> TrainConfig:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise RunError(f"{path}: not readable JSON ({exc})") from None
+    missing = missing_sections(data)
+    if missing:
+        raise RunError(
+            f"{path}: the {' and '.join(missing)} section{'s are' if len(missing) > 1 else ' is'} missing; a run's "
+            "config.json holds every setting of the run (restore it rather than let the defaults stand in)"
+        )
     try:
         return TrainConfig.from_json(data)
     except (ValueError, TypeError) as exc:
         raise RunError(f"{path}: {exc}") from None
 
 
-def read_policy_tensors(path: Path, what: str) -> dict[str, NDArray[np.float32]]:
-    """The tensors of a ``policy.safetensors`` (safetensors only, never pickle); :class:`RunError` if unusable."""
-    from safetensors import SafetensorError
-    from safetensors.numpy import load_file
+def missing_sections(data: Any) -> list[str]:
+    """The sections a ``config.json`` of the nested layout (``format`` given) lacks: ``env`` and its learner's
+    (``dqn``, or ``sac`` for ``"algo": "sac"``), which every such file has held; :meth:`TrainConfig.from_json`
+    would fill them with defaults, training or evaluating on other settings than the run's. The flat layout of
+    usvnav 0.1 has no sections (:func:`usvnav.training.config._migrate_flat`)."""
+    if not isinstance(data, dict) or "format" not in data:
+        return []
+    learner = "sac" if data.get("algo") == "sac" else "dqn"
+    return [name for name in ("env", learner) if name not in data]
 
+
+def read_policy_tensors(path: Path, what: str) -> dict[str, NDArray[np.float32]]:
+    """The tensors of a ``policy.safetensors`` (safetensors only, never pickle), checked against the SHA-256 its
+    ``policy.json`` records (if it records one) and checked finite; :class:`RunError` if unusable."""
+    from safetensors import SafetensorError
+    from safetensors.numpy import load
+
+    lead = "" if what == str(path) else f"{what}: "
     if not path.is_file():
         raise RunError(f"{what}: {path} not found")
     try:
-        return load_file(str(path))
+        data = path.read_bytes()
+    except OSError as exc:
+        raise RunError(f"{lead}{path}: not readable ({exc.strerror or exc})") from None
+    recorded = policy_sha256(path.with_name(POLICY_META), lead)
+    if recorded is not None and sha256_hex(data) != recorded:
+        raise RunError(
+            f"{lead}policy {path} is corrupted: its SHA-256 does not match {POLICY_META} "
+            "(restore both files from a copy, or train again)"
+        )
+    try:
+        tensors: dict[str, NDArray[np.float32]] = load(data)
     except (SafetensorError, OSError, ValueError) as exc:
         raise RunError(f"{what}: not a readable safetensors file ({exc})") from None
+    bad = non_finite(tensors)
+    if bad is not None:
+        raise RunError(f"{lead}policy {path} is corrupted: tensor {bad[0]!r} holds {bad[1]} NaN or infinite values")
+    return tensors
+
+
+def policy_sha256(meta_path: Path, lead: str = "") -> str | None:
+    """The SHA-256 of ``policy.safetensors`` that its ``policy.json`` records; None for a policy written before
+    the hash (or without its ``policy.json``). :class:`RunError` for a ``policy.json`` that is not readable."""
+    if not meta_path.is_file():
+        return None
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise RunError(f"{lead}{meta_path}: not readable JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise RunError(f"{lead}{meta_path}: must be a JSON object, got {type(meta).__name__}")
+    if "sha256" not in meta:
+        return None
+    if not is_sha256(meta["sha256"]):
+        raise RunError(f"{lead}{meta_path}: sha256 must be 64 lowercase hex digits, got {meta['sha256']!r}")
+    return str(meta["sha256"])
 
 
 def load_agent(run_dir: str | Path, cfg: TrainConfig) -> Learner:
@@ -220,7 +298,8 @@ def load_policy_into(agent: Any, path: Path, what: str) -> None:
 def save_policy(
     out: Path, tensors: dict[str, NDArray[np.float32]], cfg: TrainConfig, agent: Any, env_steps: int, episodes: int
 ) -> None:
-    """``policy.safetensors`` (the online network, torch ``nn.Sequential`` names) + ``policy.json``."""
+    """``policy.safetensors`` (the online network, torch ``nn.Sequential`` names) + ``policy.json`` (its metadata
+    and its SHA-256), written as one unit (:func:`usvnav.io.atomic_write_files`: both files or neither)."""
     from safetensors.numpy import save
 
     meta: dict[str, Any] = {
@@ -242,5 +321,4 @@ def save_policy(
     blob = save(
         {k: np.ascontiguousarray(v) for k, v in tensors.items()}, metadata={"usvnav": json.dumps(meta, sort_keys=True)}
     )
-    atomic_write_bytes(out / POLICY, blob)
-    atomic_write_json(out / POLICY_META, meta)
+    atomic_write_files({out / POLICY: blob, out / POLICY_META: json_bytes({**meta, "sha256": sha256_hex(blob)})})
