@@ -29,7 +29,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "usvnav"
 
 LAYERS: list[set[str]] = [
-    {"io", "validate", "stats", "registration"},
+    {"io", "validate", "stats", "registration", "schemas"},
     {"maps"},
     {"sea"},
     {"envs"},
