@@ -2,7 +2,8 @@
 
 The layers, lowest first (a module may import its own layer and those below, never one above):
 
-    io, validate, stats, registration   small shared helpers; the Gymnasium ids
+    io, validate, stats, registration,  small shared helpers; the Gymnasium ids; the JSON Schemas
+    schemas
     maps                                grids, files, generation, coastlines, geometry, geodesic, ray casting,
                                         procedural maps, missions
     sea                                 the paper's kinematics, vessel models, current fields
