@@ -1,15 +1,20 @@
 """``usvnav sweep`` on Ray: the grid, bad input, a local Ray that gives the serial runs' numbers bit for bit and
-skips finished trials, and a real two-node cluster on localhost that loses a worker mid-trial."""
+skips finished trials, a real two-node cluster on localhost that loses a worker mid-trial, trials larger than the
+cluster refused up front, and SIGINT / SIGTERM / SIGKILL that leave no Ray process behind."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
+import shlex
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -95,6 +100,53 @@ def test_a_sweep_file_is_the_flags_in_toml(tmp_path):
     assert merged == {"n_step": [5], "lr": [0.001], "hidden_size": [8]}  # the flag replaced the file's n-step
 
 
+def run_main(argv: list[str], capsys) -> tuple[int, list[str]]:
+    """``usvnav ARGV`` in this process: its exit status and the lines it wrote to stderr."""
+    from usvnav.cli import main
+
+    try:
+        rc = main(argv)
+    except SystemExit as e:
+        rc = int(e.code or 0)
+    return rc, [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+
+
+BAD_FILES = [
+    ("episodes = 9999999999999999", "episodes = 9999999999999999: must be a number of episodes from 1 to 100000000"),
+    ("episodes = 0", "episodes = 0: must be a number of episodes from 1"),
+    ("episodes = 5.5", "episodes = 5.5: must be an integer"),
+    ("episodes = true", "episodes = true: must be an integer"),
+    ('episodes = "5"', "episodes = '5': must be an integer"),
+    ("cpus_per_trial = 2000", "cpus_per_trial = 2000: must be a number of CPUs from 1 to 1024"),
+    ("retries = -1", "retries = -1: must be a number of retries from 0 to 100"),
+    ("checkpoint_every = 0", "checkpoint_every = 0: must be a positive number"),
+    ("checkpoint_every = inf", "checkpoint_every = inf: must be a number"),
+    ("checkpoint_every = nan", "checkpoint_every = nan: must be a number"),
+    ('checkpoint_every = "x"', "checkpoint_every = 'x': must be a number"),
+    ("scenarios = [1]", "scenarios must be a list of scenario names"),
+    ('seeds = "0-99999999999"', "more than 100,000 seeds"),
+    ("seeds = [-1]", "seeds must be non-negative integers"),
+    ("address = 5", "address = 5: must be text"),
+    ("bogus = 1", "unknown key(s) bogus; known: address, checkpoint_every"),
+    ("[set]\nlr = [[1]]", "set.lr: each value must be a number"),
+    ("[set]\nlr = [0.1, 0.1]", "--set lr: the value 0.1 is given twice"),
+]
+
+
+@pytest.mark.parametrize("line, expected", BAD_FILES, ids=[b for b, _ in BAD_FILES])
+def test_every_value_of_a_sweep_file_is_checked_as_its_flag(tmp_path, capsys, line, expected):
+    """The same validators as the flags (a flag caps --episodes at 1e8: so does the file), one line naming the file
+    and the key, exit 2, nothing written."""
+    f = tmp_path / "sweep.toml"
+    good = {"out": f'"{tmp_path / "sw"}"', "scenarios": '["fig10a"]', "seeds": '"0"'}
+    f.write_text("".join(f"{k} = {v}\n" for k, v in good.items() if not line.startswith(k)) + line + "\n")
+    rc, lines = run_main(["sweep", "--config", str(f)], capsys)
+    assert rc == 2 and len(lines) == 1 and expected in lines[0], lines
+    if "set" not in line and "seeds" not in line and "scenarios" not in line:
+        assert lines[0].startswith(f"usvnav: error: --config {f}: "), lines
+    assert not (tmp_path / "sw").exists()
+
+
 def test_iqm_and_its_interval():
     x = np.array([1.0, 2.0, 3.0, 4.0, 100.0, 5.0, 6.0, 7.0])  # the middle half: 3, 4, 5, 6
     assert iqm(x) == pytest.approx(4.5)
@@ -159,6 +211,47 @@ def test_a_local_sweep_gives_the_serial_runs_and_skips_what_finished(tmp_path):
         sweep(SweepConfig(("fig10a",), (1,)), out, progress=False)
 
 
+def _ray_env(temp: str) -> dict[str, str]:
+    """The environment of a sweep whose local Ray keeps its files (and so its processes' command lines) in
+    ``temp``: apart from any other Ray on the machine."""
+    return {**os.environ, "RAY_TMPDIR": temp, "RAY_USAGE_STATS_ENABLED": "0"}
+
+
+def test_a_trial_larger_than_the_local_cluster_is_refused_before_ray_starts(tmp_path):
+    """--cpus-per-trial beyond the local Ray's CPUs used to print "1 to run" and wait forever: one line, exit 2,
+    in seconds, Ray never started (nothing in its temp dir, no process of it), nothing written. The file's key
+    alike."""
+    cpus = max(64, (os.cpu_count() or 1) + 1)
+    temp = tempfile.mkdtemp(prefix="rt", dir="/tmp")
+    toml = tmp_path / "sweep.toml"
+    toml.write_text(f'scenarios = ["fig10a"]\nseeds = "0"\nepisodes = 5\ncpus_per_trial = {cpus}\n')
+    try:
+        for extra in (["--cpus-per-trial", str(cpus), "--scenarios", "fig10a", "--seeds", "0", "--episodes", "5"],
+                      ["--config", str(toml)]):  # fmt: skip
+            t0 = time.monotonic()
+            r = cli("sweep", "--out", str(tmp_path / "sw"), *extra, env=_ray_env(temp), timeout=60)
+            took = time.monotonic() - t0
+            lines = r.stderr.strip().splitlines()
+            assert r.returncode == 2 and len(lines) == 1, r.stderr
+            assert f"--cpus-per-trial {cpus} asks more than the {os.cpu_count()} CPUs of the local Ray" in lines[0]
+            assert took < 10, took
+            assert not os.listdir(temp) and not _processes_under(temp)
+            assert not (tmp_path / "sw").exists()
+    finally:
+        subprocess.run(["rm", "-rf", temp], check=False)
+
+
+def test_resources_are_checked_per_node():
+    from usvnav.experiments.sweep import check_resources
+
+    two = [{"CPU": 1.0}, {"CPU": 1.0}]
+    check_resources(SweepConfig(("fig10a",), (0,), cpus_per_trial=1), two, "the Ray cluster at x")
+    with pytest.raises(SweepError, match=r"--cpus-per-trial 3 asks more than the 2 CPUs of the Ray cluster at x$"):
+        check_resources(SweepConfig(("fig10a",), (0,), cpus_per_trial=3), two, "the Ray cluster at x")
+    with pytest.raises(SweepError, match="more than the 1 CPU of the largest node of the Ray cluster at x"):
+        check_resources(SweepConfig(("fig10a",), (0,), cpus_per_trial=2), two, "the Ray cluster at x")
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -190,7 +283,7 @@ def _processes_under(marker: str) -> list[int]:
     return sorted(out)
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def two_node_cluster():
     """``ray start --head`` and a second node, 1 CPU each, on localhost, in a temp dir of their own; afterwards
     exactly their processes are killed (``ray stop`` would stop every Ray on the machine)."""
@@ -248,6 +341,155 @@ def test_a_two_node_cluster_loses_a_worker_and_the_sweep_still_completes(tmp_pat
     for s in (0, 1):
         trial = out / "trials" / "fig10c" / "default" / f"seed{s}"
         assert (trial / "policy.safetensors").read_bytes() == serial_policy(tmp_path, "fig10c", s), s
+
+
+def test_a_trial_larger_than_every_node_of_a_cluster_is_refused(tmp_path, two_node_cluster):
+    """Two nodes of 1 CPU: a trial of 2 CPUs fits the cluster's sum but no node (Ray would wait forever), 3 fits
+    neither; each refused in one line, exit 2, before anything is written, the cluster left running."""
+    for cpus, expected in (("2", "asks more than the 1 CPU of the largest node of the Ray cluster at"),
+                           ("3", "asks more than the 2 CPUs of the Ray cluster at")):  # fmt: skip
+        r = cli("sweep", "--out", str(tmp_path / "sw"), "--scenarios", "fig10a", "--seeds", "0", "--address",
+                two_node_cluster, "--cpus-per-trial", cpus, "--quiet", timeout=120)  # fmt: skip
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and expected in lines[-1] and "Traceback" not in r.stderr, r.stderr
+        assert not (tmp_path / "sw").exists()
+    ray_bin = str(BIN / "ray")
+    status = subprocess.run([ray_bin, "status", "--address", two_node_cluster], capture_output=True, text=True,
+                            timeout=120)  # fmt: skip
+    assert status.returncode == 0, status.stderr
+
+
+def _descendants(root: int) -> set[tuple[int, str]]:
+    """Every descendant of ``root`` as (pid, start time): a pid reused later is not mistaken for one of them."""
+    kids: dict[int, list[tuple[int, str]]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except (OSError, IndexError):
+                continue
+            kids.setdefault(int(fields[1]), []).append((int(entry.name), fields[19]))
+    out: set[tuple[int, str]] = set()
+    todo = [root]
+    while todo:
+        for child in kids.get(todo.pop(), []):
+            out.add(child)
+            todo.append(child[0])
+    return out
+
+
+def _still_running(procs: set[tuple[int, str]]) -> list[str]:
+    """Those of ``procs`` still running (a zombie is not), with their command lines."""
+    left = []
+    for pid, started in procs:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except (OSError, IndexError):
+            continue
+        if fields[19] == started and fields[0] != "Z":
+            left.append(f"{pid} {cmd[:80]}")
+    return left
+
+
+def _kill_left(procs: set[tuple[int, str]]) -> None:
+    """SIGKILL those of ``procs`` still running (a test that failed must not leave them to the next)."""
+    for line in _still_running(procs):
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(int(line.split()[0]), signal.SIGKILL)
+
+
+def _wait_gone(procs: set[tuple[int, str]], timeout: float) -> list[str]:
+    deadline = time.monotonic() + timeout
+    while (left := _still_running(procs)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return left
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_stops_the_sweep_and_leaves_no_ray_process(tmp_path, sig, code):
+    """A trial that trains long on a local Ray; once it runs, the signal: the trials are stopped, Ray shut down
+    with every process of it (raylet, GCS, agents, workers) gone, one line on stderr with the command that
+    resumes, exit 128 + the signal. Every wait is bounded."""
+    from usvnav.cli import build_parser
+
+    out = tmp_path / "sw"
+    temp = tempfile.mkdtemp(prefix="rt", dir="/tmp")
+    argv = ["sweep", "--out", str(out), "--scenarios", "fig10a", "--seeds", "0", "--episodes", "100000", "--set",
+            "solved_evals=0", "--quiet"]  # fmt: skip
+    proc = subprocess.Popen([sys.executable, "-m", "usvnav.cli", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=_ray_env(temp))  # fmt: skip
+    said: list[str] = []
+    reader = threading.Thread(target=lambda: said.extend(proc.stdout), daemon=True)  # type: ignore[arg-type]
+    reader.start()
+    trial = out / "trials" / "fig10a" / "solved_evals=0" / "seed0"
+    seen: set[tuple[int, str]] = set()
+    try:
+        deadline = time.monotonic() + 180
+        while proc.poll() is None and time.monotonic() < deadline:
+            seen |= _descendants(proc.pid)
+            if any("submitted" in ln for ln in said) and trial_pid(trial) is not None:
+                break  # the trial's worker has started it
+            time.sleep(0.1)
+        assert proc.poll() is None and trial_pid(trial) is not None, f"the trial never ran: {said}"
+        time.sleep(1.0)
+        seen |= _descendants(proc.pid)
+        assert any(pid == trial_pid(trial) for pid, _ in seen)  # the worker is among the processes watched
+        proc.send_signal(sig)
+        deadline = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < deadline:
+            seen |= _descendants(proc.pid)
+            time.sleep(0.1)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=30)
+        _kill_left(seen)
+        subprocess.run(["rm", "-rf", temp], check=False)
+    assert proc.returncode == code, stderr
+    lines = stderr.strip().splitlines()
+    name = signal.Signals(sig).name
+    assert "Traceback" not in stderr and lines[-1].startswith(f"usvnav: {name}: sweep stopped, 0 of 1 trials"), stderr
+    resume = lines[-1].split("resume with: ", 1)[1]
+    assert shlex.split(resume) == ["usvnav", *argv]  # the same sweep again: what finished is kept
+    assert build_parser("sweep").parse_args(shlex.split(resume)[1:]) == build_parser("sweep").parse_args(argv)
+    assert len(seen) >= 4 and not _wait_gone(seen, 2.0), _still_running(seen)
+    assert not (out / "summary.md").exists() and (out / "sweep.json").is_file()
+
+
+def test_a_driver_killed_with_sigkill_leaves_no_process_it_started(tmp_path):
+    """SIGKILL cannot be handled: the sweep's watchdog kills what the driver started. Here a stand-in for Ray's
+    agents: a grandchild that ignores SIGTERM and outlives its parent (reparented, as the agents are when the raylet
+    dies with the driver)."""
+    stand_in = "import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); time.sleep(600)"
+    parent = (f"import subprocess, sys, time; p = subprocess.Popen([sys.executable, '-c', {stand_in!r}]); "
+              "print(p.pid, flush=True); time.sleep(2)")  # fmt: skip
+    script = tmp_path / "driver.py"
+    script.write_text(
+        "import subprocess, sys, time\n"
+        "from usvnav.experiments.sweep import _Reaper\n"
+        "with _Reaper(True):\n"
+        f"    subprocess.run([sys.executable, '-c', {parent!r}])\n"
+        "    print('ready', flush=True)\n"
+        "    time.sleep(600)\n"
+    )
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    seen: set[tuple[int, str]] = set()
+    try:
+        assert proc.stdout is not None
+        pid = int(proc.stdout.readline())
+        seen = {(pid, Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19])}
+        assert proc.stdout.readline().strip() == "ready"
+        assert _still_running(seen) and pid not in {p for p, _ in _descendants(proc.pid)}  # reparented
+        proc.kill()
+        proc.wait(timeout=30)
+        assert not _wait_gone(seen, 5.0), _still_running(seen)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        _kill_left(seen)
 
 
 def test_a_running_trial_is_one_line_read_off_its_metrics(tmp_path):

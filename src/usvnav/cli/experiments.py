@@ -4,6 +4,10 @@
 from __future__ import annotations
 
 import argparse
+import math
+import shlex
+import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -25,9 +29,11 @@ def add_bench_parser(sub: Any) -> None:
     bn.add_argument(
         "--policy", type=Path, metavar="RUN", help="generalist run directory (rl; default: the shipped one)"
     )
-    bn.add_argument("--maps", nargs="*", default=None, help="more harbour maps (names or files) for 'harbours'")
+    bn.add_argument("--maps", nargs="*", default=None, help="more harbour maps (names or files) for 'harbours' "
+                    "(the other suites run fixed maps and refuse it)")  # fmt: skip
     bn.add_argument("--seed", type=seed, default=0, help="seed of the mission set (default 0)")
-    bn.add_argument("--out", type=Path, required=True, help="folder for results.json and RESULTS.md")
+    bn.add_argument("--out", type=Path, required=True, help="folder for results.json, RESULTS.md and bench.png "
+                    "(checked before the bench runs)")  # fmt: skip
     bn.add_argument("--current", metavar="SPEC", help=f"sail every plan in this current ({CURRENT_SPECS}), judged "
                     "against time-optimal")  # fmt: skip
     bn.add_argument("--wind", metavar="SPEED,DIR", help="with it this wind (m/s, degrees it blows from): leeway")
@@ -38,20 +44,48 @@ def add_bench_parser(sub: Any) -> None:
 
 
 def run_bench(args: argparse.Namespace) -> int:
-    from usvnav.experiments.bench import CALM_METHODS, METHODS, SEA_METHODS, Sea, bench
+    from usvnav.experiments.bench import CALM_METHODS, MAPS_SUITES, SEA_METHODS, Sea, bench, check_out
 
     sea = Sea(args.current, args.wind, args.vessel)
     default = SEA_METHODS if sea.active else CALM_METHODS
-    methods = [m.strip() for m in (args.methods or ",".join(default)).split(",") if m.strip()]
-    unknown = sorted(set(methods) - set(METHODS))
-    if unknown:
-        raise CliError(f"unknown method(s) {unknown}; known: {', '.join(METHODS)}")
+    methods = bench_methods(args.methods, default)
+    if args.maps is not None and args.suite not in MAPS_SUITES:
+        raise CliError(f"--maps: bench {args.suite} runs its own fixed maps; --maps adds maps to the "
+                       f"{' and '.join(MAPS_SUITES)} suite only")  # fmt: skip
     if args.clearance_m and sea.active:
         raise CliError("--clearance-m with --current is not built yet: a margin bench is in calm water")
+    check_out(args.out)
     summary = bench(args.suite, args.n, methods, args.policy, args.out, args.seed, args.maps, sea=sea,
                     clearance_m=args.clearance_m)  # fmt: skip
     print((args.out / "RESULTS.md").read_text().rstrip())
     return 0 if summary else 1
+
+
+def bench_methods(text: str | None, default: tuple[str, ...]) -> list[str]:
+    """``--methods`` as a list, each once, in the order given; none, or an unknown one, is one line."""
+    from usvnav.experiments.bench import METHODS
+
+    if text is None:
+        return list(default)
+    methods = list(dict.fromkeys(m.strip() for m in text.split(",") if m.strip()))
+    if not methods:
+        raise CliError(f"--methods {text!r} names no method; give one or more of {', '.join(METHODS)}")
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise CliError(f"--methods: unknown method(s) {', '.join(unknown)}; known: {', '.join(METHODS)}")
+    return methods
+
+
+SWEEP_NUMBERS: dict[str, tuple[str, type, Callable[[str], Any], str]] = {
+    "episodes": ("--episodes", int, bounded_int(1, 100_000_000, "a number of episodes"), "episode budget of every "
+                 "trial"),
+    "cpus_per_trial": ("--cpus-per-trial", int, bounded_int(1, 1024, "a number of CPUs"), "CPUs per trial (1)"),
+    "retries": ("--retries", int, bounded_int(0, 100, "a number of retries"), "reruns of a dead worker (3)"),
+    "checkpoint_every": ("--checkpoint-every", float, positive_float, "checkpoint interval of every trial: what a "
+                         "retried trial loses at most (default 60)"),
+}  # fmt: skip
+"""The numeric sweep options: key (of a ``--config`` file, and argparse dest) -> flag, type, the validator of the
+flag, which checks the file's value too, and the help."""
 
 
 def add_sweep_parser(sub: Any) -> None:
@@ -61,18 +95,10 @@ def add_sweep_parser(sub: Any) -> None:
     sw.add_argument("--scenarios", help="comma-separated paper scenarios (default fig10a,fig10b,fig10c,fig10d)")
     sw.add_argument("--seeds", help="seeds: 0-9, 0,3,7 or 0-2,10 (default 0-9)")
     sw.add_argument("--set", action="append", metavar="KEY=V1,V2", help="sweep a setting over values (repeatable)")
-    sw.add_argument(
-        "--episodes", type=bounded_int(1, 100_000_000, "a number of episodes"), help="episode budget of every trial"
-    )
     sw.add_argument("--address", help="a running Ray cluster: auto or HOST:PORT (default: a local Ray for the sweep)")
-    sw.add_argument("--cpus-per-trial", type=bounded_int(1, 1024, "a number of CPUs"), help="CPUs per trial (1)")
-    sw.add_argument("--retries", type=bounded_int(0, 100, "a number of retries"), help="reruns of a dead worker (3)")
-    sw.add_argument(
-        "--checkpoint-every",
-        type=positive_float,
-        metavar="SECONDS",
-        help="checkpoint interval of every trial: what a retried trial loses at most (default 60)",
-    )
+    for key, (flag, _, parse, text) in SWEEP_NUMBERS.items():
+        metavar = {"metavar": "SECONDS"} if key == "checkpoint_every" else {}
+        sw.add_argument(flag, dest=key, type=parse, help=text, **metavar)
     sw.add_argument("--quiet", action="store_true", help="no progress display")
 
 
@@ -80,23 +106,87 @@ SWEEP_KEYS = ("scenarios", "seeds", "episodes", "cpus_per_trial", "retries", "ch
 """The sweep options a ``--config`` file may also set (the flag wins)."""
 
 
+def check_sweep_file(path: Path, spec: dict[str, Any]) -> None:
+    """Every value of a sweep file checked as its flag is (numbers by the flag's own validator), one line naming
+    the file and the key otherwise; an unknown key too."""
+    from usvnav.experiments.sweep import MAPPING_KEYS
+
+    where = f"--config {path}"
+    known = sorted({*MAPPING_KEYS, "out", "address"})
+    unknown = sorted(set(spec) - set(known))
+    if unknown:
+        raise CliError(f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(known)}")
+    for key, (flag, kind, parse, _) in SWEEP_NUMBERS.items():
+        if key not in spec:
+            continue
+        v = spec[key]
+        numeric = int | float if kind is float else int
+        if isinstance(v, bool) or not isinstance(v, numeric) or (isinstance(v, float) and not math.isfinite(v)):
+            raise CliError(f"{where}: {key} = {_toml(v)}: must be {'a number' if kind is float else 'an integer'}"
+                           f" (as {flag})")  # fmt: skip
+        try:
+            parse(repr(v) if isinstance(v, float) else str(v))
+        except argparse.ArgumentTypeError as exc:
+            raise CliError(f"{where}: {key} = {_toml(v)}: {str(exc).split(', got ')[0]} (as {flag})") from None
+    for key in ("out", "address"):
+        if key in spec and (not isinstance(spec[key], str) or not spec[key].strip()):
+            raise CliError(f'{where}: {key} = {_toml(spec[key])}: must be text (as --{key}), e.g. {key} = "..."')
+
+
+def _toml(v: Any) -> str:
+    text = repr(v) if not isinstance(v, bool) else str(v).lower()
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def resume_command(args: argparse.Namespace) -> str:
+    """The command that resumes the sweep of ``args``: the same command (a sweep run again skips what finished)."""
+    words = ["usvnav", "sweep"]
+    if args.config is not None:
+        words += ["--config", str(args.config)]
+    if args.out is not None:
+        words += ["--out", str(args.out)]
+    for flag, key in (("--scenarios", "scenarios"), ("--seeds", "seeds"), ("--address", "address")):
+        if vars(args)[key] is not None:
+            words += [flag, vars(args)[key]]
+    for key, (flag, *_) in SWEEP_NUMBERS.items():
+        if vars(args)[key] is not None:
+            words += [flag, f"{vars(args)[key]:g}" if isinstance(vars(args)[key], float) else str(vars(args)[key])]
+    for setting in args.set or []:
+        words += ["--set", setting]
+    if args.quiet:
+        words.append("--quiet")
+    return shlex.join(words)
+
+
 def run_sweep(args: argparse.Namespace) -> int:
-    from usvnav.experiments.sweep import SweepConfig, merge_settings, read_sweep_file, sweep
+    from usvnav.experiments.sweep import SweepConfig, SweepInterrupted, merge_settings, read_sweep_file, sweep
 
     spec = read_sweep_file(args.config) if args.config else {}
-    out = args.out or (Path(spec.pop("out")) if isinstance(spec.get("out"), str) else None)
-    address = args.address or spec.pop("address", None)
+    if args.config:
+        check_sweep_file(args.config, spec)
+    out = args.out or (Path(spec["out"]) if "out" in spec else None)
+    address = args.address or spec.get("address")
     spec.pop("out", None)
+    spec.pop("address", None)
     if out is None:
         raise CliError('--out SWEEP is required (or out = "..." in the --config file)')
     spec.update({key: vars(args)[key] for key in SWEEP_KEYS if vars(args)[key] is not None})
     if args.set:
         spec["set"] = merge_settings(spec.get("set", {}), args.set)
     config = SweepConfig.from_mapping(spec, f"--config {args.config}" if args.config else "sweep")
+
+    def log(msg: str) -> None:
+        print(msg, flush=True)
+
     try:
-        rows = sweep(config, out, address, progress=not args.quiet)
+        rows = sweep(config, out, address, progress=not args.quiet, log=log)
     except ConnectionError as exc:
         raise CliError(f"--address {address}: cannot reach a Ray cluster ({exc})") from None
+    except SweepInterrupted as stop:
+        print(f"usvnav: {stop.signal_name}: sweep stopped, {stop.finished} of {stop.total} trials finished (the "
+              f"others resume from their last checkpoints); resume with: {resume_command(args)}",
+              file=sys.stderr, flush=True)  # fmt: skip
+        return stop.exit_code
     print((out / "summary.md").read_text().rstrip())
     print(f"{len(rows)} trials: {out}/results.csv, {out}/summary.md, {out}/profiles.png")
     return 0
@@ -126,7 +216,16 @@ def run_reproduce(args: argparse.Namespace) -> int:
         print(f"[reproduce] {msg}", flush=True)
 
     if args.seeds:
-        report = reproduce_over_seeds(args.out, args.seeds, full=args.full, address=args.address, log=log)
+        from usvnav.experiments.sweep import SweepInterrupted
+
+        try:
+            report = reproduce_over_seeds(args.out, args.seeds, full=args.full, address=args.address, log=log)
+        except SweepInterrupted as stop:
+            words = ["usvnav", "reproduce", "--full" if args.full else "--quick", "--out", str(args.out), "--seeds",
+                     str(args.seeds), *(["--address", args.address] if args.address else [])]  # fmt: skip
+            print(f"usvnav: {stop.signal_name}: reproduce stopped, {stop.finished} of {stop.total} trials of its "
+                  f"sweep finished; resume with: {shlex.join(words)}", file=sys.stderr, flush=True)  # fmt: skip
+            return stop.exit_code
     elif args.address:
         raise CliError("--address needs --seeds N (one seed trains in this process)")
     else:

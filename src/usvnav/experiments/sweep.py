@@ -9,16 +9,30 @@ for the sweep, or on a running cluster (``address``); on a cluster ``SWEEP`` mus
 sees. The driver writes ``SWEEP/sweep.json`` (the sweep and its trials), ``SWEEP/results.csv`` (a row per
 finished trial, rewritten atomically after each) and, at the end, ``SWEEP/summary.md`` with
 ``SWEEP/profiles.png`` (see :func:`summarise`).
+
+Before anything is submitted, a trial's resources (``cpus_per_trial``) are checked against the cluster: the CPUs the
+local Ray will be started with (``os.cpu_count()``), or each node of the running cluster (a trial runs on one node);
+a trial no node can hold is refused (:class:`SweepError`) instead of waiting forever. No Ray process outlives
+:func:`sweep`: a local Ray started for the sweep is shut down on every exit, and whatever of it is still alive a few
+seconds later is killed. SIGINT and SIGTERM during the trials stop them (their workers are cancelled), shut Ray down
+and raise :class:`SweepInterrupted`; running the same sweep again resumes it (finished trials are kept, the others
+resume from their last checkpoints).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import itertools
 import json
+import math
 import os
-from collections.abc import Callable, Iterable
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from usvnav.experiments.scenarios import SCENARIOS, scenario_config
-from usvnav.io import atomic_write_bytes, atomic_write_json
+from usvnav.io import atomic_write_bytes, atomic_write_json, writable
 from usvnav.stats import iqm, iqm_interval, wilson_interval
 from usvnav.training import runs
 
@@ -52,8 +66,26 @@ COLUMNS = (
 )
 
 
+MAPPING_KEYS = ("scenarios", "seeds", "set", "episodes", "cpus_per_trial", "retries", "checkpoint_every")
+"""The keys of :meth:`SweepConfig.from_mapping` (a sweep file has ``out`` and ``address`` too)."""
+MAX_TRIALS = 100_000
+"""The most trials a sweep may have (more is a typo: ``--seeds 0-9999999999``, or a grid of too many values)."""
+
+
 class SweepError(ValueError):
-    """A sweep that cannot start: bad specification, no Ray, a folder holding another sweep."""
+    """A sweep that cannot start: bad specification, no Ray, a folder holding another sweep, a trial larger than
+    the cluster's nodes."""
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM stopped a sweep: its trials were stopped and Ray shut down; the same sweep run again
+    resumes it. ``exit_code`` is the shell's 128 + the signal's number (130, 143)."""
+
+    def __init__(self, signum: int, finished: int, total: int) -> None:
+        super().__init__(signum, finished, total)
+        self.signum, self.finished, self.total = signum, finished, total
+        self.signal_name = signal.Signals(signum).name
+        self.exit_code = 128 + signum
 
 
 @dataclass(frozen=True)
@@ -82,19 +114,29 @@ class SweepConfig:
             raise SweepError(f"unknown scenario(s) {', '.join(unknown)}; known: {', '.join(SCENARIOS)}")
         if self.cpus_per_trial < 1 or self.retries < 0 or not self.checkpoint_every_s > 0:
             raise SweepError("--cpus-per-trial must be at least 1, --retries at least 0, checkpoints every > 0 s")
+        for key, values in self.grid:
+            labels = [str(v) for v in values]
+            twice = next((v for v in labels if labels.count(v) > 1), None)
+            if twice is not None:  # two trials of one run directory
+                raise SweepError(f"--set {key.replace('_', '-')}: the value {twice} is given twice")
+        n = len(self.scenarios) * len(self.seeds) * math.prod(len(values) for _, values in self.grid)
+        if n > MAX_TRIALS:
+            raise SweepError(f"a sweep of {n:,} trials (scenarios x settings x seeds); at most {MAX_TRIALS:,}")
 
     @classmethod
     def from_mapping(cls, spec: dict[str, Any], where: str = "sweep") -> SweepConfig:
         """A sweep from plain values, as a TOML sweep file or the command line gives them: ``scenarios`` (list or
         comma-separated), ``seeds`` (list, or text as :func:`parse_seeds` reads), ``set`` (setting -> list of
         values), ``episodes``, ``cpus_per_trial``, ``retries``, ``checkpoint_every``; the rest default."""
-        known = {"scenarios", "seeds", "set", "episodes", "cpus_per_trial", "retries", "checkpoint_every"}
+        known = set(MAPPING_KEYS)
         unknown = sorted(set(spec) - known)
         if unknown:
             raise SweepError(f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
         kw: dict[str, Any] = {}
         if "scenarios" in spec:
             sc = spec["scenarios"]
+            if not isinstance(sc, str) and not (isinstance(sc, list) and all(isinstance(v, str) for v in sc)):
+                raise SweepError(f"{where}: scenarios must be a list of scenario names or text such as fig10a,fig10c")
             kw["scenarios"] = tuple(v.strip() for v in (sc.split(",") if isinstance(sc, str) else sc) if v.strip())
         if "seeds" in spec:
             seeds = spec["seeds"]
@@ -108,6 +150,9 @@ class SweepConfig:
             grid = spec["set"]
             if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
                 raise SweepError(f"{where}: set must map each setting to a list of values")
+            nested = [k for k, v in grid.items() if any(isinstance(x, list | dict) for x in v)]
+            if nested:
+                raise SweepError(f"{where}: set.{nested[0]}: each value must be a number, true/false or text")
             kw["grid"] = tuple((k.replace("-", "_"), tuple(v)) for k, v in grid.items())
         for key, name in (("episodes", "episodes"), ("cpus_per_trial", "cpus_per_trial"), ("retries", "retries")):
             if key in spec:
@@ -115,7 +160,10 @@ class SweepConfig:
                     raise SweepError(f"{where}: {key} must be an integer")
                 kw[name] = spec[key]
         if "checkpoint_every" in spec:
-            kw["checkpoint_every_s"] = float(spec["checkpoint_every"])
+            every = spec["checkpoint_every"]
+            if isinstance(every, bool) or not isinstance(every, int | float) or not math.isfinite(every):
+                raise SweepError(f"{where}: checkpoint_every must be a number of seconds")
+            kw["checkpoint_every_s"] = float(every)
         return cls(**kw)
 
     def trials(self) -> list[Trial]:
@@ -173,8 +221,13 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     try:
         for part in text.split(","):
             lo, _, hi = part.strip().partition("-")
-            out += range(int(lo), int(hi or lo) + 1)
-    except ValueError:
+            seeds = range(int(lo), int(hi or lo) + 1)
+            if len(out) + len(seeds) > MAX_TRIALS:
+                raise SweepError(f"--seeds {text!r}: more than {MAX_TRIALS:,} seeds")
+            out += seeds
+    except ValueError as exc:
+        if isinstance(exc, SweepError):
+            raise
         raise SweepError(f"--seeds {text!r}: give seeds as 0-9, 0,3,7 or 0-2,10") from None
     if not out or min(out) < 0:
         raise SweepError(f"--seeds {text!r}: give seeds as 0-9, 0,3,7 or 0-2,10 (non-negative)")
@@ -276,7 +329,10 @@ def sweep(
     progress: bool = True,
     log: Callable[[str], None] = print,
 ) -> list[dict[str, Any]]:
-    """Run every trial of ``config`` not finished yet on Ray; returns all rows (``out/results.csv``)."""
+    """Run every trial of ``config`` not finished yet on Ray; returns all rows (``out/results.csv``).
+
+    Raises :class:`SweepError` before anything runs for a sweep that cannot (a trial no node of the cluster can
+    hold, say), and :class:`SweepInterrupted` when SIGINT or SIGTERM stopped it (see the module docstring)."""
     try:
         import ray
     except ImportError:
@@ -287,7 +343,7 @@ def sweep(
             t.config()
         except ValueError as exc:
             raise SweepError(f"{t.scenario} with {t.label}: {exc}") from None
-    _claim(out, config)
+    _claim(out, config, write=False)
     from usvnav.experiments.runner import is_finished
 
     rows: dict[Trial, dict[str, Any]] = {}
@@ -298,33 +354,323 @@ def sweep(
             rows[t] = result_row(t, run, json.loads((run / runs.EVAL).read_text()))
         else:
             todo.append(t)
+    started = bool(todo) and not ray.is_initialized()
+    if started and address is None:  # before Ray starts: what the local Ray will have
+        check_resources(config, [{"CPU": float(os.cpu_count() or 1)}], "the local Ray cluster")
     log(f"sweep: {len(trials)} trials, {len(trials) - len(todo)} finished earlier, {len(todo)} to run")
     if todo:
-        started = not ray.is_initialized()
-        if started:
-            _init_ray(ray, address, log)
-        try:
-            _run_trials(ray, config, out, trials, todo, rows, progress)
-        finally:
-            if started:
-                ray.shutdown()
+        _run_on_ray(ray, config, out, trials, todo, rows, address, started, progress, log)
+    else:
+        _claim(out, config)
     ordered = _ordered(rows, trials)
     write_results(out, ordered)
     summarise(ordered, out)
     return ordered
 
 
+def _run_on_ray(
+    ray: Any,
+    config: SweepConfig,
+    out: Path,
+    trials: list[Trial],
+    todo: list[Trial],
+    rows: dict[Trial, dict[str, Any]],
+    address: str | None,
+    started: bool,
+    progress: bool,
+    log: Callable[[str], None],
+) -> None:
+    """The trials of ``todo`` on Ray: a local Ray started (``started``, ``address`` None) or the cluster at
+    ``address`` joined, its resources checked, the trials run under :class:`_StopOnSignals`, and whatever this
+    started shut down on every way out (a local Ray also watched by :class:`_Reaper`)."""
+    stop = _StopOnSignals()
+    try:
+        with stop, _Reaper(started and address is None) as reaper:
+            since = time.time()
+            try:
+                if started:
+                    _init_ray(ray, address, log)
+                    stop.install()  # over any handler ray.init installed
+                    stop.check()  # a signal that came while Ray started
+                if not started or address is not None:
+                    where = f"the Ray cluster at {address}" if address else "the running Ray cluster"
+                    check_resources(config, _node_resources(ray), where)
+                _claim(out, config)
+                _run_trials(ray, config, out, trials, todo, rows, progress, log, stop.check)
+            finally:
+                stop.defer()  # a signal from here on waits for the clean-up
+                if started:
+                    _shutdown(ray, since if address is None else None, reaper.pid)
+                reaper.done()
+    except BaseException as exc:
+        signum = exc.signum if isinstance(exc, _Signalled) else stop.signum
+        if signum is None:
+            raise
+        raise SweepInterrupted(signum, len(rows), len(trials)) from None
+
+
+def check_resources(config: SweepConfig, nodes: list[dict[str, float]], where: str) -> None:
+    """Refuse a trial that asks more of a resource than the cluster has, or than its largest node has (a trial
+    runs on one node): Ray would wait for it forever. ``nodes``: each node's resources, Ray's names (``CPU``)."""
+    asked = {"CPU": ("--cpus-per-trial", config.cpus_per_trial, "CPU")}
+    for name, (flag, amount, unit) in asked.items():
+        have = [float(n.get(name, 0.0)) for n in nodes]
+        total, largest = sum(have), max(have, default=0.0)
+        if amount > total:
+            raise SweepError(f"{flag} {amount:g} asks more than the {_count(total, unit)} of {where}")
+        if amount > largest:
+            raise SweepError(
+                f"{flag} {amount:g} asks more than the {_count(largest, unit)} of the largest node of {where} "
+                f"({_count(total, unit)} over {len(have)} nodes; a trial runs on one node)"
+            )
+
+
+def _count(n: float, unit: str) -> str:
+    return f"{n:g} {unit}" + ("" if n == 1 else "s")
+
+
+def _node_resources(ray: Any) -> list[dict[str, float]]:
+    """The resources of each live node of the cluster Ray is connected to."""
+    nodes = [dict(n.get("Resources", {})) for n in ray.nodes() if n.get("Alive", n.get("alive", True))]
+    return nodes or [dict(ray.cluster_resources())]
+
+
+class _Signalled(BaseException):
+    """Raised in the main thread by :class:`_StopOnSignals` (a BaseException: no ``except Exception`` eats it)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+class _StopOnSignals:
+    """SIGINT and SIGTERM stop a sweep by an exception in the main thread, :class:`_Signalled`, raised where it is
+    safe: the handler records the signal and :meth:`check` raises it, called between Ray's calls (an exception
+    raised inside one, from Ray's own signal check, leaves the core worker broken: a SystemError, or a crash at
+    exit). A second signal before that raises at once (Ray hangs, say, connecting to a cluster). After
+    :meth:`defer` (the clean-up) signals are only recorded, and raised once the block ends if nothing else is. The
+    first signal is :attr:`signum`; the previous handlers come back at the end. Off the main thread (no signal
+    handlers there) this does nothing."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self._active = threading.current_thread() is threading.main_thread()
+        self._previous: dict[int, Any] = {}
+        self._deferred = False
+        self._raised = False
+        self.signum: int | None = None
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        if self.signum is None:
+            self.signum = signum
+        elif not self._deferred and not self._raised:
+            self._raised = True
+            raise _Signalled(self.signum)
+
+    def install(self) -> None:
+        if self._active:
+            for s in self.SIGNALS:
+                signal.signal(s, self._handler)
+
+    def check(self) -> None:
+        """Raise :class:`_Signalled` if a signal came (and the clean-up has not begun)."""
+        if self.signum is not None and not self._deferred and not self._raised:
+            self._raised = True
+            raise _Signalled(self.signum)
+
+    def defer(self) -> None:
+        self._deferred = True
+
+    def __enter__(self) -> _StopOnSignals:
+        if self._active:
+            self._previous = {s: signal.getsignal(s) for s in self.SIGNALS}
+            self.install()
+        return self
+
+    def __exit__(self, kind: Any, exc: Any, tb: Any) -> None:
+        for s, handler in self._previous.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+        if self.signum is not None and kind is None:
+            raise _Signalled(self.signum)  # it came during the clean-up of a sweep that ended
+
+
+REAPER = r"""
+import os, select, signal, sys, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C reaches the whole process group: the driver handles it
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
+parent, me = int(sys.argv[1]), os.getpid()
+def stat(pid):
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return fields[0], int(fields[1]), fields[19]  # state, parent, start time
+start = stat(me)[2]
+seen = {}
+while True:
+    kids = {}
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            try:
+                state, ppid, started = stat(int(name))
+            except (OSError, IndexError, ValueError):
+                continue
+            kids.setdefault(ppid, []).append((int(name), started))
+    todo = [parent]
+    while todo:
+        for pid, started in kids.get(todo.pop(), []):
+            if pid != me and int(started) >= int(start) and pid not in seen:
+                seen[pid] = started
+                todo.append(pid)
+            elif pid in seen:
+                todo.append(pid)
+    ready, _, _ = select.select([0], [], [], 0.5)
+    if ready:
+        data = os.read(0, 64)
+        if data:
+            sys.exit(0)  # the driver shut its Ray down itself
+        break  # the driver is gone without: kill what it started
+for pid, started in seen.items():
+    try:
+        if stat(pid)[2] == started:
+            os.kill(pid, signal.SIGKILL)
+    except (OSError, IndexError, ValueError):
+        pass
+"""
+"""The watchdog of a local Ray: records the driver's descendants started after it (every 0.5 s) and, if the driver
+dies without saying it shut Ray down (SIGKILL, a crash), kills them."""
+
+
+class _Reaper:
+    """:data:`REAPER` in a process of its own while a local Ray runs (Linux, where ``/proc`` is): no Ray process
+    outlives even a driver killed with SIGKILL (Ray's raylet dies with its parent, its agents do not)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self._enabled = enabled and os.path.isdir("/proc/self")
+        self._proc: Any = None
+
+    def __enter__(self) -> _Reaper:
+        if self._enabled:
+            import subprocess
+
+            with contextlib.suppress(OSError):
+                self._proc = subprocess.Popen(
+                    [sys.executable, "-c", REAPER, str(os.getpid())],
+                    stdin=subprocess.PIPE,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                    start_new_session=True,
+                )
+        return self
+
+    @property
+    def pid(self) -> int | None:
+        return self._proc.pid if self._proc is not None else None
+
+    def done(self) -> None:
+        """Ray is shut down: the watchdog ends without killing anything."""
+        if self._proc is not None and self._proc.stdin is not None and not self._proc.stdin.closed:
+            with contextlib.suppress(OSError):
+                self._proc.stdin.write(b"done\n")
+                self._proc.stdin.close()
+
+    def __exit__(self, *exc: object) -> None:
+        if self._proc is not None:
+            self.done()
+            try:
+                self._proc.wait(timeout=5)
+            except Exception:
+                self._proc.kill()
+                self._proc.wait()
+
+
+def _shutdown(ray: Any, since: float | None, keep: int | None = None) -> None:
+    """``ray.shutdown()``; with ``since`` (a local Ray this process started then), every process this process
+    started from then on (but ``keep``) that is still alive 5 s later is killed, and waited for (2 s more at
+    most)."""
+    procs = [p for p in _children_since(since) if p.pid != keep] if since is not None else []
+    try:
+        ray.shutdown()
+    finally:
+        alive = _wait_gone(procs, 5.0)
+        for p in alive:
+            with contextlib.suppress(Exception):
+                p.kill()
+        _wait_gone(alive, 2.0)
+
+
+def _wait_gone(procs: list[Any], timeout: float) -> list[Any]:
+    """The processes of ``procs`` still alive after waiting up to ``timeout`` s for them to end (a zombie has)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        alive = [p for p in procs if _alive(p)]
+        if not alive or time.monotonic() >= deadline:
+            return alive
+        time.sleep(0.05)
+
+
+def _alive(p: Any) -> bool:
+    import psutil
+
+    try:
+        return bool(p.is_running()) and p.status() != psutil.STATUS_ZOMBIE
+    except psutil.Error:
+        return False
+
+
+def _children_since(since: float) -> list[Any]:
+    """This process's descendants started at ``since`` or later (the local Ray's raylet, GCS, agents, workers)."""
+    try:
+        import psutil  # Ray ships it
+    except ImportError:
+        return []
+    out = []
+    with contextlib.suppress(psutil.Error):
+        for p in psutil.Process().children(recursive=True):
+            with contextlib.suppress(psutil.Error):
+                if p.create_time() >= since - 1.0:
+                    out.append(p)
+    return out
+
+
 def _init_ray(ray: Any, address: str | None, log: Callable[[str], None]) -> None:
-    """A local Ray of this machine's CPUs without a dashboard (``address`` None), or the cluster at ``address``."""
-    context = ray.init(
-        address=address,
-        num_cpus=None if address else os.cpu_count(),
-        include_dashboard=False if address is None else None,
-        log_to_driver=False,
-        configure_logging=False,
-    )
+    """A local Ray of this machine's CPUs without a dashboard (``address`` None), or the cluster at ``address``.
+    Ray's own SIGTERM handlers (``sys.exit`` wherever the signal lands) are kept out while it starts, so that the
+    sweep's stay; where they cannot be, a SIGTERM while Ray starts is a signal like any other all the same."""
+    try:
+        with _without_ray_sigterm_handlers():
+            context = ray.init(
+                address=address,
+                num_cpus=None if address else os.cpu_count(),
+                include_dashboard=False if address is None else None,
+                log_to_driver=False,
+                configure_logging=False,
+            )
+    except SystemExit as exc:
+        if exc.code == signal.SIGTERM:
+            raise _Signalled(signal.SIGTERM) from None
+        raise
     if getattr(context, "dashboard_url", None):  # a cluster's own dashboard
         log(f"sweep: Ray dashboard at http://{context.dashboard_url}")
+
+
+@contextlib.contextmanager
+def _without_ray_sigterm_handlers() -> Iterator[None]:
+    """``ray._private.utils.set_sigterm_handler`` (how ``ray.init`` and a head node it starts install theirs) made
+    a no-op for the block; nothing if this Ray has no such function (its handlers then stay: see
+    :func:`_init_ray`)."""
+    try:
+        from ray._private import utils as ray_utils
+
+        original = ray_utils.set_sigterm_handler
+    except (ImportError, AttributeError):
+        original = None
+    if original is None:
+        yield
+        return
+    ray_utils.set_sigterm_handler = lambda handler: None
+    try:
+        yield
+    finally:
+        ray_utils.set_sigterm_handler = original
 
 
 def _run_trials(
@@ -335,35 +681,61 @@ def _run_trials(
     todo: list[Trial],
     rows: dict[Trial, dict[str, Any]],
     progress: bool,
+    log: Callable[[str], None] = print,
+    check: Callable[[], None] = lambda: None,
 ) -> None:
-    """Every trial of ``todo`` as a Ray task; ``rows`` and ``out/results.csv`` gain each row as it finishes."""
+    """Every trial of ``todo`` as a Ray task; ``rows`` and ``out/results.csv`` gain each row as it finishes. On
+    any exception (a signal's too) the trials still running are cancelled, their workers killed. ``check`` is
+    called after every wait (it raises to stop the sweep)."""
     task = ray.remote(num_cpus=config.cpus_per_trial, max_retries=config.retries)(run_trial)
     args = (str(out), config.cpus_per_trial, config.checkpoint_every_s)
-    pending = {task.remote(t, *args): t for t in todo}
-    with _Progress(len(todo), progress) as bar:
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
-            if not done:
-                bar.show_running([(t, out / "trials" / t.path) for t in pending.values()])
-                continue
-            t = pending.pop(done[0])
-            row = ray.get(done[0])
-            rows[t] = row
-            write_results(out, _ordered(rows, trials))
-            bar.advance(t, f"{t.scenario} {t.label} seed {t.seed}: {'solved' if row['solved'] else 'not solved'}")
+    pending: dict[Any, Trial] = {}
+    try:
+        for t in todo:
+            pending[task.remote(t, *args)] = t
+            check()
+        log(f"sweep: {len(todo)} trial(s) submitted, {config.cpus_per_trial} CPU(s) each")
+        with _Progress(len(todo), progress) as bar:
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
+                check()
+                if not done:
+                    bar.show_running([(t, out / "trials" / t.path) for t in pending.values()])
+                    continue
+                t = pending[done[0]]
+                row = ray.get(done[0])
+                del pending[done[0]]
+                rows[t] = row
+                write_results(out, _ordered(rows, trials))
+                bar.advance(t, f"{t.scenario} {t.label} seed {t.seed}: {'solved' if row['solved'] else 'not solved'}")
+    except BaseException:
+        for ref in pending:
+            with contextlib.suppress(Exception):
+                ray.cancel(ref, force=True)
+        raise
 
 
-def _claim(out: Path, config: SweepConfig) -> None:
-    """Write ``sweep.json``; a folder that holds another sweep (or other files) is refused."""
+def _claim(out: Path, config: SweepConfig, write: bool = True) -> None:
+    """Write ``sweep.json`` (with ``write`` False only check that it could be); a folder that holds another sweep
+    (or other files), or a file, is refused."""
     spec = {"format": "usvnav-sweep-1", "config": asdict(config)}
     spec_json = json.loads(json.dumps(spec))
     path = out / SWEEP_FILE
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"--out {out} is a file, not a folder; choose an empty or new folder")
     if path.is_file():
-        if json.loads(path.read_text()) != spec_json:
+        try:
+            same = json.loads(path.read_text()) == spec_json
+        except (OSError, ValueError):
+            same = False
+        if not same:
             raise SweepError(f"{out} holds another sweep ({path}); choose another --out")
         return
     if out.exists() and any(out.iterdir()):
         raise SweepError(f"--out {out} holds other files; choose an empty or new folder")
+    if not write:
+        writable(path, "the sweep file")
+        return
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(path, spec_json, indent=1)
 
