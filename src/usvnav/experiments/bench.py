@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from usvnav.io import atomic_write_json
+from usvnav.io import atomic_write_files, json_bytes, writable
 from usvnav.maps import NAMED_MAPS, load_map, named_map
 from usvnav.maps.geometry import CollisionRaster
 from usvnav.maps.grid import OccupancyGrid, Scenario
@@ -39,6 +39,8 @@ from usvnav.stats import wilson_interval
 from usvnav.training.runs import load_generalist
 
 SUITES = ("generated", "paper", "harbours")
+MAPS_SUITES = ("harbours",)
+"""The suites that take more maps (``extra_maps``, ``--maps``); the others run fixed maps."""
 METHODS = ("rl", "rl-lookahead", "fmm", "astar", "apf", "time-optimal")
 CALM_METHODS = METHODS[:5]
 """The methods a calm-water bench runs by default."""
@@ -158,6 +160,9 @@ def bench(
 
     sea = sea if sea is not None and sea.active else None
     _check_methods(methods, sea)
+    if extra_maps is not None and suite not in MAPS_SUITES:
+        raise ValueError(f"bench {suite} runs its own fixed maps; more maps go to the {', '.join(MAPS_SUITES)} suite")
+    check_out(out)
     maps = suite_maps(suite, extra_maps)
     counts = [n // len(maps) + (1 if k < n % len(maps) else 0) for k in range(len(maps))]
     rows: list[dict[str, Any]] = []
@@ -182,7 +187,6 @@ def bench(
     summary = {m: _summarise([r for r in rows if r["method"] == m]) for m in methods}
     per_map = {sm.name: {m: _summarise([r for r in rows if r["method"] == m and r["map"] == sm.name])
                          for m in methods} for sm, count in zip(maps, counts) if count}  # fmt: skip
-    out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {"suite": suite, "n": n, "seed": seed, "summary": summary, "per_map": per_map,
                                "missions": rows}  # fmt: skip
     if sea is not None:
@@ -190,16 +194,30 @@ def bench(
     if clearance_m:
         results["clearance_m"] = clearance_m
         results["margin"] = _margin_summary(rows, methods)
-    atomic_write_json(out / "results.json", results)
     text = _table(suite, n, seed, summary, per_map, sea)
     if clearance_m:
         text += _margin_table(results["margin"], clearance_m)
-    (out / "RESULTS.md").write_text(text)
+    atomic_write_files({out / "results.json": json_bytes(results), out / "RESULTS.md": text.encode()})  # one unit
     plot_bench(results, out / "bench.png")
     return summary
 
 
+def check_out(out: Path) -> None:
+    """Refuse, before any work, an ``--out`` the bench could not write its files into: an existing file, a folder
+    that cannot be made or written (:class:`usvnav.io.WriteError`)."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a folder (the bench writes results.json, RESULTS.md, bench.png)")
+    writable(out / "results.json", "bench results")
+
+
 def _check_methods(methods: list[str], sea: Sea | None) -> None:
+    if not methods:
+        raise ValueError(f"a bench needs at least one method of {', '.join(METHODS)}")
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"unknown method(s) {', '.join(unknown)}; known: {', '.join(METHODS)}")
+    if len(set(methods)) < len(methods):
+        raise ValueError(f"a method named twice in {', '.join(methods)}")
     if sea is not None and {"rl", "rl-lookahead"} & set(methods):
         raise ValueError("the generalist does not observe a current yet: in a current bench "
                          f"{', '.join(SEA_METHODS)}")  # fmt: skip
