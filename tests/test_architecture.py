@@ -39,7 +39,7 @@ LAYERS: list[set[str]] = [
     {"evaluation", "planners"},
     {"experiments"},
     {"api"},
-    {"cli"},
+    {"cli", "__main__"},
 ]
 
 
