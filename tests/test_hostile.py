@@ -312,3 +312,68 @@ def test_a_npy_holding_a_pickle_or_a_huge_header_is_refused(folder):
     header += " " * (63 - len(header) % 64) + "\n"
     (folder / "huge.npy").write_bytes(b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header)) + header.encode())
     refused(["maps", "show", str(folder / "huge.npy")], "huge.npy")
+
+
+@pytest.fixture(scope="module")
+def plan_file(small_map, folder) -> Path:
+    path = folder / "plan.json"
+    assert run(["plan", "fmm", "--map", str(small_map), "--json", str(path)])[0] == 0
+    return path
+
+
+@pytest.mark.parametrize(
+    "edit, words",
+    [
+        (lambda d: d["vessels"][0]["path"].__setitem__(1, [1, "x", 2]), ["$.vessels[0].path[1][1]"]),
+        (lambda d: d["metrics"].__setitem__("path_length_px", "long"), ["$.metrics.path_length_px"]),
+        (lambda d: d.pop("success"), ["'success' is a required property"]),
+    ],
+)
+def test_a_malformed_plan_file_is_refused_by_export_with_where(edit, words, plan_file, folder):
+    doc = json.loads(plan_file.read_text())
+    edit(doc)
+    bad = folder / f"bad{abs(hash(str(words))) % 10**6}.json"
+    bad.write_text(json.dumps(doc))
+    refused(["export", str(bad), "--csv", str(folder / "x.csv")], str(bad), *words)
+    assert not (folder / "x.csv").exists()
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ('{"kind": "plan", "vessels": [1], "x": NaN}', ["NaN is not a JSON number"]),
+        ("[" * 100_000 + "]" * 100_000, ["not a plan JSON"]),
+        ("\x00\x01", ["not a plan JSON"]),
+    ],
+)
+def test_a_file_that_is_no_plan_json_is_refused_by_export(text, words, folder):
+    bad = folder / f"nojson{abs(hash(text)) % 10**6}.json"
+    bad.write_text(text)
+    refused(["export", str(bad), "--csv", str(folder / "y.csv")], *words)
+
+
+@pytest.mark.parametrize(
+    "config, words",
+    [
+        ("{", ["config.json"]),
+        ('{"format": 2, "kind": "single"}', ["section"]),
+        ("[]", ["config.json"]),
+    ],
+)
+def test_a_run_with_a_broken_config_is_refused_by_eval_plot_and_export(config, words, folder):
+    run_dir = folder / f"run{abs(hash(config)) % 10**6}"
+    run_dir.mkdir()
+    (run_dir / "config.json").write_text(config)
+    for argv in (["eval", str(run_dir)], ["plot", str(run_dir)], ["export", str(run_dir), "--csv", "z.csv"]):
+        refused(argv, *words)
+
+
+@pytest.mark.parametrize("suffix", [".nc", ".gpkg", ".geojson", ".shp"])
+def test_garbage_in_a_binary_format_is_one_line(suffix, folder, small_map):
+    bad = folder / f"garbage{suffix}"
+    bad.write_bytes(b"\x89HDF\r\n\x1a\n" + os.urandom(200))
+    if suffix == ".nc":
+        refused(["plan", "time-optimal", "--map", str(small_map), "--current", f"file:{bad}"], str(bad))
+    else:
+        refused(["maps", "build", "g", "--source", str(bad), "--bbox", "50.6", "50.8", "-2.0", "-1.8", "--out",
+                 str(folder / "g")], str(bad))  # fmt: skip

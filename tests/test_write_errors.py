@@ -176,3 +176,15 @@ def test_strict_json_has_null_where_a_value_does_not_exist(tmp_path):
 
     assert json.loads(path.read_text(), parse_constant=refuse) == {"a": None, "b": [1.0, None], "c": 2.5, "d": [1, 2]}
     assert leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("code", [errno.ENOSPC, errno.EROFS])
+def test_a_bench_whose_results_cannot_be_written_leaves_neither_file(code, tmp_path, monkeypatch, capsys):
+    """results.json and RESULTS.md are one unit: the disk filling on the second leaves neither."""
+    out = tmp_path / "bench"
+    calls = failing_writes(monkeypatch, code, after=1)
+    assert main(["bench", "paper", "--n", "1", "--methods", "fmm", "--out", str(out)]) == 2
+    assert "results.json" in calls and "RESULTS.md" in calls
+    assert CAUSES[code] in one_error_line(capsys)
+    assert not (out / "results.json").exists() and not (out / "RESULTS.md").exists()
+    assert leftovers(out) == [] if out.exists() else True

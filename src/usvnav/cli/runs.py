@@ -131,13 +131,23 @@ def _plan_file(path: Path) -> tuple[dict[str, Any], Any]:
 
     from usvnav.maps import load_map
     from usvnav.maps.grid import MapError
+    from usvnav.schemas import SchemaError, validate
+
+    def no_constant(name: str) -> None:
+        raise ValueError(f"{name} is not a JSON number")
 
     try:
-        result = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        result = json.loads(path.read_text(), parse_constant=no_constant)
+    except (OSError, UnicodeDecodeError, ValueError) as error:  # JSONDecodeError is a ValueError
         raise CliError(f"{path}: not a plan JSON ({error})") from None
+    except RecursionError:
+        raise CliError(f"{path}: not a plan JSON (nested too deeply)") from None
     if not isinstance(result, dict) or result.get("kind") != "plan" or not result.get("vessels"):
         raise CliError(f"{path}: not a plan JSON of usvnav plan --json (nor a run directory)")
+    try:
+        validate("plan", result)
+    except SchemaError as error:
+        raise CliError(f"{path}: not a plan JSON of usvnav plan --json ({error})") from None
     try:
         return result, load_map(str(result["map"]))
     except MapError as error:

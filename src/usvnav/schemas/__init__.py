@@ -20,8 +20,8 @@ makes of ``NaN``) as no JSON number, so it never passes as one.
 >>> from usvnav import schemas
 >>> schemas.validate("plan", json.loads(open("p.json").read()))  # SchemaError if it does not match
 
-This module imports only the standard library; :func:`validate` needs the ``jsonschema`` package (the ``dev``
-extra), imported when first called.
+This module imports only the standard library; :func:`validate` imports ``jsonschema`` when first called.
+``usvnav export`` validates a plan file with it before reading it.
 """
 
 from __future__ import annotations
