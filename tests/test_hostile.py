@@ -139,6 +139,12 @@ def test_a_hostile_current_spec_is_one_line_without_a_warning(spec, words, small
         ('{"scenario": {"start": [1, 2], "goal": [3, 4]}}', ["scenario.start"]),
         ('{"transform": [1, 0, 0, 0, -1, 0]}', ["needs its 'crs'"]),
         ("[1, 2]", ["JSON object"]),
+        ('{"bbox": {"lat_min": "x", "lat_max": 1, "lon_min": 0, "lon_max": 1}}', ["'bbox'"]),
+        ('{"bbox": [50.7, 50.8, -1.2, -1.0]}', ["'bbox' must be an object"]),
+        ('{"crs": "EPSG:32630", "transform": [0, 0, 0, 0, 0, 0], "metres_per_px": 1}', ["not invertible"]),
+        ('{"crs": "EPSG:32630", "transform": [10, 0, 0, 0, -10, 0]}', ["'metres_per_px' is missing", "10 m a px"]),
+        ('{"crs": "EPSG:32630", "transform": [10, 0, 0, 0, -10, 0], "metres_per_px": 1}', ["disagrees"]),
+        ('{"kind": "plan", "vessels": []}', ["unknown sidecar key 'kind'"]),
         ("{", ["not a readable JSON sidecar"]),
     ],
 )
@@ -177,7 +183,9 @@ def test_a_plan_over_its_memory_budget_is_refused_before_allocating(folder):
 
     huge = OccupancyGrid(np.zeros((20_000, 20_000), bool), "huge20000")
     for method in ("rl", "fmm", "astar", "apf", "time-optimal"):
-        with pytest.raises(PlanMemoryError, match="over its budget of 16 GB; maps up to about"):
+        with pytest.raises(
+            PlanMemoryError, match="over its budget of 16 GB; the largest square map that fits is about"
+        ):
             check_plan_memory(huge, method, 2.0, 16.0)
     with pytest.raises(PlanMemoryError, match=r"\(20000 x 20000 px\) would need about"):
         usvnav.plan(huge, (100, 100, 45), (19_000, 19_000), "fmm")  # refused before the mission check's arrays
@@ -200,9 +208,9 @@ def test_the_estimate_counts_the_margin_raster_by_hand():
         SPREAD * SHARES["fmm"].per_fine_cell * 25e6
     )
     assert plan_memory_estimate(1000, 1000, "fmm", margin=False)["margin raster"] == 0
-    side = largest_side("astar", True, 4e9)
-    assert sum(plan_memory_estimate(side, side, "astar", True).values()) <= 4e9
-    assert sum(plan_memory_estimate(side + 1, side + 1, "astar", True).values()) > 4e9
+    for method, budget in (("astar", 4e9), ("fmm", 5.61e9), ("rl", 2.5e9)):  # against brute force: the estimate
+        need = [sum(plan_memory_estimate(n, n, method, True).values()) for n in range(2, 12_000)]  # is not monotone
+        assert largest_side(method, True, budget) == max(n + 2 for n, b in enumerate(need) if b <= budget)
 
 
 @pytest.mark.parametrize(
@@ -377,3 +385,69 @@ def test_garbage_in_a_binary_format_is_one_line(suffix, folder, small_map):
     else:
         refused(["maps", "build", "g", "--source", str(bad), "--bbox", "50.6", "50.8", "-2.0", "-1.8", "--out",
                  str(folder / "g")], str(bad))  # fmt: skip
+
+
+def test_outputs_never_overwrite_the_inputs_or_each_other(small_map, folder):
+    sidecar = small_map.with_suffix(".json")
+    before = (small_map.read_bytes(), sidecar.read_bytes())
+    refused(["plan", "fmm", "--map", str(small_map), "--json", str(sidecar)], "would overwrite the input")
+    refused(["maps", "show", str(small_map), "--npy", str(small_map)], "would overwrite the input")
+    refused(["maps", "show", str(small_map), "--png", str(folder / "c.png"), "--figure", str(folder / "c.png")],
+            "would overwrite --png")  # fmt: skip
+    refused(["maps", "show", str(small_map), "--png", str(folder / "c.json")], "must end in .png")
+    refused(["plan", "fmm", "--map", str(small_map), "--export-gpx", str(folder / "r.gpx")], "not georeferenced")
+    assert (small_map.read_bytes(), sidecar.read_bytes()) == before
+    assert not (folder / "c.png").exists() and not (folder / "c.json").exists()
+
+
+def test_a_start_in_the_goal_still_checks_what_the_plan_would_load(small_map):
+    base = ["--map", str(small_map), "--start", "8", "8", "0", "--goal", "8", "8"]
+    refused(["plan", "rl", *base, "--policy", "/nonexistent/run"], "not found")
+    refused(["plan", "time-optimal", *base, "--current", "garbage:1"], "unknown kind")
+
+
+def test_a_start_in_the_goal_exports_nothing_and_says_so(folder):
+    rc, _, _ = run(
+        [
+            "plan",
+            "fmm",
+            "--map",
+            "poole",
+            "--start-geo",
+            "50.6677",
+            "-1.9257",
+            "296.8",
+            "--goal-geo",
+            "50.6677",
+            "-1.9257",
+            "--export-gpx",
+            str(folder / "s.gpx"),
+            "--export-csv",
+            str(folder / "s.csv"),
+        ]
+    )
+    assert rc == 0 and not (folder / "s.gpx").exists() and not (folder / "s.csv").exists()
+
+
+def test_a_current_field_that_misses_the_map_is_refused(folder):
+    path = folder / "far.csv"
+    path.write_text("lat,lon,u,v\n0,170,1,0\n0,171,1,0\n1,170,1,0\n1,171,1,0\n")
+    refused(["plan", "time-optimal", "--map", "poole", "--current", f"file:{path}"], "does not overlap map 'poole'")
+
+
+def test_a_chart_is_read_by_its_content_not_its_name(folder):
+    """Polygons inside a GeometryCollection are land; an unknown CRS is refused in a GeoJSON of any name."""
+    from usvnav.maps.chart import read_land
+
+    ring = [[-1.9, 50.68], [-1.92, 50.70], [-1.95, 50.72], [-1.9, 50.68]]
+    gc = {"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {}, "geometry": {
+        "type": "GeometryCollection", "geometries": [{"type": "Polygon", "coordinates": [ring]},
+                                                     {"type": "Point", "coordinates": [-1.9, 50.7]}]}}]}  # fmt: skip
+    (folder / "gc.geojson").write_text(json.dumps(gc))
+    (folder / "plain.geojson").write_text(polygon_geojson(ring))
+    assert read_land(folder / "gc.geojson", 32630).area == pytest.approx(
+        read_land(folder / "plain.geojson", 32630).area
+    )
+    (folder / "crs.txt").write_text(polygon_geojson(ring, "EPSG:999999"))
+    with pytest.raises(MapError, match="unknown CRS 'EPSG:999999'"):
+        read_land(folder / "crs.txt", 32630)

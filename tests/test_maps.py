@@ -61,7 +61,7 @@ def test_sidecar_is_read_beside_png(tmp_path):
         "crs": "EPSG:32630",
         "transform": [5.0, 0.0, 600000.0, 0.0, -5.0, 5630000.0],
         "metres_per_px": 5.0,
-        "bbox": [50.7, 50.8, -1.2, -1.0],
+        "bbox": {"lat_min": 50.7, "lat_max": 50.8, "lon_min": -1.2, "lon_max": -1.0},
         "source": {"dataset": "test"},
         "scenario": {"start": [1.5, 4.5, 0.0], "goal": [6.5, 1.5], "goal_half": 1.0},
     }

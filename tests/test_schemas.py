@@ -314,8 +314,8 @@ def test_the_schemas_are_draft_2020_12_and_shipped_as_package_data():
         assert schemas.schema(name) is not schemas.schema(name)  # a fresh dict each time
     data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["usvnav"]
     assert all(any(fnmatch.fnmatch(f"schemas/{f}", pattern) for pattern in data) for f in files)
-    dev = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["dev"]
-    assert any(d.startswith("jsonschema") for d in dev)
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    assert any(d.startswith("jsonschema") for d in deps)  # usvnav export validates a plan file with it
 
 
 def test_errors_are_one_line_value_errors_and_unknown_names_are_refused():

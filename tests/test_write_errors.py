@@ -111,8 +111,16 @@ def test_a_map_and_its_sidecar_are_written_both_or_neither(code, small_map, tmp_
     assert list(out.iterdir()) == []
 
 
-def test_a_failed_rewrite_leaves_the_old_map_and_sidecar(small_map, tmp_path, monkeypatch):
-    """Both files existed: a rename that fails half-way puts the first one back (both old, never one of each)."""
+@pytest.mark.parametrize("links", [True, False])
+def test_a_failed_rewrite_leaves_the_old_map_and_sidecar(links, small_map, tmp_path, monkeypatch):
+    """Both files existed: a rename that fails half-way puts the first one back (both old, never one of each),
+    also on a file system without hard links (the old version is then kept as a copy)."""
+    if not links:
+
+        def no_link(src, dst):
+            raise OSError(errno.EMLINK, os.strerror(errno.EMLINK))
+
+        monkeypatch.setattr(os, "link", no_link)
     grid = load_map_file(small_map)
     old = tmp_path / "c.png"
     save_png(grid, old)

@@ -202,12 +202,36 @@ def _dispatch(
     if mission.in_goal(mission.start[0], mission.start[1]):  # already there: a defined case, not a 0/0
         from usvnav.planners.route import arrived_route
 
+        _check_inputs(grid, method, policy, sea)  # no move is needed, but the inputs are checked as for one
         return arrived_route(grid, mission, name, method)
     if method == "rl":
         return _plan_rl(grid, mission, name, step or RL_SPEED_PX, policy, lookahead, clearance_px)
     if method == "time-optimal":
         return _plan_time_optimal(grid, mission, name, clearance_px, *sea)
     return _plan_search(grid, mission, name, method, step, clearance_px, task)
+
+
+def _check_inputs(grid: OccupancyGrid, method: str, policy: Any, sea: tuple[Any, Any, Any, Any]) -> None:
+    """What a plan would load, loaded and checked without planning: the policy of ``rl``, the sea of
+    ``time-optimal`` (its current and wind parsed on ``grid``)."""
+    if method == "rl":
+        _generalist(policy)
+    elif method == "time-optimal":
+        from usvnav.sea.currents import parse_current
+
+        parse_current(sea[0], grid, sea[1])
+
+
+def _generalist(policy: Any) -> Any:
+    """The generalist of ``policy`` (a loaded policy, a run directory, None: the shipped one); ValueError if it is
+    not a generalist's."""
+    from usvnav.learners.base import Policy
+    from usvnav.training.runs import load_generalist
+
+    agent = policy if isinstance(policy, Policy) else load_generalist(policy)
+    if agent.config is None or agent.config.kind != "generalist":
+        raise ValueError("rl planning needs a generalist policy (from a generalist run directory)")
+    return agent
 
 
 def _check_options(method: str, given: dict[str, Any]) -> None:
@@ -247,14 +271,10 @@ def _plan_rl(
     grid: OccupancyGrid, mission: Scenario, name: str, speed: float, policy: Any, lookahead: int | None,
     clearance_px: float,
 ) -> Route:  # fmt: skip
-    from usvnav.learners.base import Policy
     from usvnav.planners.rl import check_sailable, plan_rl_json
     from usvnav.planners.route import margin_outcome
-    from usvnav.training.runs import load_generalist
 
-    agent = policy if isinstance(policy, Policy) else load_generalist(policy)
-    if agent.config is None or agent.config.kind != "generalist":
-        raise ValueError("rl planning needs a generalist policy (from a generalist run directory)")
+    agent = _generalist(policy)
     check_sailable(grid, mission, float(speed))
     steps = LOOKAHEAD if lookahead is None else int(lookahead)
     if steps < 0:

@@ -2,8 +2,8 @@
 at any moment leaves the old version or the new one, never half of either; a file and its sidecar are written
 as one unit (both or neither); and every OSError of the file system (read-only, disk full, name too long, I/O
 error, ...) becomes one :class:`WriteError` naming the file and the cause, which the CLI prints as one line with
-exit status 2. JSON is written strict: a NaN or an infinity is a bug to be caught here, not a file that
-``JSON.parse`` rejects.
+exit status 2. JSON is written strict: a value that does not exist (NaN, an infinity) is written ``null``, never
+as the ``NaN`` that ``JSON.parse`` and strict parsers reject.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import errno
 import json
 import math
 import os
+import shutil
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -58,9 +59,15 @@ def _umask() -> int:
     return mask
 
 
+def _prefix(path: Path) -> str:
+    """The start of a temporary or probe file's name beside ``path``: its name cut to 64 bytes (a temporary name
+    must fit the file system's limit however many bytes a character of the target's name takes)."""
+    return "." + os.fsencode(path.name)[:64].decode(errors="ignore") + "."
+
+
 def _write_temp(path: Path, data: bytes) -> str:
     """``data`` in a new temporary file beside ``path``, flushed to the disk; its name."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:64]}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=_prefix(path), suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -73,52 +80,69 @@ def _write_temp(path: Path, data: bytes) -> str:
     return tmp
 
 
+def _backup(path: Path, tmp: str) -> str:
+    """A second name for the file now at ``path`` (a hard link; a copy where links are not possible), kept until
+    every file of a unit is in place."""
+    backup = tmp + ".old"
+    try:
+        os.link(path, backup)
+    except OSError:
+        shutil.copy2(path, backup)
+    return backup
+
+
 def atomic_write_files(files: Mapping[str | Path, bytes]) -> None:
     """Write every file of ``files`` (path -> bytes) as one unit: all temporary files first (a full disk stops
-    here, before any target changed), then the renames; a rename that fails puts back what the earlier ones
-    replaced. Any OSError is a :class:`WriteError` naming the file it concerns; no temporary file is left."""
+    here, before any target changed), then a backup of each target that exists, then the renames; a rename that
+    fails puts back what the earlier ones replaced. Any OSError is a :class:`WriteError` naming the file it
+    concerns; no temporary file is left (where even the putting back fails, the error names the backup)."""
     items = [(Path(p), data) for p, data in files.items()]
     temps: list[tuple[Path, str]] = []
-    backups: list[tuple[Path, str | None]] = []
+    backups: dict[Path, str] = {}
+    done: list[Path] = []
     current: Path = items[0][0] if items else Path(".")
     try:
         for path, data in items:
             current = path
             path.parent.mkdir(parents=True, exist_ok=True)
             temps.append((path, _write_temp(path, data)))
+        for path, tmp in temps if len(temps) > 1 else []:
+            current = path
+            if path.is_file():
+                backups[path] = _backup(path, tmp)
         for path, tmp in temps:
             current = path
-            backup = None
-            if len(temps) > 1 and path.is_file():  # a hard link keeps the old version until all are in place
-                backup = tmp + ".old"
-                try:
-                    os.link(path, backup)
-                except OSError:
-                    backup = None
-            try:
-                os.replace(tmp, path)
-            except BaseException:
-                if backup is not None:
-                    Path(backup).unlink(missing_ok=True)  # the target was not replaced: its old version stands
-                raise
-            backups.append((path, backup))
+            os.replace(tmp, path)
+            done.append(path)
     except BaseException as exc:
-        for path, backup in reversed(backups):  # undo the renames done: both files or neither
-            try:
-                if backup is not None:
-                    os.replace(backup, path)
-                else:
-                    path.unlink(missing_ok=True)
-            except OSError:
-                pass
+        lost = _undo(done, backups)
         for _, tmp in temps:
             Path(tmp).unlink(missing_ok=True)
         if isinstance(exc, OSError):
-            raise write_error(current, exc) from None
+            error = write_error(current, exc)
+            if lost:
+                error = WriteError(f"{error}; the old {lost[0][0]} could not be put back: it is in {lost[0][1]}")
+            raise error from None
         raise
-    for _, backup in backups:
-        if backup is not None:
-            Path(backup).unlink(missing_ok=True)
+    for backup in backups.values():
+        Path(backup).unlink(missing_ok=True)
+
+
+def _undo(done: list[Path], backups: dict[Path, str]) -> list[tuple[Path, str]]:
+    """Put back the files of a unit that were already replaced (or remove those that were new); the backups
+    that could not be put back, which are kept. Every other backup is removed."""
+    lost = []
+    for path in reversed(done):
+        try:
+            if path in backups:
+                os.replace(backups.pop(path), path)
+            else:
+                path.unlink(missing_ok=True)
+        except OSError:
+            lost.append((path, backups.pop(path)))
+    for backup in backups.values():  # targets not reached: their old versions stand
+        Path(backup).unlink(missing_ok=True)
+    return lost
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
@@ -169,8 +193,9 @@ def writable(path: str | Path, what: str = "output") -> Path:
             made.append(p)
         if not parent.is_dir():
             raise OSError(errno.ENOTDIR, os.strerror(errno.ENOTDIR))
-        os.close(os.open(parent / f".{path.name[:64]}.probe", os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
-        os.unlink(parent / f".{path.name[:64]}.probe")
+        fd, probe = tempfile.mkstemp(prefix=_prefix(path), suffix=".probe", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
         os.stat(parent)
     except OSError as exc:
         raise WriteError(f"cannot write {what} {path}: {cause(exc)}") from None

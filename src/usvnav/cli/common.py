@@ -112,15 +112,39 @@ FIGURE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".tif
 """The figure formats a ``--plot``/``--figure`` file may name (matplotlib's, by suffix)."""
 
 
-def check_outputs(outputs: dict[str, Any], figures: tuple[str, ...] = ()) -> None:
+def check_outputs(
+    outputs: dict[str, Any],
+    figures: tuple[str, ...] = (),
+    inputs: tuple[Any, ...] = (),
+    suffixes: dict[str, str] | None = None,
+    sidecars: tuple[str, ...] = (),
+) -> None:
     """Check, before any work starts, every output file the options name (flag -> path or None): its folder can
-    be written and, for the ``figures`` flags, the suffix is a figure format; one line naming the flag otherwise
-    (a plan, a bench or a build never runs to fail at its end)."""
+    be written; a ``figures`` flag names a figure format and a ``suffixes`` flag its one suffix; no two outputs
+    (with the sidecar ``NAME.json`` of each ``sidecars`` flag) are one file, and none is an input file. One line
+    naming the flag otherwise: a plan, a bench or a build never runs to fail at its end, nor overwrites its map."""
     from usvnav.io import writable
 
+    taken: dict[Path, str] = {}
+    for path in inputs:
+        if path is not None and Path(path).is_file():
+            taken[Path(path).resolve()] = f"the input {path}"
     for flag, path in outputs.items():
         if path is None:
             continue
-        if flag in figures and Path(path).suffix.lower() not in FIGURE_SUFFIXES:
+        suffix = Path(path).suffix.lower()
+        if flag in figures and suffix not in FIGURE_SUFFIXES:
             raise CliError(f"{flag} {path}: a figure is one of {', '.join(FIGURE_SUFFIXES)}")
+        want = (suffixes or {}).get(flag)
+        if want is not None and suffix != want:
+            raise CliError(f"{flag} {path}: the file must end in {want}")
         writable(path, flag)
+        for target in (Path(path), *([Path(path).with_suffix(".json")] if flag in sidecars else [])):
+            key, own = (
+                target.resolve(),
+                f"{flag} {target}" if target == Path(path) else f"the sidecar {target} of {flag}",
+            )
+            both_sidecars = taken.get(key, "").startswith("the sidecar") and own.startswith("the sidecar")
+            if key in taken and not both_sidecars:  # --png m.png --npy m.npy share one (identical) sidecar
+                raise CliError(f"{flag} {path} would overwrite {taken[key]}: give another file")
+            taken[key] = own

@@ -92,7 +92,11 @@ def _show(args: argparse.Namespace) -> int:
     from usvnav.evaluation.plots import plot_map
     from usvnav.maps import save_npy, save_png
 
-    check_outputs({"--png": args.png, "--npy": args.npy, "--figure": args.figure}, figures=("--figure",))
+    source = Path(args.name) if Path(args.name).suffix else None
+    check_outputs({"--png": args.png, "--npy": args.npy, "--figure": args.figure}, figures=("--figure",),
+                  inputs=(source, source and source.with_suffix(".json")),
+                  suffixes=None if args.current or args.wind else {"--png": ".png", "--npy": ".npy"},
+                  sidecars=("--png", "--npy"))  # fmt: skip
     grid = load_map(args.name)
     if args.current or args.wind:
         from usvnav.sea.currents import parse_current

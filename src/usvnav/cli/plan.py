@@ -152,12 +152,14 @@ def run(args: argparse.Namespace) -> int:
     if unused:
         why = " (the vessel sails at its own speed)" if args.method == "time-optimal" else ""
         raise CliError(f"{', '.join(unused)}: not an option of {args.method} planning{why}")
-    outputs = {
-        "--json": args.json,
-        "--plot": args.plot,
-        **{f"--export-{k}": getattr(args, f"export_{k}") for k in EXPORTS},
-    }
-    check_outputs(outputs, figures=("--plot",))
+    exports = {f"--export-{k}": getattr(args, f"export_{k}") for k in EXPORTS}
+    map_file = Path(name) if Path(name).suffix else None
+    check_outputs({"--json": args.json, "--plot": args.plot, **exports}, figures=("--plot",),
+                  inputs=(map_file, map_file and map_file.with_suffix(".json")))  # fmt: skip
+    geo = [flag for flag in ("--export-gpx", "--export-qgc", "--export-geojson") if exports[flag] is not None]
+    if geo and not _georeferenced(api.load_map(name)):
+        raise CliError(f"{', '.join(geo)}: map {name!r} is not georeferenced (latitude and longitude are needed); "
+                       "--export-csv and --json work on any map")  # fmt: skip
     try:
         route = api.plan(args.scenario or args.map or DEFAULT_MAP, start, goal, args.method, goal_half=goal_half,
                          clearance_m=args.clearance_m, clearance_px=args.clearance_px,
@@ -187,7 +189,11 @@ EXPORTS = ("gpx", "geojson", "qgc", "csv")
 
 def export_route(route: Any, args: argparse.Namespace) -> list[Path]:
     """The files of ``--export-*`` written from ``route``."""
-    written = []
+    written: list[Path] = []
+    if len(route.path_px) < 2:  # the start is inside the goal area: no leg to sail
+        if any(getattr(args, f"export_{k}") for k in EXPORTS):
+            print("no export: the start is inside the goal area (no move to hand to a vehicle)")
+        return written
     csv = route.to_trajectory_csv if route.grid.has_scale else route.to_csv  # timed samples need metres
     writers = {"gpx": route.to_gpx, "geojson": route.to_geojson, "qgc": route.to_qgc_wpl, "csv": csv}
     for kind in EXPORTS:
@@ -196,6 +202,10 @@ def export_route(route: Any, args: argparse.Namespace) -> list[Path]:
             writers[kind](path)
             written.append(path)
     return written
+
+
+def _georeferenced(grid: Any) -> bool:
+    return grid.georef is not None and "transform" in grid.georef
 
 
 def _flag_names(message: str) -> str:

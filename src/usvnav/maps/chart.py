@@ -22,6 +22,8 @@ from usvnav.maps.grid import MapError
 
 POLYGONAL = (3, 6)
 """shapely geometry type ids of Polygon and MultiPolygon."""
+COLLECTION = 7
+"""shapely's type id of a GeometryCollection."""
 
 
 def _require() -> tuple[Any, Any]:
@@ -81,7 +83,10 @@ def _polygons(path: Path, wkb: Any, shapely: Any) -> NDArray[np.object_]:
                 geom = shapely.from_wkb(blob)
         except shapely.errors.GEOSException as exc:
             raise MapError(f"{path}: feature {i + 1} is not a valid geometry ({str(exc).strip()})") from None
-        if shapely.get_type_id(geom) not in POLYGONAL:
+        if shapely.get_type_id(geom) == COLLECTION:  # the polygons of a collection are land too
+            parts = shapely.get_parts(geom)
+            geom = shapely.multipolygons(parts[np.isin(shapely.get_type_id(parts), POLYGONAL)])
+        if shapely.get_type_id(geom) not in POLYGONAL or shapely.is_empty(geom):
             continue
         if not np.isfinite(shapely.get_coordinates(geom)).all():
             raise MapError(f"{path}: feature {i + 1} has a coordinate that is not a finite number (NaN or infinity)")
@@ -101,9 +106,10 @@ def check_declared_crs(path: Path) -> None:
 
     import pyproj
 
-    if path.suffix.lower() not in (".geojson", ".json"):
-        return
     try:
+        with path.open("rb") as f:
+            if f.read(4096).lstrip()[:1] != b"{":  # not GeoJSON, whatever the file's name
+                return
         doc = json.loads(path.read_text(encoding="utf-8"), parse_constant=lambda c: None)
     except (OSError, UnicodeDecodeError, ValueError, RecursionError):
         return  # GDAL read it; what it could not say about the CRS it has said already

@@ -9,6 +9,7 @@ Every problem a user's file can have raises :class:`MapError` with one line nami
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -184,6 +185,39 @@ def _finite_list(value: Any, n: int, key: str, where: str) -> list[float]:
     return out
 
 
+SIDECAR_KEYS = frozenset({"crs", "transform", "metres_per_px", "bbox", "size", "source", "scenario", "scenario_geo"})
+"""What a sidecar holds (docs/guide/maps.md); any other key is a mistake (a typo, or another file's JSON)."""
+
+
+def _check_bbox(box: Any, where: str) -> None:
+    keys = ("lat_min", "lat_max", "lon_min", "lon_max")
+    if not isinstance(box, dict) or set(box) != set(keys):
+        raise MapError(f"{where}: 'bbox' must be an object of {', '.join(keys)}, got {box!r}")
+    lat0, lat1, lon0, lon1 = _finite_list([box[k] for k in keys], 4, "bbox", where)
+    if not (-90 <= lat0 < lat1 <= 90 and -180 <= lon0 < lon1 <= 360):
+        raise MapError(f"{where}: 'bbox' must have -90 <= lat_min < lat_max <= 90 and lon_min < lon_max, got {box}")
+
+
+def _check_transform(t: list[float], meta: dict[str, Any], where: str) -> None:
+    """A pixel-to-CRS transform (GDAL order) that is invertible and, in a CRS of metres, agrees with
+    ``metres_per_px`` (the scale every length in metres is read with)."""
+    import pyproj
+
+    a, b, _, d, e, _ = t
+    det = a * e - b * d
+    if not (math.isfinite(det) and abs(det) > 0):
+        raise MapError(f"{where}: 'transform' {t} is not invertible (its pixel has no area)")
+    crs = pyproj.CRS.from_user_input(meta["crs"])
+    unit = crs.axis_info[0].unit_name if crs.axis_info else ""
+    if crs.is_projected and unit in ("metre", "meter"):
+        size = math.sqrt(abs(det))
+        mpp = meta.get("metres_per_px")
+        if mpp is None:
+            raise MapError(f"{where}: 'metres_per_px' is missing; the transform says {size:g} m a px")
+        if abs(float(mpp) - size) > 0.01 * size:
+            raise MapError(f"{where}: 'metres_per_px' {mpp:g} disagrees with the transform's {size:g} m a px")
+
+
 def _no_constant(name: str) -> None:
     raise ValueError(f"{name} is not a JSON number")
 
@@ -213,16 +247,23 @@ def read_sidecar(path: str | Path) -> dict[str, Any]:
     if not isinstance(meta, dict):
         raise MapError(f"{path}: sidecar must be a JSON object")
     where = str(path)
+    unknown = sorted(set(meta) - SIDECAR_KEYS)
+    if unknown:
+        raise MapError(
+            f"{where}: unknown sidecar key {unknown[0]!r} (a sidecar holds {', '.join(sorted(SIDECAR_KEYS))})"
+        )
     if "crs" in meta:
         meta["crs"] = _checked_crs(meta["crs"], where)
     if "transform" in meta and "crs" not in meta:
         raise MapError(f"{where}: a 'transform' needs its 'crs' (e.g. \"EPSG:32630\")")
+    if "bbox" in meta:
+        _check_bbox(meta["bbox"], where)
     if "metres_per_px" in meta:
         mpp = meta["metres_per_px"]
         if isinstance(mpp, bool) or not isinstance(mpp, int | float) or not (np.isfinite(mpp) and mpp > 0):
             raise MapError(f"{where}: 'metres_per_px' must be a positive number, got {mpp!r}")
     if "transform" in meta:
-        _finite_list(meta["transform"], 6, "transform", where)
+        _check_transform(_finite_list(meta["transform"], 6, "transform", where), meta, where)
     if "scenario" in meta:
         sc = meta["scenario"]
         if not isinstance(sc, dict):

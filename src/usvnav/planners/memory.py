@@ -11,10 +11,11 @@ the spread between maps.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from usvnav.maps.grid import OccupancyGrid
-from usvnav.maps.margin import scale_for_size
+from usvnav.maps.margin import MAX_FINE_CELLS, SCALE, scale_for_size
 
 BASE_BYTES = 250_000_000
 """The interpreter, numpy, scipy, numba and torch loaded, before any map (measured: 238 MB)."""
@@ -66,15 +67,23 @@ def _fine_cells(width: int, height: int) -> int:
 
 
 def largest_side(method: str, margin: bool, budget_bytes: float) -> int:
-    """The largest square map (px a side) whose plan by ``method`` fits ``budget_bytes`` (0: none does)."""
-    lo, hi = 0, 100_000
-    while lo < hi:
-        mid = (lo + hi + 1) // 2
-        if sum(plan_memory_estimate(mid, mid, method, margin).values()) <= budget_bytes:
-            lo = mid
-        else:
-            hi = mid - 1
-    return lo
+    """The largest square map (px a side) whose plan by ``method`` fits ``budget_bytes`` (0: none does). The
+    estimate grows with the side except where the margin raster takes fewer fine cells a px (its cells are
+    capped): it is searched within each stretch of one scale and the largest side of any stretch is kept."""
+    best, lo = 0, 2
+    for k in range(SCALE, 0, -1):  # the stretch of sides where the margin raster has k fine cells a px a side
+        hi = 100_000 if k == 1 else math.isqrt(MAX_FINE_CELLS // (k * k))
+        if hi < lo:
+            continue
+        fits = lambda side: sum(plan_memory_estimate(side, side, method, margin).values()) <= budget_bytes  # noqa: E731
+        if fits(lo):
+            a, b = lo, hi
+            while a < b:
+                mid = (a + b + 1) // 2
+                a, b = (mid, b) if fits(mid) else (a, mid - 1)
+            best = max(best, a)
+        lo = hi + 1
+    return best
 
 
 def check_plan_memory(grid: OccupancyGrid, method: str, clearance_px: float, budget_gb: float) -> dict[str, int]:
@@ -88,7 +97,7 @@ def check_plan_memory(grid: OccupancyGrid, method: str, clearance_px: float, bud
     if total > budget_gb * 1e9:
         parts = ", ".join(f"{k} {v / 1e9:.3g} GB" for k, v in est.items() if v)
         side = largest_side(method, margin, budget_gb * 1e9)
-        fits = f"maps up to about {side} x {side} px fit" if side else "no map fits"
+        fits = f"the largest square map that fits is about {side} x {side} px" if side else "no map fits"
         raise PlanMemoryError(
             f"memory_budget_gb: planning {method} on map {grid.name!r} ({grid.width} x {grid.height} px) would need "
             f"about {total / 1e9:.3g} GB ({parts}), over its budget of {budget_gb:g} GB; {fits} "

@@ -449,6 +449,13 @@ def load_gridded(path: str | Path, grid: OccupancyGrid) -> GriddedField:
 
         lon, lat = Georef(grid.georef, grid.height).px_to_lonlat((ix + 0.5).ravel(), (iy + 0.5).ravel())
         qa, qb = lat.reshape(iy.shape), lon.reshape(iy.shape)
+    inside = (qa >= a.min()) & (qa <= a.max()) & (qb >= b.min()) & (qb <= b.max())
+    if not inside.any():
+        raise CurrentError(
+            f"{where}: the field ({name_a} {a.min():g} to {a.max():g}, {name_b} {b.min():g} to {b.max():g}) does not "
+            f"overlap map {grid.name!r} ({name_a} {qa.min():.6g} to {qa.max():.6g}, {name_b} {qb.min():.6g} to "
+            f"{qb.max():.6g})"
+        )
     from scipy.interpolate import RegularGridInterpolator
 
     out = []
@@ -509,7 +516,8 @@ def _read_netcdf(p: Path, where: str) -> tuple[list[tuple[str, FloatArray]], Flo
     try:
         ds = xr.open_dataset(p)
     except Exception as exc:  # xarray raises many kinds for a file it cannot read
-        raise CurrentError(f"{where}: not a readable NetCDF file ({type(exc).__name__}: {exc})") from None
+        first = str(exc).strip().split(". ")[0].splitlines()[0].rstrip(":") if str(exc).strip() else ""
+        raise CurrentError(f"{where}: not a readable NetCDF file ({type(exc).__name__}: {first})") from None
     with ds:
         if "u" not in ds or "v" not in ds:
             raise CurrentError(f"{where}: expected variables 'u' and 'v', got {sorted(map(str, ds.data_vars))}")
