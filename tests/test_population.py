@@ -13,7 +13,8 @@ import pytest
 
 from cli_helpers import one_line, run_cli
 from usvnav.training.config import resolve_config, usvnav_defaults
-from usvnav.training.population import Ranked, member_config, member_seed
+from usvnav.training.members import member_config, member_seed
+from usvnav.training.population import Ranked
 
 # DQN members on a short budget: the mechanism is the learner's, and the numpy DQN starts in a moment.
 TRAIN = [

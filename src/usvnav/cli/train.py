@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -99,6 +100,7 @@ def _check_resume(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from usvnav.api import train
+    from usvnav.training import checkpoint as ckpt
     from usvnav.training.loop import TrainingDiverged, TrainingInterrupted
     from usvnav.training.population import MemberFailed
 
@@ -106,8 +108,6 @@ def run(args: argparse.Namespace) -> int:
         _check_resume(args)
         target, run_dir, resume = args.kind, args.resume, True
         settings = {"episodes": args.episodes}
-        if args.accept_config_change:
-            accept_config_change(run_dir)
     else:
         if args.accept_config_change:
             raise CliError("--accept-config-change goes with --resume RUN (a new run has no checkpoint to compare)")
@@ -121,9 +121,14 @@ def run(args: argparse.Namespace) -> int:
                 "[--goal-half PX] (px; or a sidecar NAME.json with a 'scenario' beside the map file)"
             )
     kind = args.kind
+    # --accept-config-change is part of the resume: accepted under the run's writer lock once its checkpoint is
+    # checked and restored, recorded by the next checkpoint; a refused resume leaves the checkpoint as it was.
+    accepting = ckpt.accepting_config_change(run_dir) if args.accept_config_change else contextlib.nullcontext()
     try:
-        result = train(target, run_dir, resume=resume, progress=not args.quiet,
-                       checkpoint_every_s=args.checkpoint_every, tensorboard=args.tensorboard, **settings)  # fmt: skip
+        with accepting:
+            result = train(target, run_dir, resume=resume, progress=not args.quiet,
+                           checkpoint_every_s=args.checkpoint_every, tensorboard=args.tensorboard,
+                           **settings)  # fmt: skip
     except TrainingInterrupted as exc:
         print(f"usvnav: {exc}; continue with: usvnav train {kind} --resume {run_dir}", file=sys.stderr)
         return 128 + exc.signum
@@ -156,25 +161,6 @@ def has_checkpoint(run: Path) -> bool:
     from usvnav.training.population import MEMBERS
 
     return (run / FILENAME).is_file() or any((run / MEMBERS).glob(f"*/{FILENAME}"))
-
-
-def accept_config_change(run: Path) -> None:
-    """``--resume RUN --accept-config-change``: record the run's ``config.json`` as it is now in its checkpoint (a
-    population's: in each member's that has one) and say what changed, so that the resume trains on it."""
-    from usvnav.training import checkpoint as ckpt
-    from usvnav.training import population as pop
-    from usvnav.training.runs import load_config
-
-    cfg = load_config(run)
-    if cfg.population > 1:
-        members = [(pop.member_dir(run, k), pop.member_config(cfg, k)) for k in range(cfg.population)]
-        targets = [(d, c) for d, c in members if (d / ckpt.FILENAME).is_file()]
-    else:
-        targets = [(run, cfg)]
-    for where, c in targets:
-        changes = ckpt.accept_config_change(where, c)
-        if changes:
-            print(f"usvnav: training {where} on its edited config: {', '.join(changes)}", file=sys.stderr)
 
 
 def print_trained(run: Any) -> None:

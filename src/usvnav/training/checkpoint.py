@@ -10,14 +10,22 @@ Integrity: the metadata holds the SHA-256 of the whole file (``sha256``, compute
 zeros) and the run's resolved config (``config``, without the episode budget that ``--resume --episodes`` may
 raise) with its SHA-256 (``config_sha256``, of its canonical JSON). Loading checks the file's hash and that every
 tensor is finite; resuming checks that the run's config is still the recorded one (:class:`ConfigChanged` naming
-the settings that differ, unless accepted with :func:`accept_config_change`). Checkpoints written before these
-keys load as they are, their tensors checked finite.
+the settings that differ, unless accepted: :func:`accepting_config_change`, what ``--accept-config-change`` does,
+accepts it inside the resume, under the run's writer lock and after the checkpoint is checked and restored, and
+the run's next checkpoint records it; nothing is rewritten before, so a refused resume leaves the checkpoint as
+it was). Checkpoints written before these keys load as they are, their tensors checked finite. The tensors are not
+bounded in magnitude as a policy's are (:data:`usvnav.training.runs.MAX_WEIGHT`): optimiser state may be large,
+and the file's hash covers it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
+import sys
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -26,14 +34,26 @@ import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.envs.core import BatchedCore
-from usvnav.io import atomic_write_bytes, strict
+from usvnav.io import atomic_write_bytes
 from usvnav.learners.base import Learner
 from usvnav.learners.dqn import ReplayMemory
 from usvnav.training.config import TrainConfig
-from usvnav.training.runs import RunError, is_sha256, metrics_lines, non_finite, sha256_hex
+from usvnav.training.runs import (
+    CHECKPOINT,
+    RunError,
+    config_changes,
+    config_record,
+    config_sha256,
+    is_sha256,
+    load_config,
+    metrics_lines,
+    non_finite,
+    write_config,
+    writer_lock,
+)
 
 FORMAT = "usvnav-checkpoint-1"
-FILENAME = "checkpoint.safetensors"
+FILENAME = CHECKPOINT
 
 
 _UNSEALED = b"0" * 64
@@ -131,51 +151,18 @@ def _write(run: Path, tensors: dict[str, NDArray[Any]], meta: dict[str, Any]) ->
     atomic_write_bytes(run / FILENAME, sealed)
 
 
-def config_record(cfg: TrainConfig) -> dict[str, Any]:
-    """What a checkpoint records of its run's config: the resolved config as ``config.json`` holds it, without
-    the episode budget (which ``--resume --episodes`` may raise)."""
-    record: dict[str, Any] = strict(cfg.to_json())
-    record.pop("episodes", None)
-    return record
-
-
-def config_sha256(record: dict[str, Any]) -> str:
-    """The SHA-256 of a config record's canonical JSON (sorted keys, no spaces)."""
-    return sha256_hex(json.dumps(record, sort_keys=True, separators=(",", ":"), allow_nan=False).encode())
-
-
-def _shown(value: Any) -> str:
-    text = json.dumps(value, sort_keys=True)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
-def config_changes(recorded: dict[str, Any], now: dict[str, Any]) -> list[str]:
-    """The differences between two config records, one per dotted key: ``env.speed 30.0 -> 50.0``, ``env
-    (section missing)``, ``seed (missing)``, ``keep_best (new: true)``."""
-    changes = []
-    for key in sorted(set(recorded) | set(now)):
-        old, new = recorded.get(key, KeyError), now.get(key, KeyError)
-        if old is KeyError:
-            changes.append(f"{key} (new: {_shown(new)})")
-        elif new is KeyError:
-            changes.append(f"{key} ({'section ' if isinstance(old, dict) else ''}missing)")
-        elif isinstance(old, dict) and isinstance(new, dict):
-            changes += [f"{key}.{c}" for c in config_changes(old, new)]
-        elif old != new or type(old) is not type(new):
-            changes.append(f"{key} {_shown(old)} -> {_shown(new)}")
-    return changes
-
-
-def check_config(run: Path, meta: dict[str, Any], cfg: TrainConfig) -> None:
+def check_config(run: Path, meta: dict[str, Any], cfg: TrainConfig, accept: bool = False) -> list[str]:
     """:class:`ConfigChanged` if ``cfg`` is not the config that the checkpoint ``meta`` of ``run`` recorded
-    (checkpoints written before the record pass)."""
+    (checkpoints written before the record pass); ``accept``: the changes instead (none: the same config)."""
     if "config_sha256" not in meta:
-        return
+        return []
     record = config_record(cfg)
     if config_sha256(record) == meta["config_sha256"]:
-        return
+        return []
     recorded = meta.get("config")
     changes = config_changes(recorded, record) if isinstance(recorded, dict) else ["(the recorded config is lost)"]
+    if accept:
+        return changes
     shown = ", ".join(changes[:8]) + (f" and {len(changes) - 8} more" if len(changes) > 8 else "")
     raise ConfigChanged(
         f"config.json of run {run} changed since its last checkpoint and does not match it: {shown}; resume with "
@@ -184,22 +171,60 @@ def check_config(run: Path, meta: dict[str, Any], cfg: TrainConfig) -> None:
     )
 
 
-def accept_config_change(run: Path, cfg: TrainConfig) -> list[str]:
-    """Record ``cfg`` as the config of the checkpoint of ``run`` (``usvnav train ... --resume RUN
-    --accept-config-change``: train on an edited ``config.json``); the changes accepted (none: nothing was
-    rewritten; a checkpoint without a recorded config gets one)."""
-    tensors, meta = read_checkpoint(run)
+ACCEPT_ENV = "USVNAV_ACCEPT_CONFIG_CHANGE"
+"""The run directories (a JSON list of absolute paths) whose resume trains on a config other than the one their
+checkpoint recorded, set by :func:`accepting_config_change`: an environment variable, so that the members of a
+population, trained in processes of their own, inherit it."""
+
+
+@contextlib.contextmanager
+def accepting_config_change(run: str | Path) -> Iterator[None]:
+    """Within: a resume of ``run`` (or of a member of its population, ``run/members/K``) whose ``config.json`` was
+    edited since its checkpoint trains on the edited config instead of raising :class:`ConfigChanged` (``usvnav
+    train ... --resume RUN --accept-config-change``). The acceptance is part of the resume: :func:`load_checkpoint`
+    makes it under the run's writer lock, after the checkpoint's hash is checked, and says what changed on stderr
+    once the checkpoint is restored into the edited config's objects; the run's next checkpoint records the
+    config. Nothing is written before, so a resume that is refused (another process writing the run, a checkpoint
+    that does not fit the edited config, a run of another kind) leaves the checkpoint as it was."""
+    before = os.environ.get(ACCEPT_ENV)
+    os.environ[ACCEPT_ENV] = json.dumps(sorted(_accepted() | {str(Path(run).resolve())}))
     try:
-        check_config(run, meta, cfg)
-    except ConfigChanged as exc:
-        changes = exc.changes
-    else:
-        if "config_sha256" in meta:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(ACCEPT_ENV, None)
+        else:
+            os.environ[ACCEPT_ENV] = before
+
+
+def _accepted() -> set[str]:
+    try:
+        listed = json.loads(os.environ.get(ACCEPT_ENV) or "[]")
+    except ValueError:
+        return set()
+    return {str(v) for v in listed} if isinstance(listed, list) else set()
+
+
+def config_change_accepted(run: Path) -> bool:
+    """Whether a resume of ``run`` may train on an edited config (:func:`accepting_config_change`)."""
+    here = Path(run).resolve()
+    mine = {str(here)} | ({str(here.parent.parent)} if here.parent.name == "members" else set())
+    return bool(mine & _accepted())
+
+
+def accept_config_change(run: Path, cfg: TrainConfig) -> list[str]:
+    """Record ``cfg`` as the config of the checkpoint of ``run`` now, rewriting it (under the run's writer lock:
+    :class:`RunError` while another process writes the run); the changes accepted (none: nothing was rewritten; a
+    checkpoint without a recorded config gets one). ``--accept-config-change`` does not rewrite the checkpoint
+    before the resume: :func:`accepting_config_change`."""
+    with writer_lock(Path(run), new=False):
+        tensors, meta = read_checkpoint(run)
+        changes = check_config(run, meta, cfg, accept=True)
+        if not changes and "config_sha256" in meta:
             return []
-        changes = []
-    record = config_record(cfg)
-    meta.update(config=record, config_sha256=config_sha256(record))
-    _write(run, tensors, meta)
+        record = config_record(cfg)
+        meta.update(config=record, config_sha256=config_sha256(record))
+        _write(run, tensors, meta)
     return changes
 
 
@@ -270,11 +295,10 @@ def load_checkpoint(
 ) -> Loaded:
     """Restore a checkpoint into freshly built objects of the same config; mismatches are clear errors. With
     ``cfg`` (the config to train on), a config other than the one the checkpoint recorded is
-    :class:`ConfigChanged`, before anything is restored."""
+    :class:`ConfigChanged`, before anything is restored, unless :func:`accepting_config_change` accepts it."""
     tensors, meta = read_checkpoint(run)
     where = Path(run) / FILENAME
-    if cfg is not None:
-        check_config(Path(run), meta, cfg)
+    changes = [] if cfg is None else check_config(Path(run), meta, cfg, accept=config_change_accepted(Path(run)))
     try:
         agent.load_tensors(tensors)
         memory.load_state({k[len("replay.") :]: v for k, v in tensors.items() if k.startswith("replay.")})
@@ -294,6 +318,10 @@ def load_checkpoint(
     best = {k[len("best.") :]: v for k, v in tensors.items() if k.startswith("best.")} or None
     if best is not None and "best_rank" not in meta["state"]:
         state.best_rank = 2  # written before the rank: a kept network was one that solved the task
+    if changes:  # accepted (accepting_config_change), and the checkpoint fits the edited config
+        if config_record(load_config(run)) != config_record(cfg):  # a population's member: its config.json too
+            write_config(Path(run), cfg)
+        print(f"usvnav: training {run} on its edited config: {', '.join(changes)}", file=sys.stderr, flush=True)
     return Loaded(state, tensors["loop.obs"], tensors["loop.ep_return"], tensors["loop.ep_len"], best)
 
 

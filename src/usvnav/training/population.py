@@ -18,7 +18,6 @@ import os
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -27,29 +26,11 @@ import numpy as np
 from usvnav.training import checkpoint as ckpt
 from usvnav.training import runs
 from usvnav.training.config import TrainConfig
+from usvnav.training.members import MEMBERS, member_config, member_dir
 from usvnav.training.rollout import greedy_rollout
 
-MEMBERS = "members"
-"""The folder of a population's member runs inside the run directory."""
 STATE = "population.json"
 """The population's own progress: training seconds of earlier processes (``--resume``)."""
-
-
-def member_seed(seed: int, k: int) -> int:
-    """Member ``k``'s seed: the run's own for member 0, else one drawn from ``(seed, k)``, so the members of seeds
-    0, 1, 2 never coincide (seed + k would make member 1 of seed 0 the member 0 of seed 1)."""
-    if k == 0:
-        return seed
-    return int(np.random.SeedSequence([seed, k]).generate_state(1, np.uint32)[0] >> 1)
-
-
-def member_config(cfg: TrainConfig, k: int) -> TrainConfig:
-    """The ordinary one-learner run that member ``k`` of ``cfg``'s population trains."""
-    return replace(cfg, population=1, seed=member_seed(cfg.seed, k))
-
-
-def member_dir(run: Path, k: int) -> Path:
-    return run / MEMBERS / str(k)
 
 
 class Ranked(NamedTuple):

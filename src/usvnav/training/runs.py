@@ -6,9 +6,14 @@
 figures. Nothing is pickled; every write is atomic.
 
 Integrity: ``policy.json`` holds the SHA-256 of ``policy.safetensors`` (``sha256``; the pair is written as one
-unit), checked whenever a policy is loaded, and every tensor loaded is checked finite; a file that fails either is
-refused in one line naming it (:class:`RunError`). Policies written before the hash (no ``sha256``) still load,
-their tensors checked finite.
+unit) and of the run's config (``config_sha256``, of :func:`config_record`'s canonical JSON: the config without
+the episode budget, as the checkpoint records it), both checked whenever a policy is loaded; every tensor loaded is
+checked finite and within :data:`MAX_WEIGHT`. A file that fails any check is refused in one line naming it
+(:class:`RunError`). Neither check can be skipped by deleting what records it: ``policy.json`` itself is required
+beside every ``policy.safetensors`` (usvnav has always written the two together), and a policy written with the
+config hash also records it in the safetensors header (covered by the file's hash), so a ``policy.json`` without
+``sha256`` or ``config_sha256`` is refused for it. Policies written before the hashes (neither key, a header
+without ``config_sha256``: ``tests/data/legacy_runs``) still load, their tensors checked finite and bounded.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from usvnav.io import atomic_write_files, atomic_write_json, json_bytes
+from usvnav.io import atomic_write_files, atomic_write_json, json_bytes, strict
 from usvnav.learners.base import Learner, Policy
 from usvnav.training.config import TrainConfig
 
@@ -51,6 +56,14 @@ def is_sha256(value: Any) -> bool:
     return isinstance(value, str) and len(value) == 64 and all(c in "0123456789abcdef" for c in value)
 
 
+MAX_WEIGHT = 1e6
+"""The largest magnitude a weight of a policy's network may have. Trained networks stay far below it (the shipped
+generalist's largest absolute weight is 2.8, the policies the tests train below 10; ``tests/test_integrity.py`` prints
+them); a value beyond it is a corrupted or foreign file, whose products overflow float32 into warnings and
+nonsense actions. Not applied to a checkpoint's optimiser state (Adam's second moments may be large), which its
+own hash covers."""
+
+
 def non_finite(tensors: dict[str, NDArray[Any]]) -> tuple[str, int] | None:
     """The first tensor (in name order) holding NaN or infinite values, and how many; None if all are finite."""
     for name in sorted(tensors):
@@ -60,6 +73,57 @@ def non_finite(tensors: dict[str, NDArray[Any]]) -> tuple[str, int] | None:
             if bad:
                 return name, bad
     return None
+
+
+def beyond_bound(tensors: dict[str, NDArray[Any]], bound: float = MAX_WEIGHT) -> tuple[str, float] | None:
+    """The first tensor (in name order) holding a value of magnitude above ``bound``, and its largest magnitude;
+    None if all are within it (call after :func:`non_finite`)."""
+    for name in sorted(tensors):
+        t = np.asarray(tensors[name])
+        if np.issubdtype(t.dtype, np.floating) and t.size:
+            top = float(np.max(np.abs(t)))
+            if top > bound:
+                return name, top
+    return None
+
+
+def config_record(cfg: TrainConfig) -> dict[str, Any]:
+    """What a checkpoint and a policy record of their run's config: the resolved config as ``config.json`` holds
+    it, without the episode budget (which ``--resume --episodes`` may raise, and on which no network depends)."""
+    record: dict[str, Any] = strict(cfg.to_json())
+    record.pop("episodes", None)
+    return record
+
+
+def config_sha256(record: dict[str, Any]) -> str:
+    """The SHA-256 of a config record's canonical JSON (sorted keys, no spaces)."""
+    return sha256_hex(json.dumps(record, sort_keys=True, separators=(",", ":"), allow_nan=False).encode())
+
+
+def _shown(value: Any) -> str:
+    text = json.dumps(value, sort_keys=True)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def config_changes(recorded: dict[str, Any], now: dict[str, Any]) -> list[str]:
+    """The differences between two config records, one per dotted key: ``env.speed 30.0 -> 50.0``, ``env
+    (section missing)``, ``seed (missing)``, ``keep_best (new: true)``."""
+    changes = []
+    for key in sorted(set(recorded) | set(now)):
+        old, new = recorded.get(key, KeyError), now.get(key, KeyError)
+        if old is KeyError:
+            changes.append(f"{key} (new: {_shown(new)})")
+        elif new is KeyError:
+            changes.append(f"{key} ({'section ' if isinstance(old, dict) else ''}missing)")
+        elif isinstance(old, dict) and isinstance(new, dict):
+            changes += [f"{key}.{c}" for c in config_changes(old, new)]
+        elif old != new or type(old) is not type(new):
+            changes.append(f"{key} {_shown(old)} -> {_shown(new)}")
+    return changes
+
+
+CHECKPOINT = "checkpoint.safetensors"
+"""A run's checkpoint (:mod:`usvnav.training.checkpoint` writes and reads it)."""
 
 
 LOCK = ".lock"
@@ -184,7 +248,14 @@ def missing_sections(data: Any) -> list[str]:
 
 def read_policy_tensors(path: Path, what: str) -> dict[str, NDArray[np.float32]]:
     """The tensors of a ``policy.safetensors`` (safetensors only, never pickle), checked against the SHA-256 its
-    ``policy.json`` records (if it records one) and checked finite; :class:`RunError` if unusable."""
+    ``policy.json`` records, finite and within :data:`MAX_WEIGHT`; :class:`RunError` if unusable."""
+    return read_policy(path, what)[0]
+
+
+def read_policy(path: Path, what: str) -> tuple[dict[str, NDArray[np.float32]], str | None]:
+    """:func:`read_policy_tensors`, and the SHA-256 of the config the policy was trained with (``config_sha256``;
+    None: a policy written before it). ``policy.json`` must be there; a policy whose header records the config's
+    hash (every one written since) must have both hashes in it."""
     from safetensors import SafetensorError
     from safetensors.numpy import load
 
@@ -195,11 +266,20 @@ def read_policy_tensors(path: Path, what: str) -> dict[str, NDArray[np.float32]]
         data = path.read_bytes()
     except OSError as exc:
         raise RunError(f"{lead}{path}: not readable ({exc.strerror or exc})") from None
-    recorded = policy_sha256(path.with_name(POLICY_META), lead)
-    if recorded is not None and sha256_hex(data) != recorded:
+    meta_path = path.with_name(POLICY_META)
+    meta = read_policy_meta(meta_path, lead)
+    header = _header_meta(data)
+    sealed = header.get("config_sha256")  # in the file's own bytes: no edit of policy.json removes it
+    if "sha256" in meta:
+        if sha256_hex(data) != meta["sha256"]:
+            raise RunError(
+                f"{lead}policy {path} is corrupted: its SHA-256 does not match {POLICY_META} "
+                "(restore both files from a copy, or train again)"
+            )
+    elif sealed is not None or "config_sha256" in meta:
         raise RunError(
-            f"{lead}policy {path} is corrupted: its SHA-256 does not match {POLICY_META} "
-            "(restore both files from a copy, or train again)"
+            f"{lead}{meta_path}: sha256 missing: the policy's integrity cannot be checked (a policy of this format "
+            f"records it); restore {POLICY_META} from a copy of the run, or train again"
         )
     try:
         tensors: dict[str, NDArray[np.float32]] = load(data)
@@ -208,25 +288,128 @@ def read_policy_tensors(path: Path, what: str) -> dict[str, NDArray[np.float32]]
     bad = non_finite(tensors)
     if bad is not None:
         raise RunError(f"{lead}policy {path} is corrupted: tensor {bad[0]!r} holds {bad[1]} NaN or infinite values")
-    return tensors
+    huge = beyond_bound(tensors)
+    if huge is not None:
+        raise RunError(
+            f"{lead}policy {path} is corrupted: tensor {huge[0]!r} holds values of magnitude {huge[1]:.0e}, beyond "
+            "any trained network's"
+        )
+    recorded = meta.get("config_sha256")
+    if sealed is not None and recorded != sealed:  # the hash matched: the header is the policy's own
+        what_is = "config_sha256 missing" if recorded is None else "its config_sha256 does not match the policy's"
+        raise RunError(f"{lead}{meta_path}: {what_is}; restore {POLICY_META} from a copy of the run, or train again")
+    return tensors, recorded
 
 
-def policy_sha256(meta_path: Path, lead: str = "") -> str | None:
-    """The SHA-256 of ``policy.safetensors`` that its ``policy.json`` records; None for a policy written before
-    the hash (or without its ``policy.json``). :class:`RunError` for a ``policy.json`` that is not readable."""
+def _header_meta(data: bytes) -> dict[str, Any]:
+    """The ``usvnav`` metadata a safetensors file's header holds (JSON; empty if it holds none or the header is
+    not readable, which :func:`safetensors.numpy.load` then reports)."""
+    try:
+        n = int.from_bytes(data[:8], "little")
+        if not 0 < n <= len(data) - 8:
+            return {}
+        raw = json.loads(data[8 : 8 + n]).get("__metadata__", {}).get("usvnav")
+        meta = json.loads(raw) if isinstance(raw, str) else None
+    except (ValueError, AttributeError, UnicodeDecodeError):
+        return {}
+    return meta if isinstance(meta, dict) else {}
+
+
+def read_policy_meta(meta_path: Path, lead: str = "") -> dict[str, Any]:
+    """A ``policy.json``, its hashes checked for form (``sha256`` and ``config_sha256``: 64 lowercase hex digits,
+    if given); :class:`RunError` if it is missing (a ``policy.safetensors`` has always been written with it: without
+    it nothing can check the policy) or not readable."""
     if not meta_path.is_file():
-        return None
+        raise RunError(
+            f"{lead}{meta_path.parent}: {POLICY_META} missing: the policy's integrity cannot be checked; restore it "
+            f"beside {POLICY} from a copy of the run, or train again"
+        )
     try:
         meta = json.loads(meta_path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise RunError(f"{lead}{meta_path}: not readable JSON ({exc})") from None
     if not isinstance(meta, dict):
         raise RunError(f"{lead}{meta_path}: must be a JSON object, got {type(meta).__name__}")
-    if "sha256" not in meta:
+    for key in ("sha256", "config_sha256"):
+        if key in meta and not is_sha256(meta[key]):
+            raise RunError(f"{lead}{meta_path}: {key} must be 64 lowercase hex digits, got {meta[key]!r}")
+    return meta
+
+
+def policy_config_sha256(run: Path, cfg: TrainConfig) -> str:
+    """The ``config_sha256`` a policy of run ``run`` trained with ``cfg`` records: the SHA-256 of the canonical JSON
+    (:func:`config_sha256`) of ``run``'s ``config.json`` as parsed, without ``episodes``, when that file holds
+    ``cfg`` (so that a later usvnav that adds a setting, with its default, does not orphan the policy), else of
+    :func:`config_record` of ``cfg``."""
+    record = config_record(cfg)
+    try:
+        if config_record(load_config(run)) == record:
+            return config_sha256(_file_record(run))
+    except (RunError, ValueError, TypeError):
+        pass
+    return config_sha256(record)
+
+
+def _file_record(run: Path) -> dict[str, Any]:
+    """``run``'s ``config.json`` as parsed, without ``episodes`` (the file was read by :func:`load_config`)."""
+    data = json.loads((run / CONFIG).read_text(encoding="utf-8"))
+    data.pop("episodes", None)
+    return data  # type: ignore[no-any-return]
+
+
+def check_policy_config(run: Path, recorded: str, policy: Path) -> None:
+    """:class:`RunError` unless ``run``'s ``config.json`` is the config the policy ``policy`` was trained with (its
+    ``config_sha256`` ``recorded``): the file as written (:func:`policy_config_sha256`), or one that resolves to
+    the same config; a population's policy is one of its members': theirs. The settings that changed are named
+    when a checkpoint of the run still records the policy's config."""
+    cfg = load_config(run)
+    raw = _file_record(run)
+    candidates = [(run, raw, cfg)]
+    if cfg.population > 1:
+        from usvnav.training.members import member_config, member_dir, member_seed
+
+        candidates += [
+            (member_dir(run, k), {**raw, "population": 1, "seed": member_seed(cfg.seed, k)}, member_config(cfg, k))
+            for k in range(cfg.population)
+        ]
+    for _, form, c in candidates:
+        for record in (form, config_record(c)):
+            with contextlib.suppress(ValueError, TypeError):  # NaN in the file: no match
+                if config_sha256(record) == recorded:
+                    return
+    changes = None
+    for where, _, c in candidates:
+        changes = _changes_since(where, recorded, config_record(c))
+        if changes is not None:
+            break
+    if changes:
+        shown = ": " + ", ".join(changes[:8]) + (f" and {len(changes) - 8} more" if len(changes) > 8 else "")
+    else:
+        shown = f" (its SHA-256 does not match {POLICY_META}'s config_sha256)"
+    raise RunError(
+        f"{run / CONFIG} changed since the policy {policy} was trained with it{shown}; the policy acts only on the "
+        "observations and actions of its own config: restore config.json from a copy of the run, or train again"
+    )
+
+
+def _changes_since(run: Path, recorded: str, now: dict[str, Any]) -> list[str] | None:
+    """The settings of ``now`` that differ from the config of hash ``recorded``, if the checkpoint of ``run``
+    records that config (its header, read for the message only); else None."""
+    from safetensors import SafetensorError, safe_open
+
+    path = run / CHECKPOINT
+    if not path.is_file():
         return None
-    if not is_sha256(meta["sha256"]):
-        raise RunError(f"{lead}{meta_path}: sha256 must be 64 lowercase hex digits, got {meta['sha256']!r}")
-    return str(meta["sha256"])
+    try:
+        with safe_open(str(path), framework="numpy") as f:
+            meta = json.loads((f.metadata() or {}).get("usvnav") or "null")
+    except (SafetensorError, OSError, ValueError):
+        return None
+    if not isinstance(meta, dict) or meta.get("config_sha256") != recorded or not isinstance(meta.get("config"), dict):
+        return None
+    if config_sha256(meta["config"]) != recorded:
+        return None
+    return config_changes(meta["config"], now)
 
 
 def load_agent(run_dir: str | Path, cfg: TrainConfig) -> Learner:
@@ -260,7 +443,9 @@ def load_policy(run_dir: str | Path | None = None, cfg: TrainConfig | None = Non
     path = Path(run_dir) / POLICY
     if not path.is_file():
         raise RunError(f"{path} not found: the run has no trained policy yet")
-    tensors = read_policy_tensors(path, str(path))
+    tensors, recorded = read_policy(path, str(path))
+    if recorded is not None:  # the config on disk, even when a caller evaluates another (usvnav eval --current ...)
+        check_policy_config(Path(run_dir), recorded, path)
     if cfg.algo == "sac":
         head, extra = "gaussian", {"action_dim": ACTION_DIMS[cfg.kind]}
     elif cfg.dqn.backend == "torch":
@@ -298,8 +483,10 @@ def load_policy_into(agent: Any, path: Path, what: str) -> None:
 def save_policy(
     out: Path, tensors: dict[str, NDArray[np.float32]], cfg: TrainConfig, agent: Any, env_steps: int, episodes: int
 ) -> None:
-    """``policy.safetensors`` (the online network, torch ``nn.Sequential`` names) + ``policy.json`` (its metadata
-    and its SHA-256), written as one unit (:func:`usvnav.io.atomic_write_files`: both files or neither)."""
+    """``policy.safetensors`` (the online network, torch ``nn.Sequential`` names) + ``policy.json`` (its metadata,
+    the SHA-256 of the run's config and of ``policy.safetensors``), written as one unit
+    (:func:`usvnav.io.atomic_write_files`: both files or neither). The metadata, the config's hash included, is
+    also in the safetensors header, where it marks the policy as one whose ``policy.json`` records both hashes."""
     from safetensors.numpy import save
 
     meta: dict[str, Any] = {
@@ -315,6 +502,7 @@ def save_policy(
         "env_steps": env_steps,
         "episodes": episodes,
         "updates": agent.updates,
+        "config_sha256": policy_config_sha256(out, cfg),  # also in the header: a policy of this format needs both
     }
     # One metadata key: safetensors stores its metadata map in arbitrary order, so several keys would make two
     # identical policies differ byte for byte.
