@@ -504,3 +504,157 @@ def test_a_running_trial_is_one_line_read_off_its_metrics(tmp_path):
     with (tmp_path / "metrics.csv").open("a") as f:
         f.write("201,5")
     assert running_line(t, tmp_path) == "  fig10c lr=0.001 seed 4: 200 episodes, success 50%"
+
+
+def _error_line(r: subprocess.CompletedProcess[str]) -> str:
+    """The one line of a sweep that failed: exit 2, no traceback, nothing of Ray's (its colours, its
+    ``ray::run_trial()`` headline)."""
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert "Traceback" not in r.stderr and "\x1b" not in r.stderr and "ray::" not in r.stderr, r.stderr
+    assert lines[0].startswith("usvnav: error: sweep trial "), lines
+    return lines[0]
+
+
+def test_a_trial_that_fails_is_one_line_naming_it_then_the_sweep_resumes(tmp_path, two_node_cluster):
+    """A map file the sweep's checks cannot see is missing (only the trial loads its map): the MapError inside the
+    Ray task is one line naming the trial, its run directory and the cause's own line, with the command that
+    resumes; once the map is there, that command finishes the sweep."""
+    from usvnav.maps import load_map, save_npy
+
+    sea = tmp_path / "sea.npy"
+    out = tmp_path / "sw"
+    argv = ["sweep", "--out", str(out), "--scenarios", "fig10a", "--seeds", "0", "--set", f"map={sea}", "--address",
+            two_node_cluster, "--quiet"]  # fmt: skip
+    line = _error_line(cli(*argv, timeout=300))
+    run = out / "trials" / "fig10a" / f"map={sea}".replace("/", "_") / "seed0"
+    assert line.startswith(f"usvnav: error: sweep trial fig10a map={sea} seed 0 failed (run directory {run}): "
+                           f"map file not found: {sea}; 0 of 1 trials finished"), line  # fmt: skip
+    resume = shlex.split(line.split("resume with: ", 1)[1])
+    assert resume[:2] == ["usvnav", "sweep"] and "--address" in resume
+    assert not (out / "summary.md").exists()
+    save_npy(load_map("simple"), sea)  # the cause fixed
+    r = cli(*resume[1:], timeout=300)
+    assert r.returncode == 0, r.stderr
+    (row,) = read_rows(out)
+    assert (row["scenario"], row["settings"], row["solved"]) == ("fig10a", f"map={sea}", "True")
+
+
+def test_a_trial_whose_worker_dies_with_no_retry_left_is_one_line(tmp_path, two_node_cluster):
+    """--retries 0 and the trial's worker killed: Ray gives up on it (WorkerCrashedError, no RayTaskError): one
+    line naming the trial and that its retries are used up."""
+    out = tmp_path / "sw"
+    argv = [sys.executable, "-m", "usvnav.cli", "sweep", "--out", str(out), "--scenarios", "fig10a", "--seeds", "0",
+            "--episodes", "100000", "--set", "solved_evals=0", "--retries", "0", "--address", two_node_cluster,
+            "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run = out / "trials" / "fig10a" / "solved_evals=0" / "seed0"
+    try:
+        deadline = time.monotonic() + 120
+        while trial_pid(run) is None and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.1)
+        assert trial_pid(run) is not None, proc.communicate(timeout=60)
+        time.sleep(1.0)
+        os.kill(trial_pid(run), signal.SIGKILL)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=30)
+    line = _error_line(subprocess.CompletedProcess(argv, proc.returncode, stdout, stderr))
+    assert f"sweep trial fig10a solved_evals=0 seed 0 failed (run directory {run}): its worker died" in line, line
+    assert "(--retries 0) are used up" in line and "resume with: usvnav sweep " in line, line
+
+
+def test_the_cause_of_a_failed_trial_is_its_own_first_line(two_node_cluster):
+    """What a trial raised, read off the RayTaskError of a real Ray task: a user error (ValueError, WriteError)
+    is its message, anything else (TrainingDiverged, a RuntimeError) its type and message; one line, no colour."""
+    from usvnav.experiments.sweep import Trial, TrialFailed, failure_cause
+
+    def diverge(kind: str) -> None:  # nested: pickled by value to the worker
+        from usvnav.io import WriteError
+        from usvnav.training.loop import TrainingDiverged
+
+        errors = {"diverged": TrainingDiverged("training diverged at episode 812\n(the last checkpoint is kept)"),
+                  "write": WriteError("cannot write x.png: no space left on the device"),
+                  "value": ValueError("\x1b[31mmap file not found: m.png\x1b[0m")}  # fmt: skip
+        raise errors[kind]
+
+    ray.init(address=two_node_cluster, log_to_driver=False, configure_logging=False)
+    try:
+        task = ray.remote(max_retries=0, num_cpus=1)(diverge)
+        causes = {}
+        for kind in ("diverged", "write", "value"):
+            with pytest.raises(ray.exceptions.RayTaskError) as raised:
+                ray.get(task.remote(kind))
+            assert "\x1b" in str(raised.value) or "ray::" in str(raised.value)  # what the CLI used to print
+            causes[kind] = failure_cause(raised.value, 3)
+    finally:
+        ray.shutdown()
+    assert causes == {
+        "diverged": "TrainingDiverged: training diverged at episode 812",
+        "write": "cannot write x.png: no space left on the device",
+        "value": "map file not found: m.png",
+    }
+    t = Trial("fig10c", (("lr", 0.001),), 4)
+    err = TrialFailed(t, Path("SW/trials") / t.path, causes["diverged"], 2, 5, "usvnav sweep --out SW")
+    assert str(err) == (
+        "sweep trial fig10c lr=0.001 seed 4 failed (run directory SW/trials/fig10c/lr=0.001/seed4): TrainingDiverged: "
+        "training diverged at episode 812; 2 of 5 trials finished, the others resume from their last checkpoints; "
+        "once the cause is fixed, resume with: usvnav sweep --out SW"
+    )
+
+
+def test_the_resume_command_of_a_sweep_is_the_same_sweep():
+    """The flags :func:`resume_command` writes parse back (as ``usvnav sweep`` parses them) to the same sweep, so
+    to the same ``sweep.json``."""
+    from usvnav.cli import build_parser
+    from usvnav.cli.experiments import SWEEP_KEYS
+    from usvnav.experiments.sweep import merge_settings, resume_command
+
+    grid = (("lr", (0.0005, 1e-3)), ("random_start", (True, False)), ("mode", ("fixed",)), ("speed", (30.0, 50)))
+    every = {"episodes": 500, "cpus_per_trial": 2, "retries": 0, "checkpoint_every_s": 0.3}
+    configs = [SweepConfig(("fig10a",), (0,)), SweepConfig(("fig10a", "fig10c"), (0, 1, 2, 7, 9, 10), grid, **every)]
+    for config in configs:
+        words = shlex.split(resume_command(config, Path("/tmp/s w"), "127.0.0.1:6379"))
+        assert words[:2] == ["usvnav", "sweep"]
+        args = build_parser("sweep").parse_args(words[1:])
+        assert args.out == Path("/tmp/s w") and args.address == "127.0.0.1:6379"
+        spec = {key: vars(args)[key] for key in SWEEP_KEYS if vars(args)[key] is not None}
+        if args.set:
+            spec["set"] = merge_settings({}, args.set)
+        assert SweepConfig.from_mapping(spec) == config
+
+
+def test_a_kept_trial_of_other_settings_is_refused_before_ray_starts(tmp_path, capsys):
+    """A trial's run directory with a checkpoint trained on other settings than the sweep asks for (edited, or an
+    older usvnav's defaults) used to resume silently on the old ones: one line naming the trial and the settings
+    that differ, exit 2, Ray never started, the run left as it was. A finished one alike."""
+    from usvnav.experiments.runner import RunConfigDiffers, train_or_resume
+    from usvnav.experiments.sweep import Trial, claim
+
+    out = tmp_path / "sw"
+    config = SweepConfig(("fig10a",), (0,), episodes=30)
+    claim(out, config)
+    (trial,) = config.trials()
+    run = out / "trials" / trial.path
+    other = Trial("fig10a", (("lr", 0.0123),), 0, 30).config()
+    train(other, run, progress=False)  # a checkpoint, not yet evaluated: the sweep would resume it
+    before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+    asked = trial.config().dqn.lr
+    argv = ["sweep", "--out", str(out), "--scenarios", "fig10a", "--seeds", "0", "--episodes", "30", "--quiet"]
+    for finished in (False, True):
+        if finished:
+            (run / "eval.json").write_text("{}")
+            before["eval.json"] = b"{}"
+        rc, lines = run_main(argv, capsys)
+        assert rc == 2 and len(lines) == 1, lines
+        assert lines[0].startswith(f"usvnav: error: sweep trial fig10a default seed 0: its run directory {run} "
+                                   "holds a run of other settings than the sweep asks for (dqn.lr 0.0123 -> "
+                                   f"{asked}; the run's value first)"), lines[0]  # fmt: skip
+        assert not ray.is_initialized()
+        assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before
+    (run / "eval.json").unlink()
+    with pytest.raises(RunConfigDiffers, match=r"^scenario fig10a: .*\(dqn\.lr 0\.0123 -> ") as raised:
+        train_or_resume(trial.config(), run, what="scenario fig10a", asker="the report")
+    assert raised.value.changes == [f"dqn.lr 0.0123 -> {asked}"]

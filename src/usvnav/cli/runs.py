@@ -72,18 +72,23 @@ def _describe_formation(m: dict[str, Any], success: bool) -> str:
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from usvnav.evaluation.evaluate import write_eval
+    from usvnav.evaluation.evaluate import eval_outputs, write_eval
 
     sea = {"vessel": args.vessel, "current": args.current, "wind": args.wind}
     if any(sea.values()) and args.json is None:
         raise CliError("evaluating in another sea than the run's: give --json F (RUN/eval.json keeps the run's own)")
-    if any(sea.values()) and args.plot is None:
+    files = eval_outputs(args.run, args.json, args.plot)  # every file the eval writes, and only those
+    if "--plot" not in files and args.plot is not None:  # a generalist: judged on its held-out missions
+        raise CliError(f"--plot {args.plot}: {args.run} is a generalist run, judged on its held-out missions: it has "
+                       "no single trajectory to draw")  # fmt: skip
+    if "--plot" in files and any(sea.values()) and args.plot is None:
         args.plot = args.json.with_suffix(".png")
-    check_outputs({"--json": args.json or args.run / "eval.json", "--plot": args.plot or args.run / "trajectory.png"},
-                  figures=("--plot",))  # fmt: skip
+        files = eval_outputs(args.run, args.json, args.plot)
+    check_outputs(dict(files), figures=("--plot",))
     result = write_eval(args.run, args.json, args.plot, sea)
     print(describe(result))
-    print(f"wrote {args.json or args.run / 'eval.json'} and {args.plot or args.run / 'trajectory.png'}")
+    names = [str(f) for f in files.values()]
+    print(f"wrote {names[0] if len(names) == 1 else ', '.join(names[:-1]) + ' and ' + names[-1]}")
     solved = result["metrics"]["solved"] if "metrics" in result else result["success_rate"] >= 0.97
     return 0 if solved else 1
 
@@ -96,7 +101,12 @@ def run_plot(args: argparse.Namespace) -> int:
     metrics = args.run / runs.METRICS
     if not metrics.is_file():
         raise CliError(f"{metrics} not found")
-    check_outputs({"the training curve": args.run / "training_curve.png"})
+    outputs = {"the training curve": args.run / "training_curve.png"}
+    if (args.run / runs.POLICY).is_file():  # and the eval's files: every one checked before anything is written
+        from usvnav.evaluation.evaluate import eval_outputs
+
+        outputs.update(eval_outputs(args.run))
+    check_outputs(outputs)
     plot_training_curve(metrics, args.run / "training_curve.png", window=args.window)
     print(f"wrote {args.run / 'training_curve.png'}")
     if (args.run / runs.POLICY).is_file():

@@ -104,40 +104,70 @@ def with_sea(cfg: TrainConfig, sea: dict[str, str | None], where: str) -> TrainC
     return replace(cfg, env=env)
 
 
+TRAJECTORY_FIGURE = "trajectory.png"
+PAIRS_FIGURE = "pair_distances.png"
+ACTIONS_TABLE = "actions.csv"
+MEMBERS_FIGURE = "members.png"
+
+
+def eval_outputs(run: Path, json_path: Path | None = None, plot_path: Path | None = None) -> dict[str, Path]:
+    """Every file :func:`write_eval` with these arguments writes, and only those, in the order it writes them:
+    what each is (``--json``, ``--plot``, or what the file holds) -> its path. The eval JSON; for a run on a map
+    the trajectory figure, for a formation its pair-distance figure and joint-action table (in the run
+    directory), and, with the default figure, a population's members figure. A generalist writes its JSON alone
+    (judged on its held-out missions, it has no single trajectory to draw)."""
+    cfg = runs.load_config(run)
+    files = {"--json": json_path or run / runs.EVAL}
+    if not cfg.env.uses_map:
+        return files
+    files["--plot"] = plot_path or run / TRAJECTORY_FIGURE
+    if cfg.kind == "formation":
+        files["the pair-distance figure"] = run / PAIRS_FIGURE
+        files["the joint-action table"] = run / ACTIONS_TABLE
+    if plot_path is None and _member_folders(run):
+        files["the members figure"] = run / MEMBERS_FIGURE
+    return files
+
+
 def write_eval(
     run: Path, json_path: Path | None = None, plot_path: Path | None = None, sea: dict[str, str | None] | None = None
 ) -> dict[str, Any]:
     """Evaluate a run and write its eval JSON and trajectory figure (default: in the run directory), plus the
-    pair-distance figure and joint-action table (the paper's Table 3) of a formation. A generalist run is
-    judged on its held-out missions (no single trajectory to draw). ``sea``: another vessel, current or wind to
-    evaluate a single-USV run in (:func:`with_sea`)."""
-    if not runs.load_config(run).env.uses_map:
+    pair-distance figure and joint-action table (the paper's Table 3) of a formation: the files of
+    :func:`eval_outputs`, each through :mod:`usvnav.io`. A generalist run is judged on its held-out missions (no
+    single trajectory to draw). ``sea``: another vessel, current or wind to evaluate a single-USV run in
+    (:func:`with_sea`)."""
+    files = eval_outputs(run, json_path, plot_path)
+    if "--plot" not in files:  # a generalist
         if sea and any(v is not None for v in sea.values()):
             raise runs.RunError(f"{run}: a generalist run has no sea model yet: --vessel, --current and --wind "
                                 "apply to single-USV runs")  # fmt: skip
         result = evaluate_missions(run)
-        atomic_write_json(json_path or run / runs.EVAL, result, indent=1)
+        atomic_write_json(files["--json"], result, indent=1)
         return result
     result, grid = evaluate_run(run, sea)
-    atomic_write_json(json_path or run / runs.EVAL, result, indent=1)
-    plot_trajectories(grid, result, plot_path or run / "trajectory.png")
-    if result["kind"] == "formation":
-        plot_pair_distances(result, run / "pair_distances.png")
-        write_joint_actions_csv(result, run / "actions.csv")
-    if plot_path is None:
+    atomic_write_json(files["--json"], result, indent=1)
+    plot_trajectories(grid, result, files["--plot"])
+    if "the pair-distance figure" in files:
+        plot_pair_distances(result, files["the pair-distance figure"])
+        write_joint_actions_csv(result, files["the joint-action table"])
+    if "the members figure" in files:
         plot_members(run)
     return result
 
 
-MEMBERS_FIGURE = "members.png"
+def _member_folders(run: Path) -> list[Path]:
+    """The member run directories of a population (``--population K``) that hold a policy, in member order."""
+    from usvnav.training.population import MEMBERS
+
+    found = (p for p in (run / MEMBERS).glob("*") if p.name.isdigit() and (p / runs.POLICY).is_file())
+    return sorted(found, key=lambda p: int(p.name))
 
 
 def plot_members(run: Path) -> Path | None:
     """A population's (``--population K``) members' greedy routes side by side, the kept one named:
     ``RUN/members.png``, the routes among which the run chose (None: the run has no members)."""
-    from usvnav.training.population import MEMBERS
-
-    folders = sorted((p for p in (run / MEMBERS).glob("*") if (p / runs.POLICY).is_file()), key=lambda p: int(p.name))
+    folders = _member_folders(run)
     if not folders:
         return None
     summary = run / runs.SUMMARY

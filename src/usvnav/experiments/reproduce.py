@@ -9,7 +9,7 @@ says what the paper reports and what usvnav measured. Figures go to ``OUT/figure
 from __future__ import annotations
 
 import json
-import shutil
+import shlex
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,9 +19,9 @@ import numpy as np
 
 from usvnav.envs import ENV_CONFIGS
 from usvnav.evaluation.plots import plot_trajectories
-from usvnav.experiments.runner import has_checkpoint, is_finished, train_or_resume
+from usvnav.experiments.runner import check_run_config, has_checkpoint, is_finished, train_or_resume
 from usvnav.experiments.scenarios import SCENARIOS, scenario_config
-from usvnav.io import atomic_write_bytes
+from usvnav.io import atomic_write_bytes, writable
 from usvnav.maps import load_map
 from usvnav.planners.astar import grid_plan
 from usvnav.planners.common import plan_json
@@ -90,17 +90,33 @@ def run_scenario(name: str, root: Path, full: bool, seed: int, log: Any) -> dict
     sc = SCENARIOS[name]
     run = root / "runs" / name
     cfg = scenario_config(name, seed=seed, episodes=_budget(sc.kind, sc.mode, full))
+    what = f"scenario {name}"
+    if is_finished(run) or has_checkpoint(run):  # kept only if it is a run of this report's settings
+        check_run_config(cfg, run, what, "the report")
     if is_finished(run):
         log(f"{name}: done earlier, reused")
-        return train_or_resume(cfg, run)
+        return train_or_resume(cfg, run, what=what, asker="the report")
     if has_checkpoint(run):
         log(f"{name}: resuming from its checkpoint")
     else:
         log(f"{name}: training ({sc.description}, budget {cfg.episodes:,} episodes)")
     t0 = time.perf_counter()
-    result = train_or_resume(cfg, run, progress=True)
+    result = train_or_resume(cfg, run, progress=True, what=what, asker="the report")
     log(f"{name}: {'success' if result['success'] else 'no success'} after {time.perf_counter() - t0:.0f} s")
     return result
+
+
+def copy_figure(src: Path, dst: Path) -> None:
+    """``src`` (a figure a run wrote) to ``dst`` through the one writer: a full disk is one line naming ``dst``
+    (:class:`usvnav.io.WriteError`), never a truncated file; a figure that cannot be read is one line naming
+    it."""
+    from usvnav.io import cause
+
+    try:
+        data = src.read_bytes()
+    except OSError as exc:
+        raise runs.RunError(f"cannot read {src}: {cause(exc)}") from None
+    atomic_write_bytes(dst, data)
 
 
 def baseline(map_name: str, speed: float, max_turn: float, root: Path) -> dict[str, dict[str, Any]]:
@@ -274,12 +290,14 @@ def reproduce_over_seeds(
     the share of seeds on which all clauses hold, with its Wilson 95% interval."""
     from usvnav.experiments.sweep import SweepConfig, sweep
 
+    writable(out / "REPORT.md", "the report")  # before anything trains
     names = _scenarios()
     budgets = tuple((n, _budget(SCENARIOS[n].kind, SCENARIOS[n].mode, full)) for n in names)
     config = SweepConfig(tuple(names), tuple(range(seeds)), budgets=budgets)
     t0 = time.perf_counter()
-    sweep(config, out / "sweep", address, progress=True, log=log)
-    (out / "figures").mkdir(parents=True, exist_ok=True)
+    words = ["usvnav", "reproduce", "--full" if full else "--quick", "--out", str(out), "--seeds", str(seeds)]
+    resume = shlex.join(words + (["--address", address] if address else []))
+    sweep(config, out / "sweep", address, progress=True, log=log, resume=resume)
     trial = {(t.scenario, t.seed): out / "sweep" / "trials" / t.path for t in config.trials()}
     evals = [{n: json.loads((trial[n, s] / runs.EVAL).read_text()) for n in names} for s in range(seeds)]
     summaries = [{n: json.loads((trial[n, s] / runs.SUMMARY).read_text()) for n in names} for s in range(seeds)]
@@ -305,7 +323,7 @@ def reproduce_over_seeds(
             "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for c in claims:
-            shutil.copyfile(trial[c.scenario, 0] / "trajectory.png", out / "figures" / f"{c.scenario}.png")
+            copy_figure(trial[c.scenario, 0] / "trajectory.png", out / "figures" / f"{c.scenario}.png")
             lines.append(_seeds_row(c, kind, out, evals, summaries))
         lines.append("")
     trained = sum(s["wall_s"] for per_seed in summaries for s in per_seed.values())
@@ -314,8 +332,7 @@ def reproduce_over_seeds(
 
 def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) -> Path:
     """Run everything and write ``out/REPORT.md``; returns its path."""
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "figures").mkdir(exist_ok=True)
+    writable(out / "REPORT.md", "the report")  # before anything trains (the writer makes the folders)
     t0 = time.perf_counter()
     lines = [
         f"# usvnav reproduction report ({'full' if full else 'quick'})",
@@ -344,11 +361,11 @@ def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) ->
             base = baseline(sc.map, sc.speed, ENV_CONFIGS[kind].max_turn_deg, out)
             geodesic = base["fmm"]["metrics"]["geodesic_px"]
             fig = out / "figures" / f"{c.scenario}.png"
-            shutil.copyfile(out / "runs" / c.scenario / "trajectory.png", fig)
+            copy_figure(out / "runs" / c.scenario / "trajectory.png", fig)
             links = f"[png](figures/{fig.name})"
             pairs = out / "runs" / c.scenario / "pair_distances.png"
             if pairs.is_file():  # a formation's pair distances over time, ranges and narrows shaded
-                shutil.copyfile(pairs, out / "figures" / f"{c.scenario}-pairs.png")
+                copy_figure(pairs, out / "figures" / f"{c.scenario}-pairs.png")
                 links += f", [pairs](figures/{c.scenario}-pairs.png)"
             cells = []
             for method in ("fmm", "astar"):

@@ -28,6 +28,8 @@ import itertools
 import json
 import math
 import os
+import re
+import shlex
 import signal
 import sys
 import threading
@@ -40,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from usvnav.experiments.scenarios import SCENARIOS, scenario_config
-from usvnav.io import atomic_write_bytes, atomic_write_json, writable
+from usvnav.io import WriteError, atomic_write_bytes, atomic_write_json, cause, writable
 from usvnav.stats import iqm, iqm_interval, wilson_interval
 from usvnav.training import runs
 
@@ -75,6 +77,23 @@ MAX_TRIALS = 100_000
 class SweepError(ValueError):
     """A sweep that cannot start: bad specification, no Ray, a folder holding another sweep, a trial larger than
     the cluster's nodes."""
+
+
+class TrialFailed(SweepError):
+    """A trial that raised inside its Ray task (``cause``: the exception's type and first line), or whose worker
+    died more often than Ray's retries allow: one line naming the trial, its run directory and the cause, how many
+    trials finished and the command that resumes the sweep (once the cause is fixed). The trials still running were
+    stopped; they resume from their last checkpoints."""
+
+    def __init__(self, trial: Trial, run: Path, cause: str, finished: int, total: int, resume: str) -> None:
+        super().__init__(
+            f"sweep trial {trial.scenario} {trial.label} seed {trial.seed} failed (run directory {run}): {cause}; "
+            f"{finished} of {total} trials finished, the others resume from their last checkpoints; once the cause is "
+            f"fixed, resume with: {resume}"
+        )
+        self.trial, self.run, self.cause, self.finished, self.total, self.resume = (
+            trial, run, cause, finished, total, resume
+        )  # fmt: skip
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -261,16 +280,95 @@ def merge_settings(from_file: dict[str, Any], flags: list[str]) -> dict[str, lis
     return {**merged, **{k: list(v) for k, v in map(parse_set, flags)}}
 
 
+def resume_command(config: SweepConfig, out: Path, address: str | None = None) -> str:
+    """A ``usvnav sweep`` command of exactly ``config`` into ``out`` (what finished is kept, the rest resumes): the
+    flags that give the same :class:`SweepConfig`, so the same ``sweep.json``. A sweep with ``budgets`` (``usvnav
+    reproduce --seeds``) has no such flags: its caller gives its own command."""
+    words = ["usvnav", "sweep", "--out", str(out), "--scenarios", ",".join(config.scenarios)]
+    words += ["--seeds", _seeds_text(config.seeds)]
+    for key, values in config.grid:
+        words += ["--set", f"{key.replace('_', '-')}={','.join(map(_value_text, values))}"]
+    defaults = SweepConfig()
+    if config.episodes is not None:
+        words += ["--episodes", str(config.episodes)]
+    if config.cpus_per_trial != defaults.cpus_per_trial:
+        words += ["--cpus-per-trial", str(config.cpus_per_trial)]
+    if config.retries != defaults.retries:
+        words += ["--retries", str(config.retries)]
+    if config.checkpoint_every_s != defaults.checkpoint_every_s:
+        words += ["--checkpoint-every", repr(config.checkpoint_every_s)]
+    if address:
+        words += ["--address", address]
+    return shlex.join(words)
+
+
+def _seeds_text(seeds: tuple[int, ...]) -> str:
+    """Seeds as :func:`parse_seeds` reads them back, runs of consecutive seeds as ``lo-hi``: ``0-9,20``."""
+    parts, i = [], 0
+    while i < len(seeds):
+        j = i
+        while j + 1 < len(seeds) and seeds[j + 1] == seeds[j] + 1:
+            j += 1
+        parts.append(str(seeds[i]) if i == j else f"{seeds[i]}-{seeds[j]}")
+        i = j + 1
+    return ",".join(parts)
+
+
+def _value_text(v: Any) -> str:
+    """A setting's value as :func:`parse_set` reads it back (true/false, a number's shortest exact form, text)."""
+    if isinstance(v, bool):
+        return str(v).lower()
+    return repr(v) if isinstance(v, float) else str(v)
+
+
+_ANSI = re.compile(r"\x1b\[[0-?]*[ -/]*[@-~]|\x1b[@-_]")
+"""An ANSI escape sequence (Ray colours its messages): never shown to the user."""
+
+
+def _first_line(text: str) -> str:
+    """The first line of ``text`` that holds anything, without escape sequences or control characters."""
+    for line in _ANSI.sub("", text).splitlines():
+        line = "".join(c for c in line if c.isprintable()).strip()
+        if line:
+            return line
+    return ""
+
+
+def failure_cause(err: BaseException, retries: int = 0) -> str:
+    """Why a trial failed, in one line. A RayTaskError (the trial raised): the exception's own first line, its
+    type named unless it is a user error (a ValueError, a WriteError, an OSError as the CLI prints it). Another
+    RayError (its worker died with no retries left, its node died, ...): Ray's first line."""
+    import ray.exceptions
+
+    if isinstance(err, ray.exceptions.RayTaskError):
+        raised = err.cause
+        if not isinstance(raised, BaseException):  # pragma: no cover - Ray always sets one
+            last = [ln for ln in _ANSI.sub("", err.traceback_str or "").splitlines() if ln.strip()]
+            return _first_line(last[-1] if last else "") or "the trial raised an exception"
+        if isinstance(raised, ray.exceptions.RayTaskError):  # a task of the task
+            return failure_cause(raised, retries)
+        if isinstance(raised, OSError) and not isinstance(raised, WriteError):
+            return f"{raised.filename}: {cause(raised)}" if raised.filename else cause(raised)
+        text = _first_line(str(raised))
+        if isinstance(raised, ValueError | WriteError):
+            return text or type(raised).__name__
+        return f"{type(raised).__name__}: {text}" if text else type(raised).__name__
+    text = _first_line(str(err)) or type(err).__name__
+    if isinstance(err, ray.exceptions.WorkerCrashedError):
+        return f"its worker died and Ray's retries (--retries {retries}) are used up: {text}"
+    return text
+
+
 def run_trial(trial: Trial, root: str, threads: int = 1, checkpoint_every_s: float = 60.0) -> dict[str, Any]:
     """Train (or resume, or reuse) one trial into its run directory and return its results row."""
     from usvnav.experiments.runner import train_or_resume
 
     _set_threads(threads)
     run = Path(root) / "trials" / trial.path
-    count = _attempts_file(run)
-    count.parent.mkdir(parents=True, exist_ok=True)
+    count = _attempts_file(run)  # its folder made by the writer (a WriteError, one line, if it cannot be)
     atomic_write_bytes(count, f"{_attempts(run) + 1}\n{os.getpid()}\n".encode())  # and which process runs it
-    result = train_or_resume(trial.config(), run, checkpoint_every_s=checkpoint_every_s)
+    what = f"sweep trial {trial.scenario} {trial.label} seed {trial.seed}"
+    result = train_or_resume(trial.config(), run, checkpoint_every_s=checkpoint_every_s, what=what, asker="the sweep")
     return result_row(trial, run, result)
 
 
@@ -328,28 +426,38 @@ def sweep(
     address: str | None = None,
     progress: bool = True,
     log: Callable[[str], None] = print,
+    resume: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run every trial of ``config`` not finished yet on Ray; returns all rows (``out/results.csv``).
 
     Raises :class:`SweepError` before anything runs for a sweep that cannot (a trial no node of the cluster can
-    hold, say), and :class:`SweepInterrupted` when SIGINT or SIGTERM stopped it (see the module docstring)."""
+    hold, a trial whose run directory holds a run of other settings, say), :class:`TrialFailed` when a trial
+    failed (the others were stopped; ``resume``: the command its message gives, by default
+    :func:`resume_command`), and :class:`SweepInterrupted` when SIGINT or SIGTERM stopped it (see the module
+    docstring)."""
     try:
         import ray
     except ImportError:
         raise SweepError("usvnav sweep needs Ray: pip install 'usvnav[sweep]'") from None
     trials = config.trials()
+    configs = {}
     for t in trials:  # every config must resolve before anything runs
         try:
-            t.config()
+            configs[t] = t.config()
         except ValueError as exc:
             raise SweepError(f"{t.scenario} with {t.label}: {exc}") from None
-    _claim(out, config, write=False)
-    from usvnav.experiments.runner import is_finished
+    claim(out, config, write=False)
+    from usvnav.experiments.runner import RunConfigDiffers, check_run_config, has_checkpoint, is_finished
 
     rows: dict[Trial, dict[str, Any]] = {}
     todo = []
     for t in trials:  # a finished trial's row is read off its run directory, the record of what it did
         run = out / "trials" / t.path
+        if is_finished(run) or has_checkpoint(run):  # kept: it must be a run of the settings the sweep asks for
+            try:
+                check_run_config(configs[t], run, f"sweep trial {t.scenario} {t.label} seed {t.seed}", "the sweep")
+            except RunConfigDiffers as exc:
+                raise SweepError(str(exc)) from None
         if is_finished(run):
             rows[t] = result_row(t, run, json.loads((run / runs.EVAL).read_text()))
         else:
@@ -359,9 +467,10 @@ def sweep(
         check_resources(config, [{"CPU": float(os.cpu_count() or 1)}], "the local Ray cluster")
     log(f"sweep: {len(trials)} trials, {len(trials) - len(todo)} finished earlier, {len(todo)} to run")
     if todo:
-        _run_on_ray(ray, config, out, trials, todo, rows, address, started, progress, log)
+        again = resume or (resume_command(config, out, address) if not config.budgets else "the same command")
+        _run_on_ray(ray, config, out, trials, todo, rows, address, started, progress, log, again)
     else:
-        _claim(out, config)
+        claim(out, config)
     ordered = _ordered(rows, trials)
     write_results(out, ordered)
     summarise(ordered, out)
@@ -379,6 +488,7 @@ def _run_on_ray(
     started: bool,
     progress: bool,
     log: Callable[[str], None],
+    resume: str,
 ) -> None:
     """The trials of ``todo`` on Ray: a local Ray started (``started``, ``address`` None) or the cluster at
     ``address`` joined, its resources checked, the trials run under :class:`_StopOnSignals`, and whatever this
@@ -395,8 +505,8 @@ def _run_on_ray(
                 if not started or address is not None:
                     where = f"the Ray cluster at {address}" if address else "the running Ray cluster"
                     check_resources(config, _node_resources(ray), where)
-                _claim(out, config)
-                _run_trials(ray, config, out, trials, todo, rows, progress, log, stop.check)
+                claim(out, config)
+                _run_trials(ray, config, out, trials, todo, rows, progress, log, stop.check, resume)
             finally:
                 stop.defer()  # a signal from here on waits for the clean-up
                 if started:
@@ -683,10 +793,12 @@ def _run_trials(
     progress: bool,
     log: Callable[[str], None] = print,
     check: Callable[[], None] = lambda: None,
+    resume: str = "the same command",
 ) -> None:
-    """Every trial of ``todo`` as a Ray task; ``rows`` and ``out/results.csv`` gain each row as it finishes. On
-    any exception (a signal's too) the trials still running are cancelled, their workers killed. ``check`` is
-    called after every wait (it raises to stop the sweep)."""
+    """Every trial of ``todo`` as a Ray task; ``rows`` and ``out/results.csv`` gain each row as it finishes. A
+    trial that fails (it raised, or its worker died more often than ``config.retries``) is :class:`TrialFailed`
+    (``resume``: the command it names). On any exception (a signal's too) the trials still running are
+    cancelled, their workers killed. ``check`` is called after every wait (it raises to stop the sweep)."""
     task = ray.remote(num_cpus=config.cpus_per_trial, max_retries=config.retries)(run_trial)
     args = (str(out), config.cpus_per_trial, config.checkpoint_every_s)
     pending: dict[Any, Trial] = {}
@@ -702,9 +814,13 @@ def _run_trials(
                 if not done:
                     bar.show_running([(t, out / "trials" / t.path) for t in pending.values()])
                     continue
-                t = pending[done[0]]
-                row = ray.get(done[0])
-                del pending[done[0]]
+                t = pending.pop(done[0])
+                try:
+                    row = ray.get(done[0])
+                except ray.exceptions.RayError as err:
+                    run = out / "trials" / t.path
+                    raise TrialFailed(t, run, failure_cause(err, config.retries), len(rows), len(trials),
+                                      resume) from err  # fmt: skip
                 rows[t] = row
                 write_results(out, _ordered(rows, trials))
                 bar.advance(t, f"{t.scenario} {t.label} seed {t.seed}: {'solved' if row['solved'] else 'not solved'}")
@@ -715,7 +831,7 @@ def _run_trials(
         raise
 
 
-def _claim(out: Path, config: SweepConfig, write: bool = True) -> None:
+def claim(out: Path, config: SweepConfig, write: bool = True) -> None:
     """Write ``sweep.json`` (with ``write`` False only check that it could be); a folder that holds another sweep
     (or other files), or a file, is refused."""
     spec = {"format": "usvnav-sweep-1", "config": asdict(config)}
