@@ -123,6 +123,7 @@ nav:
       - Safe routes: measurements/routes.md
       - Sweeps: measurements/sweeps.md
       - Reproduction: measurements/reproduction.md
+      - Performance: measurements/performance.md
       - Raw results:
           - "bench generated, seed 0": results/bench_generated_seed0.md
           - "bench generated, seed 11 (unseen)": results/bench_generated_seed11_unseen.md
