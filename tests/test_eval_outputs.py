@@ -7,27 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from training_helpers import SMALL as GENERALIST
 from usvnav.cli import main
 from usvnav.experiments.scenarios import scenario_config
 from usvnav.training.config import resolve_config
 from usvnav.training.loop import train
-
-GENERALIST = {
-    "train_maps": 4,
-    "eval_maps": 2,
-    "eval_missions": 16,
-    "goals_per_map": 2,
-    "map_size": 128,
-    "mission_px": (30.0, 150.0),
-    "num_envs": 16,
-    "learning_starts": 200,
-    "eval_every": 800,
-    "memory": 5_000,
-    "batch_size": 32,
-    "hidden": (32, 32),
-    "n_rays": 13,
-}
-"""A generalist small enough to train in seconds (as tests/test_generalist_training.py trains it)."""
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from safetensors.numpy import load_file
 
+from training_helpers import SMALL
 from usvnav.envs.generalist import sailable
 from usvnav.experiments.bench import START_LOOKAHEAD, missions
 from usvnav.learners.dqn import Batch, DQNConfig, make_agent
@@ -18,22 +19,6 @@ from usvnav.maps import named_map
 from usvnav.maps.geometry import CollisionRaster
 from usvnav.training.config import resolve_config
 from usvnav.training.loop import train
-
-SMALL = {
-    "train_maps": 4,
-    "eval_maps": 2,
-    "eval_missions": 16,
-    "goals_per_map": 2,
-    "map_size": 128,
-    "mission_px": (30.0, 150.0),
-    "num_envs": 16,
-    "learning_starts": 200,
-    "eval_every": 800,
-    "memory": 5_000,
-    "batch_size": 32,
-    "hidden": (32, 32),
-    "n_rays": 13,
-}
 
 
 def cli(*argv):
