@@ -40,6 +40,14 @@ def batch_tensors(
     return obs, action, reward, next_obs, not_done, discount
 
 
+def fused_adam() -> dict[str, bool]:
+    """``torch.optim.Adam``'s ``fused=True`` where this torch has the fused CPU and CUDA kernel (2.4 on): one
+    kernel over every parameter instead of a dozen ops per tensor, 0.4-1 ms of the generalist's 9 ms update
+    (``docs/measurements/performance.md``); the same state (``step``, ``exp_avg``, ``exp_avg_sq``), so
+    checkpoints of either kind resume in both."""
+    return {"fused": True} if torch.__version__ >= "2.4" else {}
+
+
 def optimiser_tensors(optim: torch.optim.Optimizer, prefix: str) -> dict[str, NDArray[Any]]:
     """An optimiser's per-parameter state as numpy arrays named ``PREFIX<param index>.<name>``."""
     out: dict[str, NDArray[Any]] = {}

@@ -23,6 +23,7 @@ from usvnav.learners.common.tensors import (
     NetworkView,
     batch_tensors,
     check_device,
+    fused_adam,
     load_optimiser_tensors,
     optimiser_tensors,
 )
@@ -71,7 +72,7 @@ class TorchDQNAgent:
         self.target.requires_grad_(False)
         params = self.net.parameters()
         if config.optimizer == "adam":
-            self.optim: torch.optim.Optimizer = torch.optim.Adam(params, lr=config.lr, eps=1.5e-4)
+            self.optim: torch.optim.Optimizer = torch.optim.Adam(params, lr=config.lr, eps=1.5e-4, **fused_adam())
         else:
             self.optim = torch.optim.RMSprop(params, lr=config.lr, alpha=config.rms_alpha, eps=config.rms_eps)
         self.online = NetworkView(self.net, (self.obs_dim, *config.hidden, self.n_actions), self.device)
