@@ -15,6 +15,7 @@ from pathlib import Path
 
 from usvnav.experiments.reproduce import decision_latency_s
 from usvnav.experiments.scenarios import SCENARIOS
+from usvnav.machine import measured_on
 from usvnav.maps import named_map
 from usvnav.planners.astar import grid_plan
 from usvnav.planners.common import plan_json
@@ -26,6 +27,7 @@ def main() -> None:
     ap.add_argument("--scenarios", default="fig10a,fig10b,fig10c,fig10d")
     ap.add_argument("--runs", type=Path, help="folder with trained runs <scenario>-seed0")
     args = ap.parse_args()
+    print(measured_on() + "\n")
     print(
         "| scenario | method | success | path px | x geodesic | min clearance px | turns over 60 deg | "
         "heading change sum deg | planning / decision |"

@@ -24,6 +24,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from usvnav.machine import cpu_model
+
 SCENARIOS = "fig10a,fig10b,fig10c,fig10d,fig12a,fig12b,fig14a,fig14b,fig14c,fig14d,fig16,fig17a,fig17b"
 KIND = {"fig10": "single"}
 
@@ -65,6 +67,7 @@ def run_one(name: str, seed: int, root: Path, src: str | None) -> dict[str, Any]
         "path_px": round(result["metrics"]["path_length_px"], 6),
         "weights_sha256": weights_sha256(out / "policy.safetensors"),
         "wall_s": round(summary["wall_s"], 1),
+        "cpu": cpu_model(),
     }
 
 

@@ -17,6 +17,7 @@ import numpy as np
 
 import usvnav  # noqa: F401
 from usvnav.envs import SINGLE_ID
+from usvnav.machine import cpu_model
 
 
 def rate(venv: gym.vector.VectorEnv, n: int, seconds: float, seed: int = 0) -> float:
@@ -43,7 +44,7 @@ def main() -> None:
     ap.add_argument("--sizes", default="1,64,1024,16384")
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
-    print(f"map {args.map}, {args.speed:g} px/step, random actions, auto-reset; env steps per second")
+    print(f"map {args.map}, {args.speed:g} px/step, random actions, auto-reset; env steps per second on {cpu_model()}")
     print("| N | usvnav batched | Gymnasium SyncVectorEnv | ratio |")
     print("|---:|---:|---:|---:|")
     for n in sizes:

@@ -26,6 +26,7 @@ import numpy as np
 from usvnav.evaluation.metrics import path_metrics
 from usvnav.experiments.scenarios import scenario_config
 from usvnav.experiments.sweep import parse_set
+from usvnav.machine import measured_on
 from usvnav.planners.formation_search import formation_search
 
 FLEXIBLE = ("fig14a", "fig14b", "fig14c", "fig14d", "fig16", "fig17b")
@@ -81,6 +82,7 @@ def main() -> None:
         settings[key] = values[0]
     rows = [reachability(name, settings, args.width, args.every_depth) for name in args.scenarios.split(",")]
     keys = list(dict.fromkeys(k for r in rows for k in r))
+    print(measured_on() + "\n")
     print("| " + " | ".join(keys) + " |")
     print("|" + "---|" * len(keys))
     for r in rows:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import torch
 
+from usvnav.machine import cpu_model
 from usvnav.maps import named_map
 from usvnav.planners.fmm import fmm_plan
 from usvnav.training.runs import load_generalist
@@ -46,7 +47,7 @@ def main() -> None:
     grid = named_map("complex")
     plan = best_time(lambda: fmm_plan(grid, grid.scenario), repeats=5)
     n = args.envs
-    print(f"N = {n}, torch threads {args.threads}, network {agent.online.sizes}")
+    print(f"N = {n}, torch threads {args.threads}, network {agent.online.sizes}, {cpu_model()}")
     print(f"policy forward (greedy, masked): {forward * 1e3:.2f} ms per batch = {forward / n * 1e6:.2f} us/vessel-step")
     print(f"observation (rays, goal, chart): {observe * 1e3:.2f} ms per batch = {observe / n * 1e6:.2f} us/vessel-step")
     print(f"fast-marching plan on the 500 px complex map: {plan * 1e3:.0f} ms per plan")

@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
+from usvnav.machine import cpu_model
 from usvnav.maps.procedural import generated_map
 
 
@@ -69,7 +70,7 @@ def main() -> None:
     print(
         f"{args.maps} maps of {args.size} px generated in {t1 - t0:.1f} s; atlas + mission pool in "
         f"{(t2 - t1) / len(shields):.1f} s per core; N = {args.envs}, {args.rays} rays, chart {args.chart}, "
-        f"{args.actions} random actions, {args.threads} ray threads"
+        f"{args.actions} random actions, {args.threads} ray threads, {cpu_model()}"
     )
     base = np.array(rates[shields[-1]])
     for k in shields:

@@ -18,6 +18,7 @@ import numpy as np
 from usvnav.evaluation.metrics import path_metrics
 from usvnav.evaluation.plots import plot_trajectory_grid
 from usvnav.experiments.bench import mission_set_with_geodesics, suite_maps
+from usvnav.machine import measured_on
 from usvnav.maps import load_map
 from usvnav.maps.grid import Scenario
 from usvnav.planners.rl import plan_missions, plan_rl_json
@@ -46,6 +47,8 @@ def main() -> None:
     sets = [int(s) for s in args.sets.split(",")]
     lines = [
         f"# The lookahead by horizon: harbour bench, mission sets {args.sets} ({200 * len(sets)} missions)",
+        "",
+        measured_on(),
         "",
         "| horizon (steps) | arrived | 95% interval | collided | timed out | median path / geodesic | "
         "decision time per vessel-step | wall time |",

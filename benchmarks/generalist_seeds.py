@@ -20,6 +20,7 @@ import numpy as np
 
 from usvnav.experiments.bench import bench
 from usvnav.io import atomic_write_json
+from usvnav.machine import cpu_model
 
 SUITE_N = {"generated": 1000, "paper": 500, "harbours": 200}
 
@@ -37,7 +38,7 @@ def main() -> None:
         summary = json.loads((run / "summary.json").read_text())
         config = json.loads((run / "config.json").read_text())
         row = {"run": str(run), "seed": config.get("seed"), "wall_s": summary.get("wall_s"),
-               "env_steps": summary.get("env_steps")}  # fmt: skip
+               "env_steps": summary.get("env_steps"), "cpu": summary.get("cpu") or "CPU not recorded"}  # fmt: skip
         for suite in suites:
             s = bench(
                 suite, SUITE_N[suite], ["rl"], run, args.out / run.name / suite, seed=args.seed, log=lambda m: None
@@ -49,11 +50,14 @@ def main() -> None:
     header = " | ".join(f"{s} arrived | {s} path/geodesic" for s in suites)
     lines = ["# Generalists from scratch, one per training seed", "",
              f"Bench mission sets of seed {args.seed}; `{command}`.", "",
-             f"| run | seed | training | env steps | {header} |",
-             "|---|---:|---:|---:|" + "---:|---:|" * len(suites)]  # fmt: skip
+             f"Benched on {cpu_model()}; each training time on the CPU its run's `summary.json` names.",
+             "",
+             f"| run | seed | training | trained on | env steps | {header} |",
+             "|---|---:|---:|---|---:|" + "---:|---:|" * len(suites)]  # fmt: skip
     for r in rows:
         cells = " | ".join(f"{r[s]['success']:.1%} | {r[s]['median_ratio']:.3f}" for s in suites)
-        lines.append(f"| {r['run']} | {r['seed']} | {r['wall_s'] / 60:.1f} min | {r['env_steps']:,} | {cells} |")
+        lines.append(f"| {r['run']} | {r['seed']} | {r['wall_s'] / 60:.1f} min | {r['cpu']} | {r['env_steps']:,} | "
+                     f"{cells} |")  # fmt: skip
     stats = {}
     for s in suites:
         for key in ("success", "median_ratio"):

@@ -16,6 +16,8 @@ import sys
 import time
 from pathlib import Path
 
+from usvnav.machine import cpu_model
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -33,7 +35,7 @@ def main() -> int:
     tail = [ln for ln in r.stdout.splitlines() if re.search(r"passed|failed|error", ln)]
     lines = [
         f"hostile inputs, {args.examples} fuzz examples per reader: {tail[-1] if tail else r.stdout[-200:]}",
-        f"wall {wall:.0f} s on {os.cpu_count()} cores",
+        f"wall {wall:.0f} s on {cpu_model()}",
         *[ln for ln in r.stdout.splitlines() if ln.startswith("FAILED")],
     ]
     text = "\n".join(lines) + "\n"

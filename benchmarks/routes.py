@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import usvnav
+from usvnav.machine import cpu_model
 from usvnav.maps.margin import route_clearance
 from usvnav.planners.trajectory import sail_trajectory, turn_radius_m
 from usvnav.sea.vessel import VESSELS
@@ -51,7 +52,7 @@ def main() -> None:
                 f"{traj.radius_m:.1f} | {route_clearance(grid, sailed['track']) * mpp:.1f} | "
                 f"{sailed['cross_track_max_m']:.2f} | {sailed['arrival_over_eta']:.4f} | {traj.eta_s / 60:.1f} |"
             )
-    lines += ["", f"{time.perf_counter() - tick:.0f} s in all"]
+    lines += ["", f"{time.perf_counter() - tick:.0f} s in all on {cpu_model()}"]
     text = "\n".join(lines) + "\n"
     print(text, end="")
     if args.out:

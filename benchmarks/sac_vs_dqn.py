@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from usvnav.machine import measured_on
+
 
 def _geodesic(map_name: str) -> float:
     from usvnav.maps import load_map
@@ -101,6 +103,8 @@ def main() -> None:
     lines = [
         f"seeds {seeds}; median (min-max) over seeds; path / geodesic of the FMM baseline; SAC timed to its first "
         f"greedy route within {args.ratio:g} x the geodesic (formation: its first greedy rollout that solves)",
+        "",
+        measured_on(),
         "",
     ]
     head = None

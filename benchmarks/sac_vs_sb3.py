@@ -26,13 +26,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from usvnav.machine import cpu_model
 
 
 def _settings(scenario: str, hidden: tuple[int, int] | None) -> Any:
@@ -161,6 +162,7 @@ def _row(learner: str, seed: int, steps: int, wall: float, solved: tuple[int, fl
         "replay_ratio": ratio,
         "solve_env_steps": solved[0] if solved else None,
         "solve_wall_s": solved[1] if solved else None,
+        "cpu": cpu_model(),
     }
 
 
@@ -201,7 +203,7 @@ def main() -> None:
     lines = [
         f"scenario {args.scenario}, seeds {seeds}, {args.steps:,} env steps per run, {net} networks, "
         f"{args.threads} torch thread(s), "
-        f"{platform.processor() or platform.machine()}; solved = {args.solved_evals} consecutive greedy arrivals "
+        f"{cpu_model()}; solved = {args.solved_evals} consecutive greedy arrivals "
         f"(evaluated every {args.eval_every:,} env steps)",
         "",
         "| learner | replay ratio | env steps/s (median, min-max) | x usvnav's speed | solved | time to solve s "

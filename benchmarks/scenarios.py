@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from usvnav.experiments.scenarios import SCENARIOS
+from usvnav.machine import cpu_model
 
 
 def run_one(job: tuple[str, int, dict[str, Any], str]) -> dict[str, Any]:
@@ -60,6 +61,7 @@ def run_one(job: tuple[str, int, dict[str, Any], str]) -> dict[str, Any]:
         "narrows": m.get("narrows"),
         "reform": m.get("reform"),
         "turns_deg": m["heading_change_sum_deg"],
+        "cpu": cpu_model(),
     }
 
 
@@ -83,7 +85,7 @@ def main() -> None:
     jobs = [(s, int(seed), dict(overrides), root) for s in args.scenarios.split(",") for seed in args.seeds.split(",")]
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         rows = list(pool.map(run_one, jobs))
-    print(f"overrides: {overrides or 'none (defaults)'}")
+    print(f"overrides: {overrides or 'none (defaults)'}; times measured on {cpu_model()}")
     print(
         "| scenario | map | mode | px/step | seed | solved | greedy eval | wall s | env steps | episodes | "
         "leader path px | min clearance px | m/px | steps in shape | min vessel gap px |"

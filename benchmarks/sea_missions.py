@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from usvnav.machine import cpu_model
+
 MARGIN_PX = 30
 """Starts lie at least this far from land and the map's edge (three 10 px steps: room to turn round)."""
 
@@ -181,7 +183,7 @@ def main() -> None:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--md", type=Path)
     args = ap.parse_args()
-    result = run(args)
+    result = {**run(args), "cpu": cpu_model()}  # the CPU of planning_s
     text = markdown(result)
     print(text)
     if args.json:

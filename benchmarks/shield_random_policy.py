@@ -25,6 +25,7 @@ import numpy as np
 
 from usvnav.envs.formation import FormationConfig, FormationCore, FormationRewardConfig
 from usvnav.experiments.scenarios import scenario_config
+from usvnav.machine import cpu_model
 from usvnav.maps import load_map
 
 VARIANTS = {
@@ -115,7 +116,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     what = "continuous turns through SAC's shield" if args.algo == "sac" else "allowed joint actions"
-    print(f"uniformly random {what} from the scenario start, {args.episodes} episodes, seed {args.seed}")
+    print(f"uniformly random {what} from the scenario start, {args.episodes} episodes, seed {args.seed}, {cpu_model()}")
     if args.scenarios:
         print(
             "| scenario | arrives collision-free | arrives in shape | in shape >= 80% outside narrows | re-forms "

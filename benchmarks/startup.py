@@ -17,6 +17,8 @@ import sys
 import time
 from pathlib import Path
 
+from usvnav.machine import cpu_model
+
 PY = sys.executable
 USVNAV = [PY, "-m", "usvnav.cli"]
 COMMANDS = {
@@ -60,7 +62,7 @@ def main() -> None:
         )
     text = "\n".join(
         [
-            f"Whole-process wall time, median of {args.runs} ({os.cpu_count()} CPUs, {sys.version.split()[0]})",
+            f"Whole-process wall time, median of {args.runs} ({cpu_model()}, Python {sys.version.split()[0]})",
             "",
             "| command | median s | range s | over the bare interpreter | target s | |",
             "|---|---|---|---|---|---|",

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from usvnav.experiments.runner import train_or_resume
 from usvnav.experiments.sweep import SweepConfig, parse_seeds, sweep
+from usvnav.machine import cpu_model
 
 
 def metrics_rows(run: Path) -> list[list[str]]:
@@ -50,7 +51,7 @@ def main() -> None:
             print(f"DIFFERENT: {t.scenario} seed {t.seed}")
     print(
         f"{len(trials)} trainings: one after another {serial_s:.1f} s, as a sweep on a local Ray {sweep_s:.1f} s "
-        f"(ratio {sweep_s / serial_s:.2f}, Ray's start included); bit-identical {same} of {len(trials)}"
+        f"(ratio {sweep_s / serial_s:.2f}, Ray's start included, {cpu_model()}); bit-identical {same} of {len(trials)}"
     )
 
 

@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from usvnav.machine import cpu_model
+
 
 def sb3_run(scenario: str, seed: int, budget: int, eval_every: int, solved_evals: int) -> dict[str, Any]:
     import gymnasium as gym
@@ -113,6 +115,7 @@ def sb3_run(scenario: str, seed: int, budget: int, eval_every: int, solved_evals
         "replay_ratio": 64.0,
         "solve_wall_s": cb.solved_at[1] if cb.solved_at else None,
         "solve_env_steps": cb.solved_at[0] if cb.solved_at else None,
+        "cpu": cpu_model(),
     }
 
 
@@ -146,6 +149,7 @@ def usvnav_run(
         "replay_ratio": cfg.replay_ratio,
         "solve_wall_s": wall if s.solved else None,
         "solve_env_steps": s.env_steps if s.solved else None,
+        "cpu": cpu_model(),
     }
 
 
@@ -184,7 +188,8 @@ def main() -> None:
 
     print(
         f"\nscenario {args.scenario}, seeds {seeds}, evaluation every {args.eval_every} env steps, "
-        f"solved = {args.solved_evals} consecutive greedy successes, SB3 budget {args.sb3_budget:,} env steps"
+        f"solved = {args.solved_evals} consecutive greedy successes, SB3 budget {args.sb3_budget:,} env steps, "
+        f"{cpu_model()}"
     )
     print("| learner | replay ratio | env steps/s (mean) | solved | time to solve s (median) | env steps to solve |")
     print("|---|---:|---:|---:|---:|---:|")

@@ -2,8 +2,8 @@
 
 The layers, lowest first (a module may import its own layer and those below, never one above):
 
-    io, validate, stats, registration,  small shared helpers; the Gymnasium ids; the JSON Schemas
-    schemas
+    io, validate, stats, registration,  small shared helpers; the Gymnasium ids; the JSON Schemas; the CPU a
+    schemas, machine                    speed was measured on
     maps                                grids, files, generation, coastlines, geometry, geodesic, ray casting,
                                         procedural maps, missions
     sea                                 the paper's kinematics, vessel models, current fields
@@ -30,7 +30,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "usvnav"
 
 LAYERS: list[set[str]] = [
-    {"io", "validate", "stats", "registration", "schemas"},
+    {"io", "validate", "stats", "registration", "schemas", "machine"},
     {"maps"},
     {"sea"},
     {"envs"},

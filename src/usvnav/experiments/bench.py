@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from usvnav.io import atomic_write_files, json_bytes, writable
+from usvnav.machine import measured_on
 from usvnav.maps import NAMED_MAPS, load_map, named_map
 from usvnav.maps.geometry import CollisionRaster
 from usvnav.maps.grid import OccupancyGrid, Scenario
@@ -483,6 +484,8 @@ def _table(
     sailed = " sailed" if sea else ""
     lines = [
         f"# usvnav bench {suite} (n = {n}, seed {seed}{where})",
+        "",
+        measured_on(),
         "",
         f"| method | missions | arrived | 95% interval | collided | timed out | median{sailed} path / geodesic | "
         "median min clearance px | " + ("median arrival time / T* | " if sea else "") + "time |",

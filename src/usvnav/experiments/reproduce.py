@@ -22,6 +22,7 @@ from usvnav.evaluation.plots import plot_trajectories
 from usvnav.experiments.runner import check_run_config, has_checkpoint, is_finished, train_or_resume
 from usvnav.experiments.scenarios import SCENARIOS, scenario_config
 from usvnav.io import atomic_write_bytes, writable
+from usvnav.machine import measured_on
 from usvnav.maps import load_map
 from usvnav.planners.astar import grid_plan
 from usvnav.planners.common import plan_json
@@ -313,6 +314,8 @@ def reproduce_over_seeds(
         "the seeds on which every clause held and its Wilson 95% interval. The planners are deterministic: one "
         "run each. Figures: seed 0.",
         "",
+        measured_on(),
+        "",
     ]
     for title, (kind, claims) in FIGURES.items():
         lines += [
@@ -344,6 +347,8 @@ def reproduce(out: Path, full: bool = False, seed: int = 0, log: Any = print) ->
         "the goal area. Formation scenarios run at 30 px/step (usvnav's documentation, The formation). A verdict "
         'says "matches" only when every clause of the paper\'s sentence for that figure holds (listed), else '
         '"falls short:" and the clauses that do not (`usvnav.experiments.reproduce.clauses`).',
+        "",
+        measured_on(),
         "",
     ]
     results: dict[str, dict[str, Any]] = {}

@@ -43,6 +43,7 @@ import numpy as np
 
 from usvnav.experiments.scenarios import SCENARIOS, scenario_config
 from usvnav.io import WriteError, atomic_write_bytes, atomic_write_json, cause, writable
+from usvnav.machine import measured_on
 from usvnav.stats import iqm, iqm_interval, wilson_interval
 from usvnav.training import runs
 
@@ -950,6 +951,8 @@ def summarise(rows: list[dict[str, Any]], out: Path) -> Path:
         "Per scenario and settings, over seeds. Solved: training met the scenario's solve rule; arrived: the greedy "
         "rollout of the final policy solves the task. Intervals: Wilson 95% for shares, percentile bootstrap 95% "
         "(scipy.stats.bootstrap, 4,000 resamples) for the interquartile mean (IQM) over the seeds that solved.",
+        "",
+        measured_on(),
         "",
         "| scenario | settings | seeds | solved | arrived | IQM env steps to solve | IQM wall s to solve |",
         "|---|---|---:|---:|---:|---:|---:|",
