@@ -40,10 +40,13 @@ import platform
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
+
+from usvnav.machine import cpu_model
 
 PHASES = (
     "env step",
@@ -64,17 +67,6 @@ FULL_ENV_STEPS = 15_000_000
 EVALS_IN_FULL_RUN = 15
 
 
-def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo``), and how many cores this process may use."""
-    name = platform.processor() or platform.machine()
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                name = line.split(":", 1)[1].strip()
-                break
-    return f"{name}, {len(os.sched_getaffinity(0))} cores"
-
-
 class Clock:
     """Exclusive wall / own-thread CPU / process CPU per phase: a phase's time excludes the phases it calls,
     except inside an absorbing phase (the evaluation), which keeps everything it calls."""
@@ -84,6 +76,8 @@ class Clock:
         self.calls = dict.fromkeys((*PHASES, "startup"), 0)
         self.stack: list[list[Any]] = []
         self.absorbing = 0
+        self.beside = [0.0, 0.0]
+        """Wall and CPU seconds of the updates run in the update thread (``overlap``), beside the loop's time."""
 
     @staticmethod
     def now() -> tuple[float, float, float]:
@@ -91,6 +85,14 @@ class Clock:
 
     @contextlib.contextmanager
     def phase(self, name: str, absorb: bool = False) -> Iterator[None]:
+        if threading.current_thread() is not threading.main_thread():  # the update thread (overlap): beside
+            start = time.perf_counter(), time.thread_time()  # the loop's clock, on its own
+            try:
+                yield
+            finally:
+                self.beside[0] += time.perf_counter() - start[0]
+                self.beside[1] += time.thread_time() - start[1]
+            return
         if self.absorbing:
             yield
             return
@@ -121,8 +123,9 @@ def wrap(owner: Any, attr: str, clock: Clock, name: str, absorb: bool = False) -
     setattr(owner, attr, timed)
 
 
-def measure(env_steps: int, seed: int) -> dict[str, Any]:
-    """Train the shipped generalist's config for ``env_steps`` env steps, every phase timed; the budget."""
+def measure(env_steps: int, seed: int, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Train ``usvnav train generalist``'s config (with ``overrides``) for ``env_steps`` env steps, every phase
+    timed; the budget."""
     import numba
     import torch
 
@@ -132,7 +135,8 @@ def measure(env_steps: int, seed: int) -> dict[str, Any]:
     from usvnav.training.config import resolve_config
 
     clock = Clock()
-    cfg = resolve_config("generalist", None, {"seed": seed, "eval_every": env_steps, "max_env_steps": env_steps})
+    settings = {**(overrides or {}), "seed": seed, "eval_every": env_steps, "max_env_steps": env_steps}
+    cfg = resolve_config("generalist", None, settings)
     wrap(GeneralistCore, "step", clock, "env step")
     wrap(GeneralistCore, "_sense", clock, "sensing")
     wrap(GeneralistCore, "_restart", clock, "restarts")
@@ -143,6 +147,8 @@ def measure(env_steps: int, seed: int) -> dict[str, Any]:
     wrap(loop.Reporter, "on_eval", clock, "logging")
     wrap(loop.GreedyEvaluator, "evaluate", clock, "evaluation", absorb=True)
     wrap(loop.Session, "save", clock, "checkpoint")
+    if "settle" in vars(loop.Session):  # overlap: the loop waits for the update thread (today's code has none)
+        wrap(loop.Session, "settle", clock, "update")
     learner_types = set()
     real_make = loop.make_learner
 
@@ -167,6 +173,9 @@ def measure(env_steps: int, seed: int) -> dict[str, Any]:
         "torch": torch.__version__,
         "torch_threads": torch.get_num_threads(),
         "numba_threads": numba.get_num_threads(),
+        "settings": overrides or {},
+        "hidden": list(cfg.dqn.hidden),
+        "overlap": bool(vars(cfg).get("overlap", False)),  # today's code (--compare) has no such setting
         "num_envs": cfg.num_envs,
         "updates_per_step": cfg.updates_per_step,
         "batch_size": cfg.batch_size,
@@ -179,26 +188,25 @@ def measure(env_steps: int, seed: int) -> dict[str, Any]:
             p: {"wall_s": t[0], "thread_cpu_s": t[1], "other_cpu_s": t[2] - t[1], "calls": clock.calls[p]}
             for p, t in clock.totals.items()
         },  # fmt: skip
+        "update_thread": {"wall_s": clock.beside[0], "cpu_s": clock.beside[1]},
         "checkpoint_every_s": 60.0,
-        "update_floor": update_floor(int(cfg.env.obs_dim), 13, cfg.batch_size),
+        "update_floor": update_floor(int(cfg.env.obs_dim), 13, cfg.dqn),
     }
 
 
-def update_floor(
-    obs_dim: int, n_actions: int, batch_size: int, repeats: int = 50, rounds: int = 5
-) -> list[dict[str, float]]:
-    """The generalist's update alone on random batches, at 1 and 2 torch threads, beside the matmul rate of its
-    largest product (batch x 256 x 256): how far the update is from its arithmetic floor, and what a second
-    thread buys (medians of ``rounds`` interleaved rounds)."""
+def update_floor(obs_dim: int, n_actions: int, dqn: Any, repeats: int = 50, rounds: int = 5) -> list[dict[str, float]]:
+    """The run's update alone (``dqn``: its learner's config) on random batches, at 1 and 2 torch threads, beside
+    the matmul rate of its largest product (batch x hidden x hidden): how far the update is from its arithmetic
+    floor, and what a second thread buys (medians of ``rounds`` interleaved rounds)."""
     import numpy as np
     import torch
 
     from usvnav.learners.common.replay import Batch
     from usvnav.learners.dqn.torch_agent import TorchDQNAgent
-    from usvnav.training.config import GENERALIST_DQN
 
     rng = np.random.default_rng(0)
-    h0, h1 = GENERALIST_DQN.hidden
+    h0, h1 = dqn.hidden
+    batch_size = dqn.batch_size
     layer = obs_dim * h0 + h0 * h1 + h1 * (n_actions + 1)  # multiply-adds per row of one forward pass
     flops = 2 * batch_size * layer * 5  # target and online on s', online on s, and its backward (2 passes)
     batches = [
@@ -209,7 +217,7 @@ def update_floor(
         for _ in range(20)
     ]  # fmt: skip
     before = torch.get_num_threads()
-    agent = TorchDQNAgent(obs_dim, n_actions, GENERALIST_DQN, rng)
+    agent = TorchDQNAgent(obs_dim, n_actions, dqn, rng)
     x, w = torch.randn(batch_size, h0), torch.randn(h0, h1)
     timings: dict[int, list[tuple[float, float]]] = {1: [], 2: []}
     for _ in range(rounds):  # the thread counts interleaved: this VM's speed drifts by tens of percent
@@ -257,12 +265,15 @@ def full_run(budget: dict[str, Any]) -> dict[str, float]:
 def table(budget: dict[str, Any], title: str) -> str:
     full = full_run(budget)
     total, full_total = budget["train_wall_s"], sum(full.values())
+    overlapped = " (in the update thread, beside the collection)" if budget.get("overlap") else ""
+    network = "-".join(str(h) for h in budget.get("hidden", (256, 256)))
     lines = [
         f"### {title}",
         "",
         f"{budget['cpu']}; Python {budget['python']}, torch {budget['torch']} ({budget['torch_threads']} threads), "
         f"numba {budget['numba_threads']} threads; N = {budget['num_envs']}, {budget['updates_per_step']} updates "
-        f"of {budget['batch_size']} per vector step; {budget['env_steps']:,} env steps, {budget['updates']:,} "
+        f"of {budget['batch_size']} per vector step{overlapped}, a {network} network; {budget['env_steps']:,} env "
+        f"steps, {budget['updates']:,} "
         f"updates in {total:.1f} s ({budget['env_steps'] / total:,.0f} env steps/s); building the session "
         f"{budget['startup_s']:.1f} s.",
         "",
@@ -276,6 +287,10 @@ def table(budget: dict[str, Any], title: str) -> str:
             f"{t['other_cpu_s']:.2f} | {full[p] / 60:.2f} | {100 * full[p] / full_total:.1f}% |"
         )
     lines.append(f"| **total** | {total:.2f} | 100% | | | {full_total / 60:.1f} | 100% |")
+    beside = budget.get("update_thread", {}).get("wall_s", 0.0)
+    if beside:
+        lines += ["", f"The updates ran {beside:.2f} s in the update thread ({budget['update_thread']['cpu_s']:.2f} s "
+                  "CPU), beside the loop; the update row is the loop's wait for them."]  # fmt: skip
     lines += ["", "| the update alone | ms per update | matmul GFLOP/s | arithmetic floor, ms |"]
     lines.append("|---|---:|---:|---:|")
     for row in budget["update_floor"]:
@@ -292,8 +307,16 @@ def main() -> None:
     ap.add_argument("--label", default="this checkout")
     ap.add_argument("--json", action="store_true", help="print the budget as JSON (what --compare reads)")
     ap.add_argument("--out", type=Path, help="also write the tables here (Markdown)")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=JSON",
+        help="a training setting of this checkout's run, e.g. overlap=true or 'hidden=[128, 128]'",
+    )
     args = ap.parse_args()
-    budget = measure(args.env_steps, args.seed)
+    overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
+    budget = measure(args.env_steps, args.seed, overrides)
     if args.json:
         print(json.dumps(budget))
         return

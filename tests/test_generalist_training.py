@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from concurrent.futures import Future
 from dataclasses import replace
 
 import numpy as np
@@ -18,7 +19,7 @@ from usvnav.learners.dqn import Batch, DQNConfig, make_agent
 from usvnav.maps import named_map
 from usvnav.maps.geometry import CollisionRaster
 from usvnav.training.config import resolve_config
-from usvnav.training.loop import train
+from usvnav.training.loop import Session, train
 
 
 def cli(*argv):
@@ -45,8 +46,9 @@ def test_torch_agent_learns_a_bandit_and_round_trips_its_state():
         np.testing.assert_array_equal(v, twin.tensors()[k], err_msg=k)
 
 
-def test_generalist_training_resumes_bit_identically(tmp_path):
-    cfg = resolve_config("generalist", None, SMALL)
+@pytest.mark.parametrize("overlap", [False, True], ids=["in turn", "overlapped"])
+def test_generalist_training_resumes_bit_identically(tmp_path, overlap):
+    cfg = resolve_config("generalist", None, {**SMALL, "overlap": overlap})
     train(cfg, tmp_path / "a", progress=False, max_env_steps=2_400)
     train(cfg, tmp_path / "b", progress=False, max_env_steps=1_200)
     train(cfg, tmp_path / "b", progress=False, max_env_steps=2_400, resume=True)
@@ -57,6 +59,47 @@ def test_generalist_training_resumes_bit_identically(tmp_path):
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     summary = json.loads((tmp_path / "a" / "summary.json").read_text())
     assert summary["evals"] and 0.0 <= summary["evals"][-1]["success"] <= 1.0
+    assert any(k.startswith("acting.") for k in a) == overlap
+
+
+class InlineExecutor:
+    """An executor that runs what it is given at once, on the calling thread: the overlapped schedule without
+    the second thread."""
+
+    def submit(self, fn, *args):
+        done = Future()
+        done.set_result(fn(*args))
+        return done
+
+    def shutdown(self, wait=True):
+        pass
+
+
+def test_overlapped_updates_do_not_depend_on_the_threads_timing(tmp_path, monkeypatch):
+    """The update thread's rounds give bit for bit what the same schedule gives run inline, and the vessels act
+    one update round behind the online network (the checkpoint's acting copy is not the online network)."""
+    cfg = resolve_config("generalist", None, {**SMALL, "overlap": True})
+    train(cfg, tmp_path / "threads", progress=False, max_env_steps=2_400)
+    real_init = Session.__init__
+
+    def inline(self, *args, **kwargs):
+        real_init(self, *args, **kwargs)
+        self._updater.shutdown()
+        self._updater = InlineExecutor()
+
+    monkeypatch.setattr(Session, "__init__", inline)
+    train(cfg, tmp_path / "inline", progress=False, max_env_steps=2_400)
+    a = load_file(str(tmp_path / "threads" / "checkpoint.safetensors"))
+    b = load_file(str(tmp_path / "inline" / "checkpoint.safetensors"))
+    assert set(a) == set(b)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert not np.array_equal(a["acting.trunk.0.weight"], a["online.trunk.0.weight"])
+
+
+def test_overlap_needs_the_torch_dqn_learner():
+    with pytest.raises(ValueError, match="overlap needs the torch DQN learner"):
+        resolve_config("single", None, {"overlap": True})
 
 
 @pytest.mark.slow

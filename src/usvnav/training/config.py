@@ -126,6 +126,11 @@ class TrainConfig:
     """Threads of torch's CPU kernels in a torch learner's run (the machine's cores, not more; numpy's BLAS runs
     on one thread there, its products being small). By learner: 2, SAC 1 (its population trains two learners at a
     time)."""
+    overlap: bool = False
+    """Run each vector step's gradient updates in a second thread while the next vector step is collected (the
+    torch DQN learner): the vessels act with a copy of the network taken after the previous step's updates, one
+    update round behind (the same for the same seed, whatever the threads' timing); the two cores then share
+    the update and the env instead of taking turns."""
     population: int = TASK_DEFAULT
     """Learners trained independently from seeds derived from ``seed`` (member 0 takes ``seed`` itself), in
     ``RUN/members/K``, two at a time on two cores; the run keeps the member whose kept network's greedy rollout
@@ -151,6 +156,10 @@ class TrainConfig:
             raise ValueError(f"the {self.env.kind} task has no continuous action: use --algo dqn")
         positive_int("torch_threads", self.torch_threads, maximum=1024)
         positive_int("population", self.population, maximum=64)
+        if not isinstance(self.overlap, bool):
+            raise ValueError(f"overlap must be true or false, got {self.overlap!r}")
+        if self.overlap and not (self.algo == "dqn" and self.dqn.backend == "torch"):
+            raise ValueError("overlap needs the torch DQN learner (--algo dqn --backend torch)")
         if self.population > 1 and not self.env.uses_map:
             raise ValueError(f"population needs a task of one mission; the {self.kind} is evaluated on a mission set")
         gb = self.memory_budget_gb
