@@ -5,21 +5,20 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from concurrent.futures import Future
 from dataclasses import replace
 
 import numpy as np
 import pytest
 from safetensors.numpy import load_file
 
-from training_helpers import SMALL
+from training_helpers import SMALL, assert_overlap_is_timing_free
 from usvnav.envs.generalist import sailable
 from usvnav.experiments.bench import START_LOOKAHEAD, missions
 from usvnav.learners.dqn import Batch, DQNConfig, make_agent
 from usvnav.maps import named_map
 from usvnav.maps.geometry import CollisionRaster
 from usvnav.training.config import resolve_config
-from usvnav.training.loop import Session, train
+from usvnav.training.loop import train
 
 
 def cli(*argv):
@@ -62,43 +61,16 @@ def test_generalist_training_resumes_bit_identically(tmp_path, overlap):
     assert any(k.startswith("acting.") for k in a) == overlap
 
 
-class InlineExecutor:
-    """An executor that runs what it is given at once, on the calling thread: the overlapped schedule without
-    the second thread."""
-
-    def submit(self, fn, *args):
-        done = Future()
-        done.set_result(fn(*args))
-        return done
-
-    def shutdown(self, wait=True):
-        pass
-
-
 def test_overlapped_updates_do_not_depend_on_the_threads_timing(tmp_path, monkeypatch):
     """The update thread's rounds give bit for bit what the same schedule gives run inline, and the vessels act
     one update round behind the online network (the checkpoint's acting copy is not the online network)."""
     cfg = resolve_config("generalist", None, {**SMALL, "overlap": True})
-    train(cfg, tmp_path / "threads", progress=False, max_env_steps=2_400)
-    real_init = Session.__init__
-
-    def inline(self, *args, **kwargs):
-        real_init(self, *args, **kwargs)
-        self._updater.shutdown()
-        self._updater = InlineExecutor()
-
-    monkeypatch.setattr(Session, "__init__", inline)
-    train(cfg, tmp_path / "inline", progress=False, max_env_steps=2_400)
-    a = load_file(str(tmp_path / "threads" / "checkpoint.safetensors"))
-    b = load_file(str(tmp_path / "inline" / "checkpoint.safetensors"))
-    assert set(a) == set(b)
-    for k in a:
-        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    a = assert_overlap_is_timing_free(cfg, tmp_path, monkeypatch, 2_400)
     assert not np.array_equal(a["acting.trunk.0.weight"], a["online.trunk.0.weight"])
 
 
-def test_overlap_needs_the_torch_dqn_learner():
-    with pytest.raises(ValueError, match="overlap needs the torch DQN learner"):
+def test_overlap_needs_a_torch_learner():
+    with pytest.raises(ValueError, match="overlap needs a torch learner"):
         resolve_config("single", None, {"overlap": True})
 
 

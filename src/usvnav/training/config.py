@@ -127,10 +127,11 @@ class TrainConfig:
     on one thread there, its products being small). By learner: 2, SAC 1 (its population trains two learners at a
     time)."""
     overlap: bool = False
-    """Run each vector step's gradient updates in a second thread while the next vector step is collected (the
-    torch DQN learner): the vessels act with a copy of the network taken after the previous step's updates, one
-    update round behind (the same for the same seed, whatever the threads' timing); the two cores then share
-    the update and the env instead of taking turns."""
+    """Run each vector step's gradient updates in a second thread while the next vector step is collected (a torch
+    learner: SAC, or DQN on torch). The vessels explore with a copy of the network refreshed after each update
+    round, so they act one round behind; a run is the same for the same seed whatever the threads' timing. It
+    pays where the update and the collection each leave a core idle (a lone SAC learner); on two cores it slows
+    the generalist, whose update and ray caster each use both (``docs/measurements/performance.md``)."""
     population: int = TASK_DEFAULT
     """Learners trained independently from seeds derived from ``seed`` (member 0 takes ``seed`` itself), in
     ``RUN/members/K``, two at a time on two cores; the run keeps the member whose kept network's greedy rollout
@@ -158,8 +159,8 @@ class TrainConfig:
         positive_int("population", self.population, maximum=64)
         if not isinstance(self.overlap, bool):
             raise ValueError(f"overlap must be true or false, got {self.overlap!r}")
-        if self.overlap and not (self.algo == "dqn" and self.dqn.backend == "torch"):
-            raise ValueError("overlap needs the torch DQN learner (--algo dqn --backend torch)")
+        if self.overlap and not self.uses_torch:
+            raise ValueError("overlap needs a torch learner (SAC, or DQN with --backend torch)")
         if self.population > 1 and not self.env.uses_map:
             raise ValueError(f"population needs a task of one mission; the {self.kind} is evaluated on a mission set")
         gb = self.memory_budget_gb
