@@ -8,8 +8,6 @@ same replay ratio (sample-gradients per env step): one update of ``batch`` every
 
 * ``usvnav``: the shipped loop (``usvnav train single --algo sac``): ``envs`` vessels in lockstep in one batched
   core, one batched forward pass per step, one update per vector step;
-* ``usvnav-overlap``: the same with ``--overlap``: each update runs in a second thread beside the next vector step's
-  collection (the vessels explore one update round behind);
 * ``sb3-1env``: SB3 on one env, ``train_freq=envs, gradient_steps=1`` (SB3's usual collection);
 * ``sb3-vec``: SB3 on ``envs`` envs in a ``DummyVecEnv``, ``train_freq=1, gradient_steps=1`` (SB3's own
   vectorised collection).
@@ -22,7 +20,6 @@ neither). Torch uses ``--threads`` threads in every learner.
 Usage (needs ``pip install -e .[bench]``)::
 
     python benchmarks/sac_vs_sb3.py --scenario fig10a --seeds 0,1,2 --steps 40000 [--json F] [--md F]
-        [--learners usvnav-overlap,usvnav,sb3-vec]  (the first is the others' yardstick)
 """
 
 from __future__ import annotations
@@ -126,7 +123,6 @@ def usvnav_run(
     solved_evals: int,
     threads: int,
     hidden: tuple[int, int] | None,
-    overlap: bool = False,
 ) -> dict[str, Any]:
     from usvnav.training.loop import train
 
@@ -141,7 +137,6 @@ def usvnav_run(
         max_env_steps=steps,
         episodes=10**9,
         torch_threads=threads,
-        overlap=overlap,
     )
     out = Path(tempfile.mkdtemp(prefix="usvnav-sac-"))
     t0 = time.perf_counter()
@@ -154,7 +149,7 @@ def usvnav_run(
         if streak >= solved_evals:
             solved_at = (e["env_steps"], e["wall_s"])
             break
-    return _row("usvnav-overlap" if overlap else "usvnav", seed, s.env_steps, wall, solved_at, cfg.replay_ratio)
+    return _row("usvnav", seed, s.env_steps, wall, solved_at, cfg.replay_ratio)
 
 
 def _row(learner: str, seed: int, steps: int, wall: float, solved: tuple[int, float] | None, ratio: float) -> dict:
@@ -193,11 +188,10 @@ def main() -> None:
     rows: list[dict[str, Any]] = []
     for seed in seeds:
         for learner in learners:
-            if learner.startswith("usvnav"):
+            if learner == "usvnav":
                 row = usvnav_run(
-                    args.scenario, seed, args.steps, args.eval_every, args.solved_evals, args.threads, hidden,
-                    overlap=learner == "usvnav-overlap",
-                )  # fmt: skip
+                    args.scenario, seed, args.steps, args.eval_every, args.solved_evals, args.threads, hidden
+                )
             else:
                 vec = learner == "sb3-vec"
                 row = sb3_run(args.scenario, seed, args.steps, args.eval_every, args.solved_evals, vec, hidden)
@@ -212,18 +206,18 @@ def main() -> None:
         f"{cpu_model()}; solved = {args.solved_evals} consecutive greedy arrivals "
         f"(evaluated every {args.eval_every:,} env steps)",
         "",
-        f"| learner | replay ratio | env steps/s (median, min-max) | x {learners[0]}'s speed | solved | "
-        "time to solve s (median) |",
+        "| learner | replay ratio | env steps/s (median, min-max) | x usvnav's speed | solved | time to solve s "
+        "(median) |",
         "|---|---:|---:|---:|---:|---:|",
     ]
-    base = {r["seed"]: r["env_steps_per_s"] for r in rows if r["learner"] == learners[0]}
+    base = {r["seed"]: r["env_steps_per_s"] for r in rows if r["learner"] == "usvnav"}
     for learner in learners:
         rs = [r for r in rows if r["learner"] == learner]
         sps = np.array([r["env_steps_per_s"] for r in rs])
         ratio = np.array([base[r["seed"]] / r["env_steps_per_s"] for r in rs]) if base else np.array([np.nan])
         solved = [r["solve_wall_s"] for r in rs if r["solve_wall_s"] is not None]
         tts = f"{np.median(solved):.1f}" if len(solved) == len(rs) else f"{len(solved)}/{len(rs)} solved"
-        speed = "1" if learner == learners[0] else f"1/{np.median(ratio):.2f} ({ratio.min():.2f}-{ratio.max():.2f})"
+        speed = "1" if learner == "usvnav" else f"1/{np.median(ratio):.1f} ({ratio.min():.1f}-{ratio.max():.1f})"
         lines.append(
             f"| {learner} | {rs[0]['replay_ratio']:g} | {np.median(sps):,.0f} ({sps.min():,.0f}-{sps.max():,.0f}) | "
             f"{speed} | {len(solved)}/{len(rs)} | {tts} |"

@@ -40,7 +40,6 @@ import platform
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -76,8 +75,6 @@ class Clock:
         self.calls = dict.fromkeys((*PHASES, "startup"), 0)
         self.stack: list[list[Any]] = []
         self.absorbing = 0
-        self.beside = [0.0, 0.0]
-        """Wall and CPU seconds of the updates run in the update thread (``overlap``), beside the loop's time."""
 
     @staticmethod
     def now() -> tuple[float, float, float]:
@@ -85,14 +82,6 @@ class Clock:
 
     @contextlib.contextmanager
     def phase(self, name: str, absorb: bool = False) -> Iterator[None]:
-        if threading.current_thread() is not threading.main_thread():  # the update thread (overlap): beside
-            start = time.perf_counter(), time.thread_time()  # the loop's clock, on its own
-            try:
-                yield
-            finally:
-                self.beside[0] += time.perf_counter() - start[0]
-                self.beside[1] += time.thread_time() - start[1]
-            return
         if self.absorbing:
             yield
             return
@@ -147,8 +136,6 @@ def measure(env_steps: int, seed: int, overrides: dict[str, Any] | None = None) 
     wrap(loop.Reporter, "on_eval", clock, "logging")
     wrap(loop.GreedyEvaluator, "evaluate", clock, "evaluation", absorb=True)
     wrap(loop.Session, "save", clock, "checkpoint")
-    if "settle" in vars(loop.Session):  # overlap: the loop waits for the update thread (today's code has none)
-        wrap(loop.Session, "settle", clock, "update")
     learner_types = set()
     real_make = loop.make_learner
 
@@ -175,7 +162,6 @@ def measure(env_steps: int, seed: int, overrides: dict[str, Any] | None = None) 
         "numba_threads": numba.get_num_threads(),
         "settings": overrides or {},
         "hidden": list(cfg.dqn.hidden),
-        "overlap": bool(vars(cfg).get("overlap", False)),  # today's code (--compare) has no such setting
         "num_envs": cfg.num_envs,
         "updates_per_step": cfg.updates_per_step,
         "batch_size": cfg.batch_size,
@@ -188,7 +174,6 @@ def measure(env_steps: int, seed: int, overrides: dict[str, Any] | None = None) 
             p: {"wall_s": t[0], "thread_cpu_s": t[1], "other_cpu_s": t[2] - t[1], "calls": clock.calls[p]}
             for p, t in clock.totals.items()
         },  # fmt: skip
-        "update_thread": {"wall_s": clock.beside[0], "cpu_s": clock.beside[1]},
         "checkpoint_every_s": 60.0,
         "update_floor": update_floor(int(cfg.env.obs_dim), 13, cfg.dqn),
     }
@@ -265,14 +250,13 @@ def full_run(budget: dict[str, Any]) -> dict[str, float]:
 def table(budget: dict[str, Any], title: str) -> str:
     full = full_run(budget)
     total, full_total = budget["train_wall_s"], sum(full.values())
-    overlapped = " (in the update thread, beside the collection)" if budget.get("overlap") else ""
     network = "-".join(str(h) for h in budget.get("hidden", (256, 256)))
     lines = [
         f"### {title}",
         "",
         f"{budget['cpu']}; Python {budget['python']}, torch {budget['torch']} ({budget['torch_threads']} threads), "
         f"numba {budget['numba_threads']} threads; N = {budget['num_envs']}, {budget['updates_per_step']} updates "
-        f"of {budget['batch_size']} per vector step{overlapped}, a {network} network; {budget['env_steps']:,} env "
+        f"of {budget['batch_size']} per vector step, a {network} network; {budget['env_steps']:,} env "
         f"steps, {budget['updates']:,} "
         f"updates in {total:.1f} s ({budget['env_steps'] / total:,.0f} env steps/s); building the session "
         f"{budget['startup_s']:.1f} s.",
@@ -287,10 +271,6 @@ def table(budget: dict[str, Any], title: str) -> str:
             f"{t['other_cpu_s']:.2f} | {full[p] / 60:.2f} | {100 * full[p] / full_total:.1f}% |"
         )
     lines.append(f"| **total** | {total:.2f} | 100% | | | {full_total / 60:.1f} | 100% |")
-    beside = budget.get("update_thread", {}).get("wall_s", 0.0)
-    if beside:
-        lines += ["", f"The updates ran {beside:.2f} s in the update thread ({budget['update_thread']['cpu_s']:.2f} s "
-                  "CPU), beside the loop; the update row is the loop's wait for them."]  # fmt: skip
     lines += ["", "| the update alone | ms per update | matmul GFLOP/s | arithmetic floor, ms |"]
     lines.append("|---|---:|---:|---:|")
     for row in budget["update_floor"]:
@@ -312,7 +292,7 @@ def main() -> None:
         action="append",
         default=[],
         metavar="KEY=JSON",
-        help="a training setting of this checkout's run, e.g. overlap=true or 'hidden=[128, 128]'",
+        help="a training setting of this checkout's run, e.g. updates_per_step=1 or 'hidden=[128, 128]'",
     )
     args = ap.parse_args()
     overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}

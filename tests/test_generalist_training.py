@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from safetensors.numpy import load_file
 
-from training_helpers import SMALL, assert_overlap_is_timing_free
+from training_helpers import SMALL
 from usvnav.envs.generalist import sailable
 from usvnav.experiments.bench import START_LOOKAHEAD, missions
 from usvnav.learners.dqn import Batch, DQNConfig, make_agent
@@ -45,9 +45,8 @@ def test_torch_agent_learns_a_bandit_and_round_trips_its_state():
         np.testing.assert_array_equal(v, twin.tensors()[k], err_msg=k)
 
 
-@pytest.mark.parametrize("overlap", [False, True], ids=["in turn", "overlapped"])
-def test_generalist_training_resumes_bit_identically(tmp_path, overlap):
-    cfg = resolve_config("generalist", None, {**SMALL, "overlap": overlap})
+def test_generalist_training_resumes_bit_identically(tmp_path):
+    cfg = resolve_config("generalist", None, SMALL)
     train(cfg, tmp_path / "a", progress=False, max_env_steps=2_400)
     train(cfg, tmp_path / "b", progress=False, max_env_steps=1_200)
     train(cfg, tmp_path / "b", progress=False, max_env_steps=2_400, resume=True)
@@ -58,20 +57,6 @@ def test_generalist_training_resumes_bit_identically(tmp_path, overlap):
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     summary = json.loads((tmp_path / "a" / "summary.json").read_text())
     assert summary["evals"] and 0.0 <= summary["evals"][-1]["success"] <= 1.0
-    assert any(k.startswith("acting.") for k in a) == overlap
-
-
-def test_overlapped_updates_do_not_depend_on_the_threads_timing(tmp_path, monkeypatch):
-    """The update thread's rounds give bit for bit what the same schedule gives run inline, and the vessels act
-    one update round behind the online network (the checkpoint's acting copy is not the online network)."""
-    cfg = resolve_config("generalist", None, {**SMALL, "overlap": True})
-    a = assert_overlap_is_timing_free(cfg, tmp_path, monkeypatch, 2_400)
-    assert not np.array_equal(a["acting.trunk.0.weight"], a["online.trunk.0.weight"])
-
-
-def test_overlap_needs_a_torch_learner():
-    with pytest.raises(ValueError, match="overlap needs a torch learner"):
-        resolve_config("single", None, {"overlap": True})
 
 
 @pytest.mark.slow

@@ -356,32 +356,6 @@ def test_sac_training_resumes_bit_identically_and_its_policy_reloads(tmp_path):
     np.testing.assert_array_equal(loaded.greedy(obs), trained.greedy(obs))
 
 
-@pytest.mark.parametrize("overlap", [False, True], ids=["in turn", "overlapped"])
-def test_sac_training_resumes_bit_identically_with_or_without_overlap(tmp_path, overlap):
-    from safetensors.numpy import load_file
-
-    from usvnav.training.loop import train
-
-    cfg = _sac_config(solved_evals=0, overlap=overlap)
-    train(cfg, tmp_path / "a", progress=False, max_env_steps=2_560)
-    train(cfg, tmp_path / "b", progress=False, max_env_steps=1_280)
-    train(cfg, tmp_path / "b", progress=False, max_env_steps=2_560, resume=True)
-    a = load_file(str(tmp_path / "a" / "checkpoint.safetensors"))
-    b = load_file(str(tmp_path / "b" / "checkpoint.safetensors"))
-    assert a.keys() == b.keys() and any(k.startswith("acting.") for k in a) == overlap
-    for k in a:
-        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
-
-
-def test_overlapped_sac_does_not_depend_on_the_threads_timing(tmp_path, monkeypatch):
-    """SAC's updates in the update thread give bit for bit the same run as the same schedule inline, and it
-    explores one round behind: the acting copy of the actor is not the actor."""
-    from training_helpers import assert_overlap_is_timing_free
-
-    a = assert_overlap_is_timing_free(_sac_config(solved_evals=0, overlap=True), tmp_path, monkeypatch, 2_560)
-    assert not np.array_equal(a["acting.0"], a["online.trunk.0.weight"].T)
-
-
 def test_a_torch_run_sets_torch_to_its_threads_and_numpy_blas_to_one(tmp_path):
     # SAC acts in numpy: BLAS workers would spin on the cores torch's threads (or other runs) compute on; at two
     # torch threads with BLAS on two, SAC ran 3-5 x slower than at one.

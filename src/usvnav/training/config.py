@@ -126,12 +126,6 @@ class TrainConfig:
     """Threads of torch's CPU kernels in a torch learner's run (the machine's cores, not more; numpy's BLAS runs
     on one thread there, its products being small). By learner: 2, SAC 1 (its population trains two learners at a
     time)."""
-    overlap: bool = False
-    """Run each vector step's gradient updates in a second thread while the next vector step is collected (a torch
-    learner: SAC, or DQN on torch). The vessels explore with a copy of the network refreshed after each update
-    round, so they act one round behind; a run is the same for the same seed whatever the threads' timing. It
-    pays where the update and the collection each leave a core idle (a lone SAC learner); on two cores it slows
-    the generalist, whose update and ray caster each use both (``docs/measurements/performance.md``)."""
     population: int = TASK_DEFAULT
     """Learners trained independently from seeds derived from ``seed`` (member 0 takes ``seed`` itself), in
     ``RUN/members/K``, two at a time on two cores; the run keeps the member whose kept network's greedy rollout
@@ -157,10 +151,6 @@ class TrainConfig:
             raise ValueError(f"the {self.env.kind} task has no continuous action: use --algo dqn")
         positive_int("torch_threads", self.torch_threads, maximum=1024)
         positive_int("population", self.population, maximum=64)
-        if not isinstance(self.overlap, bool):
-            raise ValueError(f"overlap must be true or false, got {self.overlap!r}")
-        if self.overlap and not self.uses_torch:
-            raise ValueError("overlap needs a torch learner (SAC, or DQN with --backend torch)")
         if self.population > 1 and not self.env.uses_map:
             raise ValueError(f"population needs a task of one mission; the {self.kind} is evaluated on a mission set")
         gb = self.memory_budget_gb

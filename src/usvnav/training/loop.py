@@ -18,7 +18,6 @@ import os
 import sys
 import time
 from collections import deque
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,6 @@ from numpy.typing import NDArray
 from usvnav.envs.core import BatchedCore, StepBatch
 from usvnav.io import atomic_write_json
 from usvnav.learners.base import Learner
-from usvnav.learners.common.replay import Batch
 from usvnav.learners.dqn import ReplayMemory
 from usvnav.machine import cpu_model
 from usvnav.training import checkpoint as ckpt
@@ -232,7 +230,6 @@ def _train_locked(
                 # ---- evaluate greedily from the scenario start
                 if state.env_steps >= state.next_eval:
                     state.next_eval += cfg.eval_every
-                    s.settle()
                     entry = s.evaluator.evaluate(agent, state, s.wall_now())
                     reporter.on_eval(state, entry, s.log.recent_stats(), s.env_steps_per_s())
                 if stop.requested:
@@ -245,7 +242,6 @@ def _train_locked(
                     last_ckpt = time.perf_counter()
             s.save(obs)
     finally:
-        s.close()
         s.log.close()
         reporter.close()
     return s.summarise()
@@ -277,15 +273,6 @@ class Session:
             threadpool_limits(1, user_api="blas")
         self.agent = make_learner(cfg, self.core.obs_dim, self.core.n_actions, rng_agent, cfg.device)
         self.continuous = self.agent.continuous
-        self._updater: ThreadPoolExecutor | None = None
-        self._pending: Future[list[float]] | None = None
-        if cfg.overlap:
-            import torch
-
-            self.agent.keep_acting_copy()  # before a checkpoint restores it
-            self._updater = ThreadPoolExecutor(
-                1, thread_name_prefix="usvnav-update", initializer=torch.set_num_threads, initargs=(cfg.torch_threads,)
-            )
         if cfg.init_from is not None and not resume:
             runs.load_policy_into(self.agent, Path(cfg.init_from) / runs.POLICY, f"--init-from {cfg.init_from}")
             self.agent.sync_target()
@@ -314,38 +301,13 @@ class Session:
 
     def learn(self) -> None:
         """``updates_per_step`` updates on batches sampled from the replay memory; a non-finite loss is
-        :class:`TrainingDiverged`. With ``overlap`` they run in the update thread, after the previous round
-        (joined here) and the acting copy's refresh from it; :meth:`settle` waits for them."""
+        :class:`TrainingDiverged`."""
         cfg = self.cfg
-        batches = [self.memory.sample(cfg.batch_size, self.rng_replay) for _ in range(cfg.updates_per_step)]
-        if self._updater is None:
-            self._check(self._updates(batches))
-            return
-        self.settle()
-        self.agent.sync_acting()
-        self._pending = self._updater.submit(self._updates, batches)
-
-    def _updates(self, batches: list[Batch]) -> list[float]:
-        with np.errstate(all="ignore"):  # a diverging loss is reported by _check, not as warnings
-            return [self.agent.update(batch) for batch in batches]
-
-    def _check(self, losses: list[float]) -> None:
-        for loss in losses:
-            if not math.isfinite(loss):
-                raise self.diverged(f"the loss became {loss}")
-
-    def settle(self) -> None:
-        """Wait for the updates running in the update thread (``overlap``; none: nothing to do)."""
-        if self._pending is not None:
-            pending, self._pending = self._pending, None
-            self._check(pending.result())
-
-    def close(self) -> None:
-        """Let the update thread finish and end (nothing lost: a failed round has already raised in
-        :meth:`settle`, or is dropped with the run that is failing anyway)."""
-        if self._updater is not None:
-            self._updater.shutdown(wait=True)
-            self._updater, self._pending = None, None
+        with np.errstate(all="ignore"):  # a diverging loss is reported here, not as warnings
+            for _ in range(cfg.updates_per_step):
+                loss = self.agent.update(self.memory.sample(cfg.batch_size, self.rng_replay))
+                if not math.isfinite(loss):
+                    raise self.diverged(f"the loss became {loss}")
 
     def summarise(self) -> TrainSummary:
         """The run's :class:`TrainSummary`, also written to ``RUN/summary.json``."""
@@ -395,7 +357,6 @@ class Session:
     def save(self, obs: NDArray[np.float32]) -> None:
         """Checkpoint and policy files; the checkpoint never counts ``metrics.csv`` rows that are not on disk.
         Weights that are no longer finite are never written (:class:`TrainingDiverged`)."""
-        self.settle()
         if not _finite(self.agent):
             raise self.diverged("the network's weights are no longer finite")
         self.log.sync()

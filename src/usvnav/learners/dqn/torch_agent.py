@@ -10,7 +10,6 @@ seeded from the agent's numpy generator, so a run is reproducible from its seed.
 
 from __future__ import annotations
 
-import copy
 from typing import Any, ClassVar
 
 import numpy as np
@@ -78,41 +77,21 @@ class TorchDQNAgent:
             self.optim = torch.optim.RMSprop(params, lr=config.lr, alpha=config.rms_alpha, eps=config.rms_eps)
         self.online = NetworkView(self.net, (self.obs_dim, *config.hidden, self.n_actions), self.device)
         self.updates = 0
-        self.acting: QNet | None = None
-        """The copy of the online network that exploring acts with while updates run beside the collection
-        (:meth:`keep_acting_copy`; None: it acts with the online network itself). Refreshed by
-        :meth:`sync_acting` alone, so what the vessels do never depends on how the two threads interleave."""
-
-    def keep_acting_copy(self) -> None:
-        """Act (:meth:`act`) with a copy of the online network from now on, so updates may run in another thread."""
-        if self.acting is None:
-            self.acting = copy.deepcopy(self.net).requires_grad_(False)
-
-    @torch.no_grad()
-    def sync_acting(self) -> None:
-        """Copy the online network into the acting copy (none kept: nothing to do)."""
-        if self.acting is not None:
-            for copied, online in zip(self.acting.parameters(), self.net.parameters(), strict=True):
-                copied.copy_(online)
 
     # --------------------------------------------------------------- acting
     @torch.no_grad()
-    def q_values(self, obs: F32, net: QNet | None = None) -> F32:
-        """Q(s, a) of the online network (or ``net``) for a batch of observations."""
-        q = (net or self.net)(torch.as_tensor(np.asarray(obs, np.float32), device=self.device))
+    def q_values(self, obs: F32) -> F32:
+        q = self.net(torch.as_tensor(np.asarray(obs, np.float32), device=self.device))
         return q.cpu().numpy()
 
     def greedy(self, obs: F32, mask: NDArray[np.bool_] | None = None) -> NDArray[np.int64]:
-        """The online network's greedy actions (what evaluations and policy files see)."""
         return masked_argmax(self.q_values(obs), mask)
 
     def act(
         self, obs: F32, epsilon: float, rng: np.random.Generator, mask: NDArray[np.bool_] | None = None
     ) -> NDArray[np.int64]:
-        """Epsilon-greedy, batched (as :meth:`usvnav.learners.dqn.agent.DQNAgent.act`), over the acting copy where
-        one is kept."""
-        greedy = masked_argmax(self.q_values(obs, self.acting), mask)
-        return epsilon_greedy(greedy, self.n_actions, epsilon, rng, mask)
+        """Epsilon-greedy, batched (as :meth:`usvnav.learners.dqn.agent.DQNAgent.act`)."""
+        return epsilon_greedy(self.greedy(obs, mask), self.n_actions, epsilon, rng, mask)
 
     # -------------------------------------------------------------- learning
     def update(self, batch: Batch) -> float:
@@ -152,8 +131,6 @@ class TorchDQNAgent:
         out.update(self.online.state_dict("online."))
         out.update({f"target.{k}": v.detach().cpu().numpy().copy() for k, v in self.target.state_dict().items()})
         out.update(optimiser_tensors(self.optim, "optim."))
-        if self.acting is not None:
-            out.update({f"acting.{k}": v.detach().cpu().numpy().copy() for k, v in self.acting.state_dict().items()})
         out["optim.updates"] = np.array([self.updates], np.int64)
         return out
 
@@ -163,8 +140,4 @@ class TorchDQNAgent:
             {k: torch.as_tensor(np.asarray(tensors[f"target.{k}"])) for k in self.target.state_dict()}
         )
         load_optimiser_tensors(self.optim, tensors, "optim.", self.device)
-        if self.acting is not None:  # a checkpoint of a run without the copy: the copy is the online network
-            own = self.acting.state_dict()
-            source = "acting." if all(f"acting.{k}" in tensors for k in own) else "online."
-            self.acting.load_state_dict({k: torch.as_tensor(np.asarray(tensors[f"{source}{k}"])) for k in own})
         self.updates = int(np.asarray(tensors["optim.updates"])[0])

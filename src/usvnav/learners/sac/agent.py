@@ -79,9 +79,6 @@ class SACAgent:
         self._noise = torch.Generator(device=self.device).manual_seed(int(rng.integers(0, 2**62)))
         self.updates = 0
         self._actor_arrays: list[F32] | None = None
-        self.acting: list[F32] | None = None
-        """A copy of the actor's weights that exploring acts with while updates run beside the collection
-        (:meth:`keep_acting_copy`; None: it acts with the actor itself), refreshed by :meth:`sync_acting` alone."""
 
     @property
     def alpha(self) -> float:
@@ -89,45 +86,22 @@ class SACAgent:
         return float(self.log_alpha.detach().exp())
 
     # --------------------------------------------------------------- acting
-    def _mean_log_std(self, obs: F32, exploring: bool = False) -> tuple[F32, F32]:
-        """The actor's Gaussian (before the tanh) for each observation, as numpy arrays (``exploring``: the acting
-        copy's, where one is kept). On a CPU in numpy on views of the actor's weights (the same memory the
-        optimiser updates): a batch of 32 observations takes a few numpy calls where torch's dispatch costs several
-        times more (acting is a tenth of a SAC run's loop)."""
+    def _mean_log_std(self, obs: F32) -> tuple[F32, F32]:
+        """The actor's Gaussian (before the tanh) for each observation, as numpy arrays. On a CPU in numpy on views
+        of the actor's weights (the same memory the optimiser updates): a batch of 32 observations takes a few
+        numpy calls where torch's dispatch costs several times more (acting is a tenth of a SAC run's loop)."""
         x = np.asarray(obs, np.float32)
-        if exploring and self.acting is not None:
-            out = relu_mlp(self.acting, x)
-        elif self.device.type != "cpu":
+        if self.device.type != "cpu":
             with torch.no_grad():
                 mean_t, log_std_t = self.actor(torch.as_tensor(x, device=self.device))
             return mean_t.cpu().numpy(), log_std_t.cpu().numpy()
-        else:
-            out = relu_mlp(self._actor_views(), x)
+        if self._actor_arrays is None:  # views, built once: the weights are updated in place
+            self._actor_arrays = [
+                a for w, b in self.actor.linear_params() for a in (w.detach().numpy().T, b.detach().numpy())
+            ]
+        out = relu_mlp(self._actor_arrays, x)
         d = self.action_dim
         return out[:, :d], np.clip(out[:, d:], LOG_STD_MIN, LOG_STD_MAX)
-
-    def _actor_views(self) -> list[F32]:
-        """The actor's weights and biases as numpy arrays, ``(in, out)`` weights: views on a CPU (built once: the
-        weights are updated in place), copies on another device."""
-        if self._actor_arrays is not None:
-            return self._actor_arrays
-        arrays = [
-            a for w, b in self.actor.linear_params() for a in (w.detach().cpu().numpy().T, b.detach().cpu().numpy())
-        ]
-        if self.device.type == "cpu":
-            self._actor_arrays = arrays
-        return arrays
-
-    def keep_acting_copy(self) -> None:
-        """Explore (:meth:`act`) with a copy of the actor from now on, so updates may run in another thread."""
-        if self.acting is None:
-            self.acting = [np.array(a) for a in self._actor_views()]
-
-    def sync_acting(self) -> None:
-        """Copy the actor into the acting copy (none kept: nothing to do)."""
-        if self.acting is not None:
-            for copied, live in zip(self.acting, self._actor_views(), strict=True):
-                copied[...] = live
 
     def greedy(self, obs: F32, mask: NDArray[np.bool_] | None = None) -> F32:
         """The deterministic action ``tanh(mean)`` for each observation, (N, action_dim) in [-1, 1] (``mask`` is
@@ -141,7 +115,7 @@ class SACAgent:
         that acting does not need. ``epsilon`` and ``mask`` are the discrete learners' (the :class:`Learner`
         interface) and are not used: SAC explores by its own noise."""
         noise = rng.standard_normal((len(obs), self.action_dim)).astype(np.float32)
-        mean, log_std = self._mean_log_std(obs, exploring=True)
+        mean, log_std = self._mean_log_std(obs)
         actions: F32 = np.tanh(mean + np.exp(log_std) * noise)
         return actions
 
@@ -180,8 +154,6 @@ class SACAgent:
         out.update(self.optim.tensors("optim."))
         out["noise_state"] = self._noise.get_state().numpy().copy()
         out["optim.updates"] = np.array([self.updates], np.int64)
-        if self.acting is not None:
-            out.update({f"acting.{k}": np.ascontiguousarray(a) for k, a in enumerate(self.acting)})
         return out
 
     def load_tensors(self, tensors: dict[str, NDArray[Any]]) -> None:
@@ -193,8 +165,3 @@ class SACAgent:
         self.optim.load_tensors(tensors, "optim.")
         self._noise.set_state(torch.as_tensor(np.asarray(tensors["noise_state"])))
         self.updates = int(np.asarray(tensors["optim.updates"])[0])
-        if self.acting is not None:  # a checkpoint of a run without the copy: the copy is the actor
-            self.sync_acting()
-            if all(f"acting.{k}" in tensors for k in range(len(self.acting))):
-                for k, copied in enumerate(self.acting):
-                    copied[...] = np.asarray(tensors[f"acting.{k}"])
