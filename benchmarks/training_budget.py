@@ -45,8 +45,6 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from usvnav.machine import cpu_model
-
 PHASES = (
     "env step",
     "sensing",
@@ -112,6 +110,20 @@ def wrap(owner: Any, attr: str, clock: Clock, name: str, absorb: bool = False) -
     setattr(owner, attr, timed)
 
 
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the env's kernels on a small core before anything is timed: a
+    checkout measured for the first time (``--compare``) would otherwise count seconds of compiling as sensing."""
+    import numpy as np
+
+    from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
+    from usvnav.maps.procedural import generated_map
+
+    core = GeneralistCore([generated_map(0, size=128)], 4, GeneralistConfig(goals_per_map=1, mission_px=(30.0, 150.0)))
+    core.reset(seed=0)
+    for _ in range(3):
+        core.step(np.argmax(core.mask, axis=1))
+
+
 def measure(env_steps: int, seed: int, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """Train ``usvnav train generalist``'s config (with ``overrides``) for ``env_steps`` env steps, every phase
     timed; the budget."""
@@ -123,6 +135,7 @@ def measure(env_steps: int, seed: int, overrides: dict[str, Any] | None = None) 
     from usvnav.training import loop
     from usvnav.training.config import resolve_config
 
+    warm_up()
     clock = Clock()
     settings = {**(overrides or {}), "seed": seed, "eval_every": env_steps, "max_env_steps": env_steps}
     cfg = resolve_config("generalist", None, settings)
@@ -154,8 +167,14 @@ def measure(env_steps: int, seed: int, overrides: dict[str, Any] | None = None) 
             summary = loop.train(cfg, Path(tmp) / "run", progress=False, checkpoint_every_s=1e9)
         wall = time.perf_counter() - t0
     startup = clock.totals.pop("startup")[0]
+    try:
+        from usvnav.machine import cpu_model
+
+        cpu: str | None = cpu_model()
+    except ImportError:  # --compare with a checkout from before usvnav.machine: the parent names the CPU
+        cpu = None
     return {
-        "cpu": cpu_model(),
+        "cpu": cpu,
         "python": platform.python_version(),
         "torch": torch.__version__,
         "torch_threads": torch.get_num_threads(),
@@ -306,6 +325,7 @@ def main() -> None:
         argv = [sys.executable, __file__, "--env-steps", str(args.env_steps), "--seed", str(args.seed), "--json"]
         done = subprocess.run(argv, env=env, check=True, capture_output=True, text=True)
         other = json.loads(done.stdout.strip().splitlines()[-1])
+        other["cpu"] = other["cpu"] or budget["cpu"]  # the same machine, by construction
         parts.append(table(other, f"{args.compare}"))
         ratio = (other["env_steps"] / other["train_wall_s"]) / (budget["env_steps"] / budget["train_wall_s"])
         parts.append(f"\nenv steps/s: this checkout {1 / ratio:.2f} x {args.compare}")

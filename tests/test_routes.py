@@ -371,6 +371,7 @@ def test_every_plan_option_changes_the_result_of_its_method_or_is_refused(method
     mission = ((150.5, 40.5, 0.0), (350.5, 70.5))  # across the Solent: every planner arrives
     plain = usvnav.load_map("empty" if method == "apf" else "complex")  # a potential field stalls on the others
     used = set()
+    references: dict[tuple[bool, bool], str] = {}  # the plan without the option, by (scaled map, speed_mps set)
     for option, value in values.items():
         grid = scaled if option in SCALED_ONLY or method == "time-optimal" else plain
         where = mission if grid is scaled else (None, None)
@@ -383,9 +384,12 @@ def test_every_plan_option_changes_the_result_of_its_method_or_is_refused(method
             refusals = ("does not use", "vessel shapes a trajectory", "give the margin in metres")
             assert any(r in str(error) for r in refusals), (option, str(error))
             continue
-        reference = usvnav.plan(grid, *where, method=method, **base)
-        assert reference.success, (method, option, reference.outcome)
-        assert _comparable(route) != _comparable(reference), f"{method}: {option} changed nothing"
+        key = (grid is scaled, "speed_mps" in base)
+        if key not in references:
+            reference = usvnav.plan(grid, *where, method=method, **base)
+            assert reference.success, (method, option, reference.outcome)
+            references[key] = _comparable(reference)
+        assert _comparable(route) != references[key], f"{method}: {option} changed nothing"
         used.add(option)
     expected = set(METHOD_OPTIONS[method]) | {"clearance_m", "clearance_px"}
     if method == "time-optimal":
