@@ -6,7 +6,8 @@ The layers, lowest first (a module may import its own layer and those below, nev
     schemas, machine                    speed was measured on
     maps                                grids, files, generation, coastlines, geometry, geodesic, ray casting,
                                         procedural maps, missions
-    sea                                 the paper's kinematics, vessel models, current fields
+    sea, traffic                        the paper's kinematics, vessel models, current fields; other vessels,
+                                        their closest approach and COLREG encounter, the Imazu situations
     envs                                rewards, the batched cores and their shields, Gymnasium/PettingZoo
     learners                            the Learner protocol; DQN and SAC; what they share (network, replay)
     training                            config schema, defaults, presets, migration; the loop, rollouts,
@@ -32,7 +33,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "usvnav"
 LAYERS: list[set[str]] = [
     {"io", "validate", "stats", "registration", "schemas", "machine"},
     {"maps"},
-    {"sea"},
+    {"sea", "traffic"},
     {"envs"},
     {"learners"},
     {"training"},

@@ -1,0 +1,216 @@
+"""Other vessels: targets' positions in time, the closest point of approach, the COLREG encounter of each rule on
+its textbook geometry and at its boundaries, and the Imazu situations laid out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from usvnav.traffic import (
+    IMAZU,
+    Encounter,
+    Targets,
+    classify,
+    closest_approach,
+    course_to_heading,
+    heading_to_course,
+    imazu_situation,
+    relative_bearing_deg,
+)
+from usvnav.traffic.targets import read_traffic_csv, velocity
+
+
+def test_courses_and_headings_convert_both_ways():
+    assert course_to_heading(0.0) == pytest.approx(np.pi / 2)  # north is +y
+    assert course_to_heading(90.0) == pytest.approx(0.0)  # east is +x
+    assert heading_to_course(np.pi) == pytest.approx(270.0)  # west
+    np.testing.assert_allclose(velocity(90.0, 2.0), [2.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(velocity(180.0, 3.0), [0.0, -3.0], atol=1e-12)
+
+
+# ---------------------------------------------------------------- closest point of approach, by hand
+def test_cpa_of_two_vessels_meeting_head_on():
+    # 1,000 m apart on reciprocal courses at 5 m/s each: they meet after 100 s
+    d, t = closest_approach([0, 0], [0, 5], [0, 1000], [0, -5])
+    assert d == pytest.approx(0.0) and t == pytest.approx(100.0)
+
+
+def test_cpa_of_a_crossing_with_an_offset():
+    # own north at 4 m/s from the origin; target west at 3 m/s from (800, 300): relative position (800, 300),
+    # relative velocity (-3, -4); t = -(r.w)/|w|^2 = (2400 + 1200) / 25 = 144 s; r + w t = (368, -276): 460 m
+    d, t = closest_approach([0, 0], [0, 4], [800, 300], [-3, 0])
+    assert t == pytest.approx(144.0) and d == pytest.approx(460.0)
+
+
+def test_cpa_of_vessels_that_keep_or_open_their_distance_is_now():
+    d, t = closest_approach([0, 0], [1, 1], [30, 40], [1, 1])  # the same velocity: the distance never changes
+    assert t == 0.0 and d == pytest.approx(50.0)
+    d, t = closest_approach([0, 0], [0, 5], [0, -100], [0, -5])  # opening: the CPA is behind them
+    assert t == 0.0 and d == pytest.approx(100.0)
+
+
+finite = st.floats(-1e3, 1e3, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(finite, min_size=8, max_size=8))
+def test_cpa_is_the_least_distance_over_time_brute_force(v):
+    po, vo, pt, vt = np.array(v[0:2]), np.array(v[2:4]) / 50, np.array(v[4:6]), np.array(v[6:8]) / 50
+    d, t = closest_approach(po, vo, pt, vt)
+    times = np.linspace(0.0, 2.0e3, 200_001)
+    gaps = np.linalg.norm((pt + vt * times[:, None]) - (po + vo * times[:, None]), axis=1)
+    assert d <= gaps.min() + 1e-9  # never more than any sampled distance
+    assert d == pytest.approx(np.linalg.norm((pt + vt * t) - (po + vo * t)), abs=1e-9)  # and it is reached at t
+    if t < 2.0e3:
+        step = times[1] - times[0]  # a sample lies within half a step of the CPA: the gap there is at most that
+        assert gaps.min() - d <= step * np.linalg.norm(vt - vo) + 1e-9
+
+
+def test_cpa_is_batched():
+    p = np.zeros((3, 2))
+    d, t = closest_approach(p, [[0, 5]] * 3, [[0, 1000], [800, 300], [0, -100]], [[0, -5], [-3, -4], [0, -5]])
+    assert d.shape == t.shape == (3,) and t[2] == 0.0
+
+
+# ---------------------------------------------------------------- the encounter, rule by rule
+def test_relative_bearing_is_clockwise_from_the_bow():
+    assert relative_bearing_deg([0, 0], 0.0, [0, 10]) == pytest.approx(0.0)  # dead ahead
+    assert relative_bearing_deg([0, 0], 0.0, [10, 0]) == pytest.approx(90.0)  # starboard beam
+    assert relative_bearing_deg([0, 0], 90.0, [0, 10]) == pytest.approx(270.0)  # heading east: north is to port
+
+
+@pytest.mark.parametrize(
+    ("target_xy", "target_course", "expected"),
+    [
+        ((0, 1000), 180.0, Encounter.HEAD_ON),  # rule 14: dead ahead, reciprocal
+        ((50, 1000), 183.0, Encounter.HEAD_ON),  # nearly ahead (2.9 deg), nearly reciprocal (3 deg)
+        ((1000, 1000), 270.0, Encounter.CROSSING_GIVE_WAY),  # rule 15: on the own starboard side
+        ((-1000, 1000), 90.0, Encounter.CROSSING_STAND_ON),  # on the port side: rule 17
+        ((0, 500), 0.0, Encounter.OVERTAKING),  # rule 13: coming up from astern of it
+        ((0, -500), 0.0, Encounter.OVERTAKEN),  # it comes up from astern: stand on
+        ((600, -500), 330.0, Encounter.OVERTAKEN),  # from the starboard quarter, converging
+    ],
+)
+def test_textbook_geometries_of_each_rule(target_xy, target_course, expected):
+    got = classify((0.0, 0.0), 0.0, target_xy, target_course)
+    assert got is expected, got
+    assert got.rule == {Encounter.HEAD_ON: 14, Encounter.CROSSING_GIVE_WAY: 16, Encounter.CROSSING_STAND_ON: 17,
+                        Encounter.OVERTAKING: 13, Encounter.OVERTAKEN: 17}[expected]  # fmt: skip
+
+
+def _seen_from_target_at(bearing_deg: float) -> Encounter:
+    """The own ship (north) seen from a target sailing north 1 km away, at ``bearing_deg`` relative to its bow."""
+    b = np.radians(bearing_deg)
+    target = -1000 * np.array([np.sin(b), np.cos(b)])  # the target lies opposite the own ship's bearing from it
+    return classify((0.0, 0.0), 0.0, target, 0.0)
+
+
+def test_overtaking_starts_22_5_deg_abaft_the_beam():
+    assert _seen_from_target_at(112.6) is Encounter.OVERTAKING and _seen_from_target_at(247.4) is Encounter.OVERTAKING
+    assert _seen_from_target_at(112.4) is not Encounter.OVERTAKING
+    assert _seen_from_target_at(247.6) is not Encounter.OVERTAKING
+
+
+def test_head_on_holds_within_its_tolerance_only():
+    ahead = (0.0, 1000.0)
+    assert classify((0, 0), 0.0, ahead, 185.9) is Encounter.HEAD_ON
+    assert classify((0, 0), 0.0, ahead, 186.1) is Encounter.CROSSING_GIVE_WAY  # not reciprocal enough: crossing
+    off = (1000 * np.sin(np.radians(6.1)), 1000 * np.cos(np.radians(6.1)))  # 6.1 deg to starboard
+    assert classify((0, 0), 0.0, off, 180.0) is Encounter.CROSSING_GIVE_WAY
+    assert classify((0, 0), 0.0, off, 180.0, head_on_deg=10.0) is Encounter.HEAD_ON
+
+
+def test_classification_is_batched():
+    got = classify(np.zeros((2, 2)), [0.0, 0.0], [[0, 1000], [1000, 1000]], [180.0, 270.0])
+    assert list(got) == [Encounter.HEAD_ON, Encounter.CROSSING_GIVE_WAY]
+
+
+# ---------------------------------------------------------------- targets in time
+def test_a_single_row_is_a_constant_velocity_from_its_time():
+    tg = Targets.from_rows([("a", 10.0, 0.0, 0.0, 90.0, 2.0)])
+    p = tg.positions([0.0, 10.0, 25.0])
+    assert np.isnan(p[0, 0]).all()  # not on the water before its first row
+    np.testing.assert_allclose(p[0, 1:], [[0.0, 0.0], [30.0, 0.0]], atol=1e-12)
+
+
+def test_a_track_is_interpolated_then_continued_at_its_last_course():
+    tg = Targets.from_rows([("b", 0.0, 0.0, 0.0, 0.0, 1.0), ("b", 10.0, 10.0, 0.0, 0.0, 1.0),
+                            ("b", 20.0, 10.0, 20.0, 0.0, 1.0)])  # fmt: skip
+    p = tg.positions([5.0, 15.0, 30.0])[0]
+    np.testing.assert_allclose(p, [[5.0, 0.0], [10.0, 10.0], [10.0, 30.0]], atol=1e-12)
+    np.testing.assert_allclose(tg.velocities(15.0)[0, 0], [0.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    ("rows", "message"),
+    [
+        ([("c", 5.0, 0, 0, 0, 1), ("c", 5.0, 1, 1, 0, 1)], "times must increase"),
+        ([("d", 0.0, 0, 0, 0, -1)], "negative"),
+        ([("e", 0.0, float("nan"), 0, 0, 1)], "finite"),
+    ],
+)
+def test_bad_target_rows_are_one_line_naming_the_target(rows, message):
+    with pytest.raises(ValueError, match=message) as err:
+        Targets.from_rows(rows)
+    assert "\n" not in str(err.value) and rows[0][0] in str(err.value)
+
+
+def test_a_traffic_file_in_px_converts_its_speeds_with_the_map_scale():
+    text = "id,t_s,x,y,cog_deg,sog_mps\nferry,0,100,50,90,4.0\nyacht,0,10,10,0,1\nyacht,60,10,40,0,1\n"
+    tg = read_traffic_csv(text, metres_per_px=2.0)
+    assert tg.ids == ("ferry", "yacht")
+    np.testing.assert_allclose(tg.positions(30.0)[:, 0], [[160.0, 50.0], [10.0, 25.0]])  # 4 m/s = 2 px/s
+
+
+@pytest.mark.parametrize(
+    ("text", "scale", "message"),
+    [
+        ("", 2.0, "is empty"),
+        ("id,t_s,lat,lon,cog_deg,sog_kn\na,0,50.1,-1.2,90,8\n", 2.0, "georeferenced map"),
+        ("id,time,x,y\n", 2.0, "the header must be"),
+        ("id,t_s,x,y,cog_deg,sog_mps\na,0,1,1,90,4\n", None, "needs a scale"),
+        ("id,t_s,x,y,cog_deg,sog_mps\na,0,1,1,90\n", 2.0, "line 2: 5 values"),
+        ("id,t_s,x,y,cog_deg,sog_mps\na,0,1,one,90,4\n", 2.0, "line 2: t_s, x, y"),
+        ("id,t_s,x,y,cog_deg,sog_mps\na,9,1,1,90,4\na,3,1,1,90,4\n", 2.0, "target a: its rows' times"),
+    ],
+)
+def test_a_bad_traffic_file_is_one_line(text, scale, message):
+    with pytest.raises(ValueError, match=message) as err:
+        read_traffic_csv(text, metres_per_px=scale, source="t.csv")
+    assert "\n" not in str(err.value) and str(err.value).startswith("t.csv")
+
+
+# ---------------------------------------------------------------- Imazu
+def test_there_are_22_imazu_situations_of_one_two_and_three_targets():
+    counts = [len(IMAZU[k]) for k in range(1, 23)]
+    assert counts == [1] * 4 + [2] * 8 + [3] * 10
+
+
+@pytest.mark.parametrize("number", range(1, 23))
+def test_every_imazu_target_meets_the_own_ship_at_one_point_and_time(number):
+    s = imazu_situation(number, own_speed=5.0, tcpa_s=600.0, meet=(3000.0, 4000.0))
+    own_v = velocity(s.own_course_deg, s.own_speed)
+    for k in range(len(s.targets.ids)):
+        p0, v0 = s.targets.positions(0.0)[k, 0], s.targets.velocities(0.0)[k, 0]
+        d, t = closest_approach(s.own_start, own_v, p0, v0)
+        assert d == pytest.approx(0.0, abs=1e-6) and t == pytest.approx(600.0)
+        np.testing.assert_allclose(s.targets.positions(600.0)[k, 0], s.meet, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("number", "expected"),
+    [(1, [Encounter.HEAD_ON]), (2, [Encounter.CROSSING_GIVE_WAY]), (3, [Encounter.OVERTAKING]),
+     (4, [Encounter.CROSSING_STAND_ON]), (5, [Encounter.HEAD_ON, Encounter.CROSSING_GIVE_WAY])],
+)  # fmt: skip
+def test_imazu_encounters_at_the_start_are_the_rules_they_test(number, expected):
+    s = imazu_situation(number, own_speed=5.0, tcpa_s=600.0)
+    starts = s.targets.positions(0.0)[:, 0]
+    courses = [c for c, _ in IMAZU[number]]
+    assert [classify(s.own_start, 0.0, p, c) for p, c in zip(starts, courses, strict=True)] == expected
+
+
+def test_a_situation_that_does_not_exist_is_refused():
+    with pytest.raises(ValueError, match="numbered 1 to 22"):
+        imazu_situation(23, 5.0, 600.0)
