@@ -214,3 +214,92 @@ def test_imazu_encounters_at_the_start_are_the_rules_they_test(number, expected)
 def test_a_situation_that_does_not_exist_is_refused():
     with pytest.raises(ValueError, match="numbered 1 to 22"):
         imazu_situation(23, 5.0, 600.0)
+
+
+# ---------------------------------------------------------------- judging a route against the rules
+def _route(start, speed, turns, t_end=1200.0, dt=10.0):
+    """A route from ``start`` heading north at ``speed``, altering course by each ``(t, deg)`` of ``turns`` (+ to
+    starboard) at time t: (times, positions)."""
+    t = np.arange(0.0, t_end + dt / 2, dt)
+    xy, course = [np.array(start, float)], 0.0
+    for k in range(1, t.size):
+        for when, deg in turns:
+            if t[k - 1] <= when < t[k]:
+                course += deg
+        xy.append(xy[-1] + velocity(course, speed) * dt)
+    return t, np.array(xy)
+
+
+def _judged(number, turns, **rules):
+    from usvnav.traffic import Rules, judge
+
+    s = imazu_situation(number, own_speed=5.0, tcpa_s=600.0)
+    t, xy = _route(s.own_start, 5.0, turns)
+    (first, *_) = judge(t, xy, s.targets, Rules(**rules))
+    return first
+
+
+def test_holding_on_into_a_head_on_target_intrudes_and_fails():
+    r = _judged(1, [])
+    # the TCPA is 600 s at the start, the risk window's edge: the risk begins at the next sample (590 s to go)
+    assert r.encounter is Encounter.HEAD_ON and r.rule == 14 and r.first_risk_t_s == 10.0
+    assert r.cpa == pytest.approx(0.0, abs=1e-6) and r.cpa_t_s == pytest.approx(600.0) and r.intruded
+    assert r.complies is False and "intruded" in r.why
+
+
+def test_head_on_a_clear_turn_to_starboard_complies_and_to_port_does_not():
+    ok = _judged(1, [(100.0, 45.0)])
+    assert not ok.intruded and ok.complies is True and "45 deg to starboard" in ok.why
+    port = _judged(1, [(100.0, -45.0)])
+    assert not port.intruded and port.complies is False and "to port" in port.why
+    timid = _judged(1, [(100.0, 10.0)])  # clear of the domain, but not an apparent alteration (rule 8)
+    assert not timid.intruded and timid.complies is False and "apparent" in timid.why
+
+
+def test_give_way_must_pass_astern_not_ahead():
+    astern = _judged(2, [(100.0, 60.0)])  # the target comes from starboard heading west: turn to starboard
+    assert astern.encounter is Encounter.CROSSING_GIVE_WAY and astern.rule == 16
+    assert astern.complies is True, astern.why
+    ahead = _judged(2, [(100.0, -60.0)])  # to port: across the target's bow
+    assert ahead.complies is False and ("crossed ahead" in ahead.why or "intruded" in ahead.why), ahead.why
+
+
+def test_stand_on_must_keep_its_course_until_the_last_moment():
+    early = _judged(4, [(100.0, 40.0)])  # the target on the port side: the own ship stands on
+    assert early.encounter is Encounter.CROSSING_STAND_ON and early.rule == 17
+    assert early.complies is False and "before the last moment" in early.why, early.why
+    # a give-way target that does its duty: it turns away to its starboard at 200 s; the own ship holds on
+    s = imazu_situation(4, own_speed=5.0, tcpa_s=600.0)
+    (x0, y0), turn_at = s.targets.positions(0.0)[0, 0], 200.0
+    x1, y1 = np.array([x0, y0]) + velocity(45.0, 5.0) * turn_at
+    dutiful = Targets.from_rows([("T1", 0.0, x0, y0, 45.0, 5.0), ("T1", turn_at, x1, y1, 135.0, 5.0)])
+    from usvnav.traffic import judge
+
+    t, xy = _route(s.own_start, 5.0, [])
+    (r,) = judge(t, xy, dutiful)
+    assert r.encounter is Encounter.CROSSING_STAND_ON and not r.intruded and r.complies is True, r.why
+
+
+def test_overtaking_keeps_clear_or_fails():
+    passing = _judged(3, [(100.0, 30.0)])
+    assert passing.encounter is Encounter.OVERTAKING and passing.complies is True and not passing.intruded
+    assert _judged(3, []).complies is False
+
+
+def test_a_target_that_never_closes_is_no_encounter():
+    from usvnav.traffic import judge
+
+    far = Targets.from_rows([("far", 0.0, 5000.0, 0.0, 0.0, 5.0)])  # 5 km abeam, the same course and speed
+    t, xy = _route((0.0, 0.0), 5.0, [])
+    (r,) = judge(t, xy, far)
+    assert r.encounter is None and r.complies is None and r.cpa == pytest.approx(5000.0)
+
+
+def test_the_route_cpa_is_exact_between_samples():
+    from usvnav.traffic import judge
+
+    # a target crossing the own track between two samples: the CPA is inside the segment, not at a sample
+    tg = Targets.from_rows([("x", 0.0, -25.0, 15.0, 90.0, 10.0)])  # west to east along y = 15, at x = 0 at 2.5 s
+    t, xy = np.array([0.0, 10.0]), np.array([[0.0, 0.0], [0.0, 60.0]])  # north at 6 m/s: y = 15 at t = 2.5 s
+    (r,) = judge(t, xy, tg)
+    assert r.cpa == pytest.approx(0.0, abs=1e-9) and r.cpa_t_s == pytest.approx(2.5)

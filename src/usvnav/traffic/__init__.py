@@ -8,17 +8,21 @@ here take any consistent length unit (px or metres) and seconds.
 
 from usvnav.traffic.encounters import Encounter, classify, closest_approach, relative_bearing_deg
 from usvnav.traffic.imazu import IMAZU, ImazuSituation, imazu_situation
+from usvnav.traffic.judge import EncounterReport, Rules, judge
 from usvnav.traffic.targets import Targets, course_to_heading, heading_to_course
 
 __all__ = [
     "IMAZU",
     "Encounter",
+    "EncounterReport",
     "ImazuSituation",
+    "Rules",
     "Targets",
     "classify",
     "closest_approach",
     "course_to_heading",
     "heading_to_course",
     "imazu_situation",
+    "judge",
     "relative_bearing_deg",
 ]

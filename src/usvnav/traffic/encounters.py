@@ -58,12 +58,15 @@ def closest_approach(
 ) -> tuple[FloatArray, FloatArray]:
     """``(dcpa, tcpa)`` of vessels at positions ``p`` (..., 2) with constant velocities ``v`` (..., 2): the least
     distance between them from now on and when it comes (``tcpa`` 0 when they are opening or keep their
-    distance; a CPA already past counts as now)."""
+    distance, or close at under a millionth of their speeds; a CPA already past counts as now)."""
     r = np.asarray(p_target, np.float64) - np.asarray(p_own, np.float64)
     w = np.asarray(v_target, np.float64) - np.asarray(v_own, np.float64)
     ww = np.einsum("...i,...i->...", w, w)
+    speeds = np.einsum("...i,...i->...", np.asarray(v_own, np.float64), np.asarray(v_own, np.float64))
+    speeds = speeds + np.einsum("...i,...i->...", np.asarray(v_target, np.float64), np.asarray(v_target, np.float64))
+    closing = ww > 1e-12 * speeds  # a relative speed under a millionth of theirs keeps the distance
     with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.where(ww > 0, -np.einsum("...i,...i->...", r, w) / ww, 0.0)
+        t = np.where(closing, -np.einsum("...i,...i->...", r, w) / ww, 0.0)
     t = np.maximum(t, 0.0)
     d = np.linalg.norm(r + w * t[..., None], axis=-1)
     return d, t

@@ -1,0 +1,164 @@
+"""Judging an own vessel's timed route against the targets it met: per target the closest point of approach, the
+encounter at first risk, the ship-domain intrusion and whether the manoeuvre complied with the rule that applies.
+
+The route is the own vessel's positions at increasing times (a plan's ``path`` and ``t_s``), straight between
+them; each target moves as :class:`usvnav.traffic.targets.Targets` says. Definitions (each a parameter of
+:class:`Rules`):
+
+* **risk** of collision exists at a time when, both keeping course and speed from then, the CPA would be closer
+  than ``risk_dcpa`` within ``risk_tcpa_s``; the encounter is classified at the first such time
+  (:func:`usvnav.traffic.encounters.classify`), from the own course then and the target's;
+* **the CPA** is the least distance over the whole route, exact on each straight segment (the target's velocity
+  taken at the segment's start); the **domain** is a circle of ``domain_radius`` round the own vessel, intruded
+  when the CPA is inside it;
+* **compliance**, over the time from first risk to the CPA, with ``alteration`` the largest course change from
+  the course at first risk (positive to starboard):
+  - rule 14 (head-on): an alteration to starboard of at least ``apparent_deg`` (rule 8: large enough to be
+    readily apparent), none to port beyond ``steady_deg``;
+  - rule 16 (crossing, give way): an apparent alteration and passing astern of the target (at the CPA the own
+    vessel lies abaft the target's beam: it did not cross ahead, rule 15);
+  - rule 13 (overtaking): no intrusion of the domain;
+  - rule 17 (stand on: crossing, or being overtaken): course kept within ``steady_deg`` until the predicted CPA
+    comes within ``last_moment_s`` (rule 17 (a)(ii) and (b): then the stand-on vessel may, and must, act).
+  Every encounter also fails when the domain is intruded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from usvnav.traffic.encounters import Encounter, classify, closest_approach, relative_bearing_deg
+from usvnav.traffic.targets import Targets
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Rules:
+    """The judge's thresholds, in the route's length unit and seconds (metres on a map with a scale)."""
+
+    domain_radius: float = 50.0
+    """The ship domain: a circle round the own vessel (metres: four lengths of a 12 m USV)."""
+    risk_dcpa: float = 200.0
+    """A predicted CPA closer than this is a risk of collision."""
+    risk_tcpa_s: float = 600.0
+    """...when it comes within this time."""
+    apparent_deg: float = 30.0
+    """The least alteration of course readily apparent to the other vessel (rule 8 (b))."""
+    steady_deg: float = 5.0
+    """A course kept within this of the course at first risk is kept (rule 17 (a)(i))."""
+    last_moment_s: float = 60.0
+    """Within this time of the predicted CPA a stand-on vessel may manoeuvre (rule 17 (a)(ii), (b))."""
+
+
+@dataclass(frozen=True)
+class EncounterReport:
+    """One target against the route."""
+
+    target: str
+    cpa: float
+    cpa_t_s: float
+    intruded: bool
+    encounter: Encounter | None
+    """At first risk (None: no risk of collision arose)."""
+    first_risk_t_s: float | None
+    complies: bool | None
+    """Whether the manoeuvre complied with the rule (None: no risk arose, no rule applied)."""
+    why: str
+
+    @property
+    def rule(self) -> int | None:
+        return None if self.encounter is None else self.encounter.rule
+
+
+def courses_deg(xy: FloatArray) -> FloatArray:
+    """(T - 1,) the true course of each straight segment of a route (T, 2)."""
+    d = np.diff(xy, axis=0)
+    return np.mod(np.degrees(np.arctan2(d[:, 0], d[:, 1])), 360.0)
+
+
+def _segment_cpa(t: FloatArray, xy: FloatArray, p: FloatArray, v: FloatArray) -> tuple[float, float]:
+    """The least distance over the route of a target at positions ``p`` (T, 2) moving at ``v`` (T, 2): exact on
+    each segment (both straight at constant speed), and when."""
+    dt = np.diff(t)
+    own_v = np.diff(xy, axis=0) / dt[:, None]
+    r0, w = p[:-1] - xy[:-1], v[:-1] - own_v
+    ww = np.einsum("ij,ij->i", w, w)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(ww > 0, -np.einsum("ij,ij->i", r0, w) / ww, 0.0)
+    s = np.clip(s, 0.0, dt)
+    d = np.linalg.norm(r0 + w * s[:, None], axis=1)
+    k = int(np.nanargmin(d))
+    return float(d[k]), float(t[k] + s[k])
+
+
+def judge(t_s: FloatArray, xy: FloatArray, targets: Targets, rules: Rules | None = None) -> list[EncounterReport]:
+    """Every target's :class:`EncounterReport` against the route at times ``t_s`` (T,) and positions ``xy``
+    (T, 2)."""
+    rules = rules or Rules()
+    t, xy = np.asarray(t_s, np.float64), np.asarray(xy, np.float64)
+    if t.ndim != 1 or xy.shape != (t.size, 2) or t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ValueError("a route to judge needs two or more positions at increasing times")
+    course = courses_deg(xy)
+    own_v = np.diff(xy, axis=0) / np.diff(t)[:, None]
+    positions, velocities = targets.positions(t), targets.velocities(t)
+    return [
+        _report(ident, t, xy, course, own_v, positions[k], velocities[k], rules) for k, ident in enumerate(targets.ids)
+    ]
+
+
+def _report(
+    ident: str, t: FloatArray, xy: FloatArray, course: FloatArray, own_v: FloatArray, p: FloatArray, v: FloatArray,
+    rules: Rules,
+) -> EncounterReport:  # fmt: skip
+    cpa, cpa_t = _segment_cpa(t, xy, p, v)
+    intruded = cpa < rules.domain_radius
+    dcpa, tcpa = closest_approach(xy[:-1], own_v, p[:-1], v[:-1])
+    risky = np.flatnonzero((dcpa < rules.risk_dcpa) & (tcpa > 0) & (tcpa < rules.risk_tcpa_s))
+    if risky.size == 0:
+        why = "the domain was intruded without a risk foreseen" if intruded else "no risk of collision arose"
+        return EncounterReport(ident, cpa, cpa_t, intruded, None, None, None if not intruded else False, why)
+    i = int(risky[0])
+    target_course = float(np.mod(np.degrees(np.arctan2(v[i, 0], v[i, 1])), 360.0))
+    encounter = classify(xy[i], course[i], p[i], target_course)
+    assert isinstance(encounter, Encounter)
+    after = (t[:-1] >= t[i]) & (t[:-1] <= cpa_t)
+    turn = np.mod(course[after] - course[i] + 180.0, 360.0) - 180.0  # + to starboard
+    complies, why = _complies(encounter, turn, t[:-1][after], tcpa[after], xy, p, v, t, cpa_t, rules)
+    if intruded:
+        complies, why = False, f"the domain ({rules.domain_radius:g}) was intruded: CPA {cpa:.1f}"
+    return EncounterReport(ident, cpa, cpa_t, intruded, encounter, float(t[i]), complies, why)
+
+
+def _complies(
+    encounter: Encounter, turn: FloatArray, times: FloatArray, tcpa: FloatArray, xy: FloatArray, p: FloatArray,
+    v: FloatArray, t: FloatArray, cpa_t: float, rules: Rules,
+) -> tuple[bool, str]:  # fmt: skip
+    starboard, port = float(turn.max(initial=0.0)), float(-turn.min(initial=0.0))
+    if encounter is Encounter.HEAD_ON:
+        if port > rules.steady_deg:
+            return False, f"head-on: altered {port:.0f} deg to port (rule 14: to starboard)"
+        if starboard < rules.apparent_deg:
+            return False, f"head-on: {starboard:.0f} deg to starboard, under the {rules.apparent_deg:g} deg apparent"
+        return True, f"head-on: altered {starboard:.0f} deg to starboard"
+    if encounter is Encounter.CROSSING_GIVE_WAY:
+        if max(starboard, port) < rules.apparent_deg:
+            return False, f"give-way: largest alteration {max(starboard, port):.0f} deg, not apparent (rule 8)"
+        own = np.array([np.interp(cpa_t, t, xy[:, 0]), np.interp(cpa_t, t, xy[:, 1])])
+        k = min(int(np.searchsorted(t, cpa_t, side="right")) - 1, len(t) - 1)
+        target = p[k] + v[k] * (cpa_t - t[k])
+        target_course = float(np.degrees(np.arctan2(v[k, 0], v[k, 1])))
+        abaft = 90.0 <= float(relative_bearing_deg(target, target_course, own)) <= 270.0
+        if not abaft:
+            return False, "give-way: crossed ahead of the target (rule 15)"
+        return True, "give-way: an apparent alteration, passing astern"
+    if encounter is Encounter.OVERTAKING:
+        return True, "overtaking: kept clear of the domain"
+    late = np.flatnonzero(tcpa <= rules.last_moment_s)  # from the first of these on it may act
+    early = np.abs(turn[: late[0] if late.size else turn.size])
+    if early.size and float(early.max()) > rules.steady_deg:
+        return False, f"stand-on: altered {float(early.max()):.0f} deg before the last moment (rule 17)"
+    return True, "stand-on: kept course until the last moment"
