@@ -241,8 +241,7 @@ def _judged(number, turns, **rules):
 
 def test_holding_on_into_a_head_on_target_intrudes_and_fails():
     r = _judged(1, [])
-    # the TCPA is 600 s at the start, the risk window's edge: the risk begins at the next sample (590 s to go)
-    assert r.encounter is Encounter.HEAD_ON and r.rule == 14 and r.first_risk_t_s == 10.0
+    assert r.encounter is Encounter.HEAD_ON and r.rule == 14 and r.first_risk_t_s == 0.0  # 600 s: the window's edge
     assert r.cpa == pytest.approx(0.0, abs=1e-6) and r.cpa_t_s == pytest.approx(600.0) and r.intruded
     assert r.complies is False and "intruded" in r.why
 

@@ -6,8 +6,9 @@ them; each target moves as :class:`usvnav.traffic.targets.Targets` says. Definit
 :class:`Rules`):
 
 * **risk** of collision exists at a time when, both keeping course and speed from then, the CPA would be closer
-  than ``risk_dcpa`` within ``risk_tcpa_s``; the encounter is classified at the first such time
-  (:func:`usvnav.traffic.encounters.classify`), from the own course then and the target's;
+  than ``risk_dcpa`` within ``risk_tcpa_s`` (inclusive), the own course being the one sailed before that time
+  (so a vessel that alters at once still met the risk); the encounter is classified at the first such time
+  (:func:`usvnav.traffic.encounters.classify`), from that course and the target's;
 * **the CPA** is the least distance over the whole route, exact on each straight segment (the target's velocity
   taken at the segment's start); the **domain** is a circle of ``domain_radius`` round the own vessel, intruded
   when the CPA is inside it;
@@ -95,38 +96,45 @@ def _segment_cpa(t: FloatArray, xy: FloatArray, p: FloatArray, v: FloatArray) ->
     return float(d[k]), float(t[k] + s[k])
 
 
-def judge(t_s: FloatArray, xy: FloatArray, targets: Targets, rules: Rules | None = None) -> list[EncounterReport]:
+def judge(
+    t_s: FloatArray, xy: FloatArray, targets: Targets, rules: Rules | None = None,
+    initial_course_deg: float | None = None,
+) -> list[EncounterReport]:  # fmt: skip
     """Every target's :class:`EncounterReport` against the route at times ``t_s`` (T,) and positions ``xy``
-    (T, 2)."""
+    (T, 2). Alterations count from the course sailed before the first risk: the previous segment's, or at the
+    route's start ``initial_course_deg`` (the vessel's heading before it; None: the first segment's)."""
     rules = rules or Rules()
     t, xy = np.asarray(t_s, np.float64), np.asarray(xy, np.float64)
     if t.ndim != 1 or xy.shape != (t.size, 2) or t.size < 2 or np.any(np.diff(t) <= 0):
         raise ValueError("a route to judge needs two or more positions at increasing times")
     course = courses_deg(xy)
+    before = np.concatenate([[course[0] if initial_course_deg is None else initial_course_deg], course[:-1]])
     own_v = np.diff(xy, axis=0) / np.diff(t)[:, None]
     positions, velocities = targets.positions(t), targets.velocities(t)
-    return [
-        _report(ident, t, xy, course, own_v, positions[k], velocities[k], rules) for k, ident in enumerate(targets.ids)
-    ]
+    pairs = enumerate(targets.ids)
+    return [_report(ident, t, xy, course, before, own_v, positions[k], velocities[k], rules) for k, ident in pairs]
 
 
 def _report(
-    ident: str, t: FloatArray, xy: FloatArray, course: FloatArray, own_v: FloatArray, p: FloatArray, v: FloatArray,
-    rules: Rules,
+    ident: str, t: FloatArray, xy: FloatArray, course: FloatArray, before: FloatArray, own_v: FloatArray,
+    p: FloatArray, v: FloatArray, rules: Rules,
 ) -> EncounterReport:  # fmt: skip
     cpa, cpa_t = _segment_cpa(t, xy, p, v)
     intruded = cpa < rules.domain_radius
-    dcpa, tcpa = closest_approach(xy[:-1], own_v, p[:-1], v[:-1])
-    risky = np.flatnonzero((dcpa < rules.risk_dcpa) & (tcpa > 0) & (tcpa < rules.risk_tcpa_s))
+    # the risk as the vessel met it: its course before each decision (a vessel that acts at once still met one)
+    heading = np.radians(before)
+    held = np.linalg.norm(own_v, axis=1)[:, None] * np.stack([np.sin(heading), np.cos(heading)], axis=1)
+    dcpa, tcpa = closest_approach(xy[:-1], held, p[:-1], v[:-1])
+    risky = np.flatnonzero((dcpa < rules.risk_dcpa) & (tcpa > 0) & (tcpa <= rules.risk_tcpa_s))
     if risky.size == 0:
         why = "the domain was intruded without a risk foreseen" if intruded else "no risk of collision arose"
         return EncounterReport(ident, cpa, cpa_t, intruded, None, None, None if not intruded else False, why)
     i = int(risky[0])
     target_course = float(np.mod(np.degrees(np.arctan2(v[i, 0], v[i, 1])), 360.0))
-    encounter = classify(xy[i], course[i], p[i], target_course)
+    encounter = classify(xy[i], before[i], p[i], target_course)
     assert isinstance(encounter, Encounter)
     after = (t[:-1] >= t[i]) & (t[:-1] <= cpa_t)
-    turn = np.mod(course[after] - course[i] + 180.0, 360.0) - 180.0  # + to starboard
+    turn = np.mod(course[after] - before[i] + 180.0, 360.0) - 180.0  # + to starboard
     complies, why = _complies(encounter, turn, t[:-1][after], tcpa[after], xy, p, v, t, cpa_t, rules)
     if intruded:
         complies, why = False, f"the domain ({rules.domain_radius:g}) was intruded: CPA {cpa:.1f}"
