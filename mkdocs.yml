@@ -121,6 +121,7 @@ nav:
       - The sea: measurements/sea.md
       - The generalist: measurements/generalist.md
       - Safe routes: measurements/routes.md
+      - Traffic: measurements/traffic.md
       - Sweeps: measurements/sweeps.md
       - Reproduction: measurements/reproduction.md
       - Performance: measurements/performance.md
@@ -133,6 +134,7 @@ nav:
           - "bench harbours, 25 m margin, seed 0": results/bench_harbours_margin25_seed0.md
           - "bench harbours, 25 m margin, seed 1": results/bench_harbours_margin25_seed1.md
           - "bench harbours, 25 m margin, seed 2": results/bench_harbours_margin25_seed2.md
+          - "Imazu, velocity-obstacle baseline": results/imazu_vo.md
           - "bench harbours, 25 m margin, held-out harbours": results/bench_harbours_margin25_heldout_seed5.md
           - "bench harbours, seed 0": results/bench_harbours_seed0.md
           - "bench harbours, seed 1": results/bench_harbours_seed1.md
