@@ -29,7 +29,7 @@ class DQNConfig:
     hidden: tuple[int, int] = (8, 13)
     """Sizes of the two hidden ReLU layers."""
     lr: float = 1e-2
-    """RMSProp learning rate."""
+    """Learning rate of the optimiser (``optimizer``: RMSProp, or Adam for the generalist)."""
     gamma: float = 0.9
     """Discount factor."""
     batch_size: int = 64
