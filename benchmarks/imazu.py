@@ -30,7 +30,8 @@ def main() -> None:
         f"# The Imazu situations, velocity-obstacle baseline ({args.speed:g} m/s, {args.tcpa:g} s to the meeting)",
         "",
         f"Domain {rules.domain_radius:g} m, risk: CPA under {rules.risk_dcpa:g} m within {rules.risk_tcpa_s:g} s, "
-        f"apparent alteration {rules.apparent_deg:g} deg, last moment {rules.last_moment_s:g} s. {measured_on()}",
+        f"apparent alteration {rules.apparent_deg:g} deg, stand on for "
+        f"{rules.stand_on_share:g} of the time to the CPA. {measured_on()}",
         "",
         "| situation | targets | arrived | time lost | target | encounter | rule | CPA m | intruded | complies | why |",
         "|---:|---:|---|---:|---|---|---:|---:|---|---|---|",

@@ -263,10 +263,10 @@ def test_give_way_must_pass_astern_not_ahead():
     assert ahead.complies is False and ("crossed ahead" in ahead.why or "intruded" in ahead.why), ahead.why
 
 
-def test_stand_on_must_keep_its_course_until_the_last_moment():
+def test_stand_on_must_keep_its_course_until_it_can_judge_the_give_way_vessel():
     early = _judged(4, [(100.0, 40.0)])  # the target on the port side: the own ship stands on
     assert early.encounter is Encounter.CROSSING_STAND_ON and early.rule == 17
-    assert early.complies is False and "before the last moment" in early.why, early.why
+    assert early.complies is False and "before it could judge" in early.why, early.why
     # a give-way target that does its duty: it turns away to its starboard at 200 s; the own ship holds on
     s = imazu_situation(4, own_speed=5.0, tcpa_s=600.0)
     (x0, y0), turn_at = s.targets.positions(0.0)[0, 0], 200.0

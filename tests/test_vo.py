@@ -9,12 +9,12 @@ from usvnav.planners.vo import vo_route
 from usvnav.traffic import Encounter, imazu_situation, judge
 
 
-def _sail(number):
-    s = imazu_situation(number, own_speed=5.0, tcpa_s=600.0)
+def _sail(number, speed=5.0, tcpa=600.0):
+    s = imazu_situation(number, own_speed=speed, tcpa_s=tcpa)
     goal = (s.meet[0], 2 * s.meet[1] - s.own_start[1])  # as far past the meeting point as the start is before it
-    t, xy = vo_route(s.own_start, 0.0, 5.0, goal, s.targets)
+    t, xy = vo_route(s.own_start, 0.0, speed, goal, s.targets)
     reports = judge(t, xy, s.targets, initial_course_deg=0.0)
-    straight = np.hypot(goal[0] - s.own_start[0], goal[1] - s.own_start[1]) / 5.0
+    straight = np.hypot(goal[0] - s.own_start[0], goal[1] - s.own_start[1]) / speed
     arrived = np.hypot(*(xy[-1] - np.array(goal))) <= 50.0
     return reports, t[-1] / straight - 1.0, arrived
 
@@ -27,14 +27,15 @@ def test_the_one_target_situations_are_resolved_by_the_rules(number, role):
     assert report.encounter is role and not report.intruded and report.complies is True, report.why
 
 
-def test_over_the_22_situations_the_baseline_keeps_its_measured_figures():
-    """What this first baseline does (docs: the traffic page): 21 of 22 without a domain intrusion, 19 arrive,
-    15 comply with every rule; its failures are multi-target conflicts between a stand-on duty and a give-way one,
-    and three situations it does not finish (4, 13, 16)."""
-    results = {n: _sail(n) for n in range(1, 23)}
+@pytest.mark.parametrize(("speed", "tcpa"), [(5.0, 600.0), (2.0, 1200.0), (8.0, 400.0)])
+def test_over_the_22_situations_the_baseline_keeps_its_measured_figures(speed, tcpa):
+    """What this first baseline does (docs: the traffic page), at three speeds: every situation arrives without a
+    domain intrusion; at 5 and 8 m/s at least 15 of 22 comply with every rule (the failures are multi-target
+    conflicts between a stand-on duty and a give-way one), at 2 m/s at least 9."""
+    results = {n: _sail(n, speed, tcpa) for n in range(1, 23)}
     intruded = [n for n, (reps, _, _) in results.items() if any(r.intruded for r in reps)]
     arrived = [n for n, (_, _, ok) in results.items() if ok]
     complies = [n for n, (reps, _, _) in results.items() if all(r.complies is not False for r in reps)]
-    assert len(intruded) <= 1 and len(arrived) >= 19 and len(complies) >= 15, (intruded, arrived, complies)
-    lost = [lost for _, lost, ok in results.values() if ok]
-    assert np.median(lost) < 0.05
+    assert not intruded and len(arrived) == 22, (intruded, arrived)
+    assert len(complies) >= (9 if speed < 3 else 15), complies
+    assert np.median([lost for _, lost, _ in results.values()]) < 0.05

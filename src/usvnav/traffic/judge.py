@@ -19,8 +19,9 @@ them; each target moves as :class:`usvnav.traffic.targets.Targets` says. Definit
   - rule 16 (crossing, give way): an apparent alteration and passing astern of the target (at the CPA the own
     vessel lies abaft the target's beam: it did not cross ahead, rule 15);
   - rule 13 (overtaking): no intrusion of the domain;
-  - rule 17 (stand on: crossing, or being overtaken): course kept within ``steady_deg`` until the predicted CPA
-    comes within ``last_moment_s`` (rule 17 (a)(ii) and (b): then the stand-on vessel may, and must, act).
+  - rule 17 (stand on: crossing, or being overtaken): course kept within ``steady_deg`` until the time to the
+    predicted CPA has fallen to ``stand_on_share`` of what it was at first risk: the give-way vessel has had that
+    long to act, and from then on the stand-on vessel may act (rule 17 (a)(ii); (b) when it must).
   Every encounter also fails when the domain is intruded.
 """
 
@@ -51,8 +52,9 @@ class Rules:
     """The least alteration of course readily apparent to the other vessel (rule 8 (b))."""
     steady_deg: float = 5.0
     """A course kept within this of the course at first risk is kept (rule 17 (a)(i))."""
-    last_moment_s: float = 60.0
-    """Within this time of the predicted CPA a stand-on vessel may manoeuvre (rule 17 (a)(ii), (b))."""
+    stand_on_share: float = 0.5
+    """A stand-on vessel keeps its course until the time to the CPA is down to this share of what it was at first
+    risk; then it may manoeuvre (rule 17 (a)(ii)). A share, not a time, so it means the same at any speed."""
 
 
 @dataclass(frozen=True)
@@ -165,8 +167,9 @@ def _complies(
         return True, "give-way: an apparent alteration, passing astern"
     if encounter is Encounter.OVERTAKING:
         return True, "overtaking: kept clear of the domain"
-    late = np.flatnonzero(tcpa <= rules.last_moment_s)  # from the first of these on it may act
+    late = np.flatnonzero(tcpa <= rules.stand_on_share * tcpa[0]) if tcpa.size else np.zeros(0, np.int64)
     early = np.abs(turn[: late[0] if late.size else turn.size])
     if early.size and float(early.max()) > rules.steady_deg:
-        return False, f"stand-on: altered {float(early.max()):.0f} deg before the last moment (rule 17)"
-    return True, "stand-on: kept course until the last moment"
+        altered = float(early.max())
+        return False, f"stand-on: altered {altered:.0f} deg before it could judge the give-way vessel (rule 17)"
+    return True, "stand-on: kept course until it could judge the give-way vessel"
