@@ -27,9 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from usvnav.traffic.encounters import Encounter, classify
+from usvnav.traffic.encounters import Encounter, classify, closest_approach
 from usvnav.traffic.judge import Rules
-from usvnav.traffic.targets import Targets, velocity
+from usvnav.traffic.targets import Targets, course_of, velocity
 
 FloatArray = NDArray[np.float64]
 
@@ -54,11 +54,6 @@ class VOConfig:
     """The speeds tried, as fractions of the vessel's: slowing lets a target alongside draw ahead."""
     slow_cost_deg: float = 30.0
     """What slowing to a stop costs in the choice, in degrees of course away from the one aimed at."""
-
-
-def _course_to(p: FloatArray, goal: FloatArray) -> float:
-    d = goal - p
-    return float(np.mod(np.degrees(np.arctan2(d[0], d[1])), 360.0))
 
 
 def _free(
@@ -89,15 +84,10 @@ def _free(
 
 
 def _risk(p: FloatArray, u: FloatArray, tp: FloatArray, tv: FloatArray, dcpa: float, horizon: float) -> FloatArray:
-    """(K, 2) each target's ``(dcpa, tcpa)`` for the own velocity ``u``, and (as a third column) whether it is a risk
-    (CPA under ``dcpa`` ahead within ``horizon``)."""
-    r, w = tp - p, tv - u
-    ww = np.einsum("ij,ij->i", w, w)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.where(ww > 1e-12, -np.einsum("ij,ij->i", r, w) / ww, 0.0)
-    t = np.maximum(t, 0.0)
-    d = np.linalg.norm(r + w * t[:, None], axis=1)
-    return np.stack([d, t, (d < dcpa) & (t > 0) & (t <= horizon)], axis=1)
+    """Each target's time to its closest approach for the own velocity ``u``, NaN where that approach is no risk
+    (not under ``dcpa`` ahead within ``horizon``)."""
+    d, t = closest_approach(p, u, tp, tv)
+    return np.where((d < dcpa) & (t > 0) & (t <= horizon), t, np.nan)
 
 
 def vo_route(
@@ -126,21 +116,22 @@ def vo_route(
     while t < t_max and np.linalg.norm(g - p) > cfg.goal_radius:
         tp, tv = targets.positions(t)[:, 0], targets.velocities(t)[:, 0]
         on = np.isfinite(tp[:, 0])
-        tcourse = np.mod(np.degrees(np.arctan2(tv[:, 0], tv[:, 1])), 360.0)
+        tcourse = course_of(tv)
         now = _risk(p, velocity(course, speed), tp, tv, rules.risk_dcpa, rules.risk_tcpa_s)
-        for j in np.flatnonzero(on & (now[:, 2] > 0)):
+        for j in np.flatnonzero(on & np.isfinite(now)):
             if int(j) not in roles:
                 roles[int(j)] = classify(p, course, tp[j], tcourse[j])  # type: ignore[assignment]
-                until[int(j)] = rules.stand_on_share * float(now[j, 1])
+                until[int(j)] = rules.stand_on_share * float(now[j])
                 if roles[int(j)] in (Encounter.HEAD_ON, Encounter.CROSSING_GIVE_WAY):
                     commit[int(j)] = float(np.mod(course + 1.1 * rules.apparent_deg, 360.0))
-        to_goal = _course_to(p, g)
+        to_goal = float(course_of(g - p))
         homing = _risk(p, velocity(to_goal, speed), tp, tv, max(rules.risk_dcpa, 2 * radius), rules.risk_tcpa_s)
         for j in list(commit):
-            if homing[j, 2] == 0:
+            if not np.isfinite(homing[j]):
                 del commit[j]  # clear: the goal's course passes it outside the obstacle
-        holding = any(roles[j] in (Encounter.CROSSING_STAND_ON, Encounter.OVERTAKEN) and now[j, 2] > 0
-                      and now[j, 1] > until[j] for j in roles)  # fmt: skip
+        holding = any(
+            roles[j] in (Encounter.CROSSING_STAND_ON, Encounter.OVERTAKEN) and now[j] > until[j] for j in roles
+        )  # fmt: skip (a NaN time, no risk, compares false)
         wanted = next(iter(commit.values())) if commit else (course if holding else to_goal)
         role_list = [roles.get(int(j), Encounter.OVERTAKING) for j in np.flatnonzero(on)]
         turns, fractions = (a.ravel() for a in np.meshgrid(offsets, np.asarray(cfg.speeds, np.float64)))

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.traffic.encounters import Encounter, classify, closest_approach, relative_bearing_deg
-from usvnav.traffic.targets import Targets
+from usvnav.traffic.targets import Targets, course_of
 
 FloatArray = NDArray[np.float64]
 
@@ -79,8 +79,7 @@ class EncounterReport:
 
 def courses_deg(xy: FloatArray) -> FloatArray:
     """(T - 1,) the true course of each straight segment of a route (T, 2)."""
-    d = np.diff(xy, axis=0)
-    return np.mod(np.degrees(np.arctan2(d[:, 0], d[:, 1])), 360.0)
+    return course_of(np.diff(xy, axis=0))
 
 
 def _segment_cpa(t: FloatArray, xy: FloatArray, p: FloatArray, v: FloatArray) -> tuple[float, float]:
@@ -132,7 +131,7 @@ def _report(
         why = "the domain was intruded without a risk foreseen" if intruded else "no risk of collision arose"
         return EncounterReport(ident, cpa, cpa_t, intruded, None, None, None if not intruded else False, why)
     i = int(risky[0])
-    target_course = float(np.mod(np.degrees(np.arctan2(v[i, 0], v[i, 1])), 360.0))
+    target_course = float(course_of(v[i]))
     encounter = classify(xy[i], before[i], p[i], target_course)
     assert isinstance(encounter, Encounter)
     after = (t[:-1] >= t[i]) & (t[:-1] <= cpa_t)
@@ -160,7 +159,7 @@ def _complies(
         own = np.array([np.interp(cpa_t, t, xy[:, 0]), np.interp(cpa_t, t, xy[:, 1])])
         k = min(int(np.searchsorted(t, cpa_t, side="right")) - 1, len(t) - 1)
         target = p[k] + v[k] * (cpa_t - t[k])
-        target_course = float(np.degrees(np.arctan2(v[k, 0], v[k, 1])))
+        target_course = float(course_of(v[k]))
         abaft = 90.0 <= float(relative_bearing_deg(target, target_course, own)) <= 270.0
         if not abaft:
             return False, "give-way: crossed ahead of the target (rule 15)"

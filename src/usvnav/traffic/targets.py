@@ -30,6 +30,12 @@ def heading_to_course(phi: float | FloatArray) -> float | FloatArray:
     return np.mod(90.0 - np.degrees(phi), 360.0)
 
 
+def course_of(v: FloatArray) -> FloatArray:
+    """The true course (degrees clockwise from north, in [0, 360)) of velocities or displacements ``v`` (..., 2)."""
+    v = np.asarray(v, np.float64)
+    return np.mod(np.degrees(np.arctan2(v[..., 0], v[..., 1])), 360.0)
+
+
 def velocity(cog_deg: float | FloatArray, sog: float | FloatArray) -> FloatArray:
     """(..., 2) the east and north components of a course over ground and a speed over ground."""
     c = np.radians(np.asarray(cog_deg, np.float64))
