@@ -25,6 +25,8 @@ def main() -> None:
     ap.add_argument("--tcpa", type=float, default=600.0, help="seconds until every ship reaches the meeting point")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
+    if not (args.speed > 0 and args.tcpa > 0):
+        ap.error(f"--speed and --tcpa must be positive (m/s and s), got {args.speed:g} and {args.tcpa:g}")
     rules = Rules()
     lines = [
         f"# The Imazu situations, velocity-obstacle baseline ({args.speed:g} m/s, {args.tcpa:g} s to the meeting)",
