@@ -160,6 +160,8 @@ LONG_FUNCTIONS = {
     ("maps/raycast.py", "_cast_group"): "a numba kernel: the ray march of one group of rays, one loop nest",
     ("maps/raycast.py", "sense_fans"): "a numba parallel kernel: prange over the vessels round _cast_group",
     ("planners/time_optimal.py", "_search_kernel"): "the numba time-dependent Dijkstra, compiled once as a closure",
+    ("api.py", "plan"): "the public front door: 22 keyword options one per line and the docstring documenting them "
+    "are 50 of its lines; the body is 20 lines of calls",
 }
 """Functions over 60 lines, each with why it reads better whole (compiled kernels: a split costs a call per ray
 or per heap pop inside the loop that dominates, and the loop nest is the algorithm)."""

@@ -143,6 +143,8 @@ def plan(
     wind: str | None = None,
     vessel: str | None = None,
     depart_h: float | None = None,
+    traffic: str | Path | Any | None = None,
+    domain_m: float | None = None,
     memory_budget_gb: float = DEFAULT_PLAN_BUDGET_GB,
 ) -> Route:
     """Plan one mission on ``map`` (a map, its name or path, or a paper scenario's name, which also sets the speed).
@@ -154,6 +156,14 @@ def plan(
     a loaded policy; ``lookahead`` steps simulated ahead per decision, default
     :data:`usvnav.planners.LOOKAHEAD`), ``fmm``, ``astar``, ``apf``, or ``time-optimal`` (the fastest route for
     ``vessel`` in ``current`` and ``wind``, departing ``depart_h`` h into the field's time, at its own speed).
+
+    ``traffic`` (rl, a map with a scale): other vessels to share the water with, a traffic file (CSV of SPEC
+    section 9 in px or lat/lon, or AIS NMEA) or :class:`usvnav.traffic.Targets` in px and px/s. The lookahead
+    simulates them as they are given (constant velocity, or their track) and keeps the collision regulations
+    (:mod:`usvnav.planners.rl_traffic`); the route is timed (``t_s``), carries every target's path and is judged
+    target by target (``metrics.encounters``: CPA, encounter, rule, compliance, ship-domain intrusion against a
+    circle of ``domain_m`` metres, default :data:`usvnav.traffic.DEFAULT_DOMAIN_M`). A target that touches land is
+    refused; a collision with one fails the plan.
 
     Every route keeps a safety margin from land along its whole length: ``clearance_m`` metres on a map with a
     scale (default :data:`usvnav.planners.DEFAULT_CLEARANCE_M`), ``clearance_px`` (default 2) on one without; 0:
@@ -171,18 +181,41 @@ def plan(
 
     _check_options(method, {"policy": policy, "lookahead": lookahead, "current": current, "wind": wind,
                             "vessel": vessel, "depart_h": depart_h, "speed": speed, "leg_m": leg_m,
-                            "speed_mps": speed_mps, "speed_kn": speed_kn, "step_s": step_s})  # fmt: skip
+                            "speed_mps": speed_mps, "speed_kn": speed_kn, "step_s": step_s, "traffic": traffic,
+                            "domain_m": domain_m})  # fmt: skip
     grid, name, scenario_speed, task = _resolve_map(map)
     units = _units(grid, method, speed, leg_m, speed_mps, speed_kn, step_s, clearance_m, clearance_px, vessel)
+    sea_traffic = _traffic(grid, traffic, domain_m, units.speed_mps)
     check_plan_memory(grid, method, units.clearance_px, memory_budget_gb)  # before any array of the plan
     # a start or goal within the margin is left and entered by the shortest way: plain water suffices here
     mission = mission_on(grid, start, goal, goal_half, margin=0 if units.clearance_px > 0 else 2)
     try:
         route = _dispatch(grid, mission, name, method, units.step_px or scenario_speed, units.clearance_px, task,
-                          policy, lookahead, (current, wind, vessel, depart_h))  # fmt: skip
+                          policy, lookahead, (current, wind, vessel, depart_h), sea_traffic)  # fmt: skip
     except MarginError as error:
         return failed_route(grid, mission, name, method, str(error))
-    return _timed(route, units.speed_mps, calm=not (current or wind), vessel=vessel)
+    route = _timed(route, units.speed_mps, calm=not (current or wind), vessel=vessel)
+    return route if sea_traffic is None else route.with_traffic(sea_traffic[0], sea_traffic[1])
+
+
+def _traffic(grid: OccupancyGrid, traffic: Any, domain_m: float | None, speed_mps: float | None) -> Any:
+    """(targets in px, rules in metres, own speed m/s) of the ``traffic`` option (None: none)."""
+    if traffic is None:
+        if domain_m is not None:
+            raise ValueError("domain_m is the ship domain of a plan with traffic: give traffic too")
+        return None
+    from dataclasses import replace
+
+    from usvnav.traffic import DEFAULT_DOMAIN_M, Rules
+    from usvnav.traffic.files import read_traffic
+
+    if not grid.has_scale:
+        raise ValueError(f"traffic moves in metres and seconds: map {grid.name!r} has no scale")
+    if domain_m is not None and not (math.isfinite(domain_m) and domain_m > 0):
+        raise ValueError(f"domain_m must be a positive number of metres, got {domain_m}")
+    rules = replace(Rules(), domain_radius=DEFAULT_DOMAIN_M if domain_m is None else float(domain_m))
+    assert speed_mps is not None  # a map with a scale times every route
+    return read_traffic(traffic, grid), rules, float(speed_mps)
 
 
 def _timed(route: Route, speed_mps: float | None, calm: bool, vessel: str | None) -> Route:
@@ -197,7 +230,7 @@ def _timed(route: Route, speed_mps: float | None, calm: bool, vessel: str | None
 
 def _dispatch(
     grid: OccupancyGrid, mission: Scenario, name: str, method: str, step: float | None, clearance_px: float,
-    task: str, policy: Any, lookahead: int | None, sea: tuple[Any, Any, Any, Any],
+    task: str, policy: Any, lookahead: int | None, sea: tuple[Any, Any, Any, Any], traffic: Any = None,
 ) -> Route:  # fmt: skip
     if mission.in_goal(mission.start[0], mission.start[1]):  # already there: a defined case, not a 0/0
         from usvnav.planners.route import arrived_route
@@ -205,7 +238,7 @@ def _dispatch(
         _check_inputs(grid, method, policy, sea)  # no move is needed, but the inputs are checked as for one
         return arrived_route(grid, mission, name, method)
     if method == "rl":
-        return _plan_rl(grid, mission, name, step or RL_SPEED_PX, policy, lookahead, clearance_px)
+        return _plan_rl(grid, mission, name, step or RL_SPEED_PX, policy, lookahead, clearance_px, traffic)
     if method == "time-optimal":
         return _plan_time_optimal(grid, mission, name, clearance_px, *sea)
     return _plan_search(grid, mission, name, method, step, clearance_px, task)
@@ -269,9 +302,9 @@ def _margin(grid: OccupancyGrid, mission: Scenario, clearance_px: float) -> Any:
 
 def _plan_rl(
     grid: OccupancyGrid, mission: Scenario, name: str, speed: float, policy: Any, lookahead: int | None,
-    clearance_px: float,
+    clearance_px: float, traffic: Any = None,
 ) -> Route:  # fmt: skip
-    from usvnav.planners.rl import check_sailable, plan_rl_json
+    from usvnav.planners.rl import check_sailable, plan_rl_json, traffic_for
     from usvnav.planners.route import margin_outcome
 
     agent = _generalist(policy)
@@ -280,7 +313,8 @@ def _plan_rl(
     if steps < 0:
         raise ValueError(f"lookahead must be >= 0 steps, got {lookahead}")
     mm = _margin(grid, mission, clearance_px)
-    result = plan_rl_json(agent, agent.config, grid, mission, name, float(speed), steps, mm)
+    sea = None if traffic is None else traffic_for(grid, mission, mm, *traffic)
+    result = plan_rl_json(agent, agent.config, grid, mission, name, float(speed), steps, mm, sea)
     return Route(margin_outcome(result, grid, mm), grid, mission)
 
 

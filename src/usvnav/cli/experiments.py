@@ -19,7 +19,9 @@ def add_bench_parser(sub: Any) -> None:
 
     bn = sub.add_parser("bench", help=SUMMARIES["bench"])
     bn.add_argument(
-        "suite", choices=["generated", "paper", "harbours"], help="mission set: generated maps, the paper's, harbours"
+        "suite",
+        choices=["generated", "paper", "harbours", "imazu"],
+        help="mission set: generated maps, the paper's, harbours, or the 22 Imazu encounter situations (traffic)",
     )
     bn.add_argument(
         "--n", type=bounded_int(1, 100_000, "a number of missions"), default=200, help="missions (default 200)"
@@ -41,10 +43,30 @@ def add_bench_parser(sub: Any) -> None:
                     help="the vessel model in a current (default otter)")  # fmt: skip
     bn.add_argument("--clearance-m", type=non_negative_float, metavar="M", help="every method keeps this margin "
                     "from land (m; px on maps without a scale), each arrival checked (default none)")  # fmt: skip
+    imazu = bn.add_argument_group("imazu", "the Imazu situations (methods rl, vo; --n does not apply: there are 22)")
+    imazu.add_argument("--speed-mps", type=positive_float, metavar="MPS", help="imazu: the own ship's speed "
+                       "(default 5; the targets the same, an overtaken one half)")  # fmt: skip
+    imazu.add_argument("--tcpa-s", type=positive_float, metavar="S", help="imazu: seconds until every ship reaches "
+                       "the meeting point (default 600)")  # fmt: skip
+    imazu.add_argument("--domain-m", type=positive_float, metavar="M", help="imazu: the ship domain, a circle round "
+                       "the own ship (default 50 m)")  # fmt: skip
+    imazu.add_argument("--situations", type=bounded_int(1, 22, "an Imazu situation"), nargs="+", metavar="K",
+                       help="imazu: these situations only (default all 22)")  # fmt: skip
+    imazu.add_argument("--animate", type=bounded_int(1, 22, "an Imazu situation"), nargs="+", metavar="K",
+                       help="imazu: also write these situations as GIF animations")  # fmt: skip
+
+
+IMAZU_FLAGS = ("speed_mps", "tcpa_s", "domain_m", "situations", "animate")
 
 
 def run_bench(args: argparse.Namespace) -> int:
     from usvnav.experiments.bench import CALM_METHODS, MAPS_SUITES, SEA_METHODS, Sea, bench, check_out
+
+    given = [f"--{k.replace('_', '-')}" for k in IMAZU_FLAGS if getattr(args, k) is not None]
+    if args.suite == "imazu":
+        return _run_imazu(args)
+    if given:
+        raise CliError(f"{', '.join(given)}: options of bench imazu only")
 
     sea = Sea(args.current, args.wind, args.vessel)
     default = SEA_METHODS if sea.active else CALM_METHODS
@@ -59,6 +81,31 @@ def run_bench(args: argparse.Namespace) -> int:
                     clearance_m=args.clearance_m)  # fmt: skip
     print((args.out / "RESULTS.md").read_text().rstrip())
     return 0 if summary else 1
+
+
+def _run_imazu(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from usvnav.experiments.bench import check_out
+    from usvnav.experiments.imazu import IMAZU_METHODS, ImazuSettings, run_imazu
+
+    other = {"--maps": args.maps is not None, "--current": args.current, "--wind": args.wind,
+             "--clearance-m": args.clearance_m is not None}  # fmt: skip
+    refused = [flag for flag, given in other.items() if given]
+    if refused:
+        raise CliError(f"{', '.join(refused)}: bench imazu is on open water, in calm")
+    methods = [m.strip() for m in (args.methods or ",".join(IMAZU_METHODS)).split(",") if m.strip()]
+    unknown = [m for m in methods if m not in IMAZU_METHODS]
+    if unknown or not methods:
+        raise CliError(f"--methods: bench imazu runs {', '.join(IMAZU_METHODS)}, got {args.methods!r}")
+    s = ImazuSettings()
+    s = replace(s, speed_mps=args.speed_mps or s.speed_mps, tcpa_s=args.tcpa_s or s.tcpa_s)
+    if args.domain_m is not None:
+        s = replace(s, rules=replace(s.rules, domain_radius=args.domain_m))
+    check_out(args.out)
+    result = run_imazu(args.out, methods, args.policy, s, args.animate, args.situations)
+    print((args.out / "RESULTS.md").read_text().split("\n\n| method | rule")[0].rstrip())
+    return 0 if all(m["collisions"] == 0 for m in result["summary"].values()) else 1
 
 
 def bench_methods(text: str | None, default: tuple[str, ...]) -> list[str]:

@@ -65,6 +65,7 @@ def add_parser(sub: Any) -> None:
     pn.add_argument("--json", type=Path, help="write the path JSON (the shape of usvnav eval)")
     pn.add_argument("--plot", type=Path, help="write the path figure")
     add_export_flags(pn)
+    add_traffic_flags(pn)
     add_sea_flags(pn, "time-optimal", vessel_default=None, shown="otter")
     pn.add_argument("--depart-h", type=finite, metavar="H", help="time-optimal: departure time (h; default 0)")
 
@@ -93,6 +94,17 @@ def add_unit_flags(pn: Any) -> None:
         "--clearance-px", type=non_negative_float, metavar="PX", help="maps without a scale: the margin in px "
         f"(default {DEFAULT_CLEARANCE_PX:g})",
     )  # fmt: skip
+
+
+def add_traffic_flags(pn: Any) -> None:
+    """``--traffic`` and ``--domain-m``: other vessels on the water (rl, a map with a scale)."""
+    from usvnav.traffic import DEFAULT_DOMAIN_M
+
+    pn.add_argument("--traffic", type=Path, metavar="FILE", help="rl: other vessels, a CSV (id,t_s,x,y,cog_deg,"
+                    "sog_mps in px, or id,t_s,lat,lon,cog_deg,sog_kn) or AIS NMEA (!AIVDM with a time per line); "
+                    "the plan is timed and judged target by target (CPA, COLREG rule, ship domain)")  # fmt: skip
+    pn.add_argument("--domain-m", type=positive_float, metavar="M", help="with --traffic: the ship domain, a circle "
+                    f"round the own vessel (default {DEFAULT_DOMAIN_M:g} m)")  # fmt: skip
 
 
 def add_export_flags(pn: Any) -> None:
@@ -145,7 +157,8 @@ def run(args: argparse.Namespace) -> int:
     options = {
         "policy": args.policy, "lookahead": args.lookahead, "current": args.current, "wind": args.wind,
         "vessel": args.vessel, "depart_h": args.depart_h, "speed": args.speed, "leg_m": args.leg_m,
-        "step_s": args.step_s, "speed_kn": args.speed_kn, "speed_mps": args.speed_mps,
+        "step_s": args.step_s, "speed_kn": args.speed_kn, "speed_mps": args.speed_mps, "traffic": args.traffic,
+        "domain_m": args.domain_m,
     }  # fmt: skip
     given = {k: v for k, v in options.items() if v is not None}
     unused = [f"--{k.replace('_', '-')}" for k in given if k not in METHOD_OPTIONS[args.method]]
@@ -155,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
     exports = {f"--export-{k}": getattr(args, f"export_{k}") for k in EXPORTS}
     map_file = Path(name) if Path(name).suffix else None
     check_outputs({"--json": args.json, "--plot": args.plot, **exports}, figures=("--plot",),
-                  inputs=(map_file, map_file and map_file.with_suffix(".json")))  # fmt: skip
+                  inputs=(map_file, map_file and map_file.with_suffix(".json"), args.traffic))  # fmt: skip
     geo = [flag for flag in ("--export-gpx", "--export-qgc", "--export-geojson") if exports[flag] is not None]
     if geo and not _georeferenced(api.load_map(name)):
         raise CliError(f"{', '.join(geo)}: map {name!r} is not georeferenced (latitude and longitude are needed); "
@@ -212,7 +225,8 @@ def _flag_names(message: str) -> str:
     """An API message with its option names as the command line spells them."""
     import re
 
-    names = ("speed_mps", "speed_kn", "leg_m", "step_s", "clearance_m", "clearance_px", "speed")
+    names = ("speed_mps", "speed_kn", "leg_m", "step_s", "clearance_m", "clearance_px", "domain_m", "traffic",
+             "speed")  # fmt: skip
     message = message.replace("memory_budget_gb: ", "")
     message = re.sub(r"^vessel\b", "--vessel", message)  # the option, where a message starts with it
     return re.sub(r"\b(" + "|".join(names) + r")\b", lambda m: "--" + m.group(1).replace("_", "-"), message)

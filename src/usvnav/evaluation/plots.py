@@ -27,6 +27,11 @@ _MAP_CMAP = ListedColormap(["white", "black"])
 VESSEL_COLOURS = ("red", "tab:blue", "gold")
 
 
+def save_figure(fig: Any, path: str | Path) -> None:
+    """Write ``fig`` to ``path`` atomically in the format its suffix names (PNG by default), and close it."""
+    _save(fig, path)
+
+
 def _save(fig: Any, path: str | Path) -> None:
     import io
 

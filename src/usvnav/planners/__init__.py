@@ -14,7 +14,7 @@ test of :class:`usvnav.maps.geometry.CollisionRaster` (the same test the RL vess
 """
 
 METHOD_OPTIONS = {
-    "rl": ("policy", "lookahead", "speed", "leg_m", "speed_mps", "speed_kn", "step_s", "vessel"),
+    "rl": ("policy", "lookahead", "speed", "leg_m", "speed_mps", "speed_kn", "step_s", "vessel", "traffic", "domain_m"),
     "fmm": ("speed", "leg_m", "speed_mps", "speed_kn", "step_s", "vessel"),
     "astar": ("speed", "leg_m", "speed_mps", "speed_kn", "step_s", "vessel"),
     "apf": ("speed", "leg_m", "speed_mps", "speed_kn", "step_s", "vessel"),

@@ -5,6 +5,7 @@ JSON; and the check that a start can be sailed at all."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -12,8 +13,49 @@ import numpy as np
 from usvnav.envs.core import BatchedCore
 from usvnav.evaluation.export import add_lat_lon
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
+from usvnav.planners.rl_traffic import TrafficAvoidance
+from usvnav.traffic.judge import Rules
+from usvnav.traffic.targets import Targets
 from usvnav.training.config import TrainConfig
 from usvnav.training.rollout import MissionRollouts, greedy_paths
+
+
+@dataclass(frozen=True)
+class Traffic:
+    """What the rl planner needs to share the water: the targets (px, px/s), the own vessel's speed over the
+    ground (px/s: its step in px over this is the time a step takes), the rules in px and s, the lookahead's
+    settings."""
+
+    targets: Targets
+    own_speed_px_s: float
+    rules: Rules
+    avoidance: TrafficAvoidance = TrafficAvoidance()
+    t0_s: float = 0.0
+    """The time the mission starts at (s from departure: after a leg out of the safety margin)."""
+
+
+TRAFFIC_HORIZON = 2.0
+"""Targets must stay on water for this many times the straight passage at the own speed (the time a plan can
+take and be judged over)."""
+
+
+def traffic_for(
+    grid: OccupancyGrid, mission: Scenario, margin: Any, targets: Targets, rules_m: Rules, speed_mps: float
+) -> Traffic:
+    """The rl planner's :class:`Traffic` of a mission (``margin``: its
+    :class:`usvnav.planners.clearance.MarginMission` or None), the targets checked to stay on water
+    (:func:`usvnav.traffic.files.check_on_water`)."""
+    from usvnav.traffic.files import check_on_water
+
+    mpp = grid.metres_per_px
+    straight = math.hypot(mission.goal[0] - mission.start[0], mission.goal[1] - mission.start[1]) * mpp
+    check_on_water(targets, grid, TRAFFIC_HORIZON * straight / speed_mps, "traffic")
+    t0 = 0.0
+    if margin is not None and margin.lead_in is not None:
+        lead = math.hypot(margin.inner.start[0] - margin.lead_in[0], margin.inner.start[1] - margin.lead_in[1])
+        t0 = lead * mpp / speed_mps
+    return Traffic(targets, speed_mps / mpp, rules_m.in_units(mpp), t0_s=t0)
+
 
 START_LOOKAHEAD = 12
 """A start pose from which every sequence of this many moves hits land is no mission: the bench redraws it
@@ -36,13 +78,14 @@ def check_sailable(grid: OccupancyGrid, mission: Scenario, speed: float) -> None
 
 def plan_missions(
     agent: Any, cfg: TrainConfig, grid: OccupancyGrid, scenarios: list[Scenario], speed: float, lookahead: int = 0,
-    clearance_px: float = 0.0,
+    clearance_px: float = 0.0, traffic: Traffic | None = None,
 ) -> tuple[MissionRollouts, BatchedCore]:  # fmt: skip
     """A trained generalist's greedy episodes on given missions of one map, all at once (one env each), with a
     ``lookahead`` of that many steps per decision (0: none; see :func:`usvnav.training.rollout.greedy_paths`).
     ``clearance_px``: a safety margin the vessels keep from land (they sense, shield and collide with the margin
     as land, and their chart is the geodesic that keeps it; :mod:`usvnav.planners.clearance`); the missions are
-    then the planners' ``inner`` ones, outside the margin."""
+    then the planners' ``inner`` ones, outside the margin. ``traffic``: the targets to share the water with
+    (:func:`usvnav.planners.rl_traffic.traffic_paths`, over ``lookahead`` steps, at least one)."""
     from dataclasses import replace
 
     from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
@@ -61,6 +104,12 @@ def plan_missions(
     core = GeneralistCore([grid], len(scenarios), env, autoreset=False, pool=pool, keep_px=clearance_px)
     start = np.array([sc.start for sc in scenarios], np.float64)
     core.set_missions(np.arange(len(scenarios)), start, np.full(len(scenarios), float(speed)))
+    if traffic is not None:
+        from usvnav.planners.rl_traffic import traffic_paths
+
+        dt = float(speed) / traffic.own_speed_px_s
+        return traffic_paths(core, agent, traffic.targets, np.full(len(scenarios), dt), traffic.rules,
+                             max(lookahead, 1), traffic.avoidance, traffic.t0_s), core  # fmt: skip
     return greedy_paths(core, agent, lookahead), core
 
 
@@ -73,6 +122,7 @@ def plan_rl_json(
     speed: float,
     lookahead: int = 0,
     margin: Any = None,
+    traffic: Traffic | None = None,
 ) -> dict[str, Any]:
     """A trained generalist on one mission (``lookahead``: steps simulated ahead per decision, 0: none), in the
     shape of ``usvnav eval``'s JSON (lat/lon on georeferenced maps), with the path's length against the
@@ -84,7 +134,8 @@ def plan_rl_json(
     from usvnav.planners.common import with_headings
 
     sail = mission if margin is None else margin.inner
-    ro, core = plan_missions(agent, cfg, grid, [sail], speed, lookahead, 0.0 if margin is None else margin.clearance_px)
+    keep = 0.0 if margin is None else margin.clearance_px
+    ro, core = plan_missions(agent, cfg, grid, [sail], speed, lookahead, keep, traffic)
     n = int(ro.steps[0])
     path = ro.paths[: n + 1, 0]
     if margin is None:

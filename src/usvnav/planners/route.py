@@ -109,6 +109,23 @@ class Route:
         result["metrics"]["duration_s"] = result["vessels"][0]["time_s"][-1]
         return Route(result, self.grid, self.mission)
 
+    @property
+    def encounters(self) -> list[dict[str, Any]] | None:
+        """Per target of a plan with traffic the judge's verdict (``metrics.encounters``: CPA in metres and its
+        time, the encounter and rule at first risk, compliance and why, the ship-domain intrusion), else None."""
+        e = self.result["metrics"].get("encounters")
+        return None if e is None else [dict(x) for x in e]
+
+    def with_traffic(self, targets: Any, rules: Any) -> Route:
+        """This timed route among ``targets`` (:class:`usvnav.traffic.Targets`, px and px/s): per-step ``t_s``,
+        the targets' paths and every target judged by ``rules`` (metres;
+        :func:`usvnav.traffic.report.with_traffic`)."""
+        from usvnav.traffic.report import with_traffic
+
+        if self.times_s is None:
+            raise MapError("a route among traffic needs times: time it first (timed, on a map with a scale)")
+        return Route(with_traffic(self.result, self.grid, targets, rules), self.grid, self.mission)
+
     def trajectory(self, vessel: str | None = None, dt_s: float = 1.0) -> Any:
         """The route as a trajectory ``vessel`` (default: the plan's, else the Otter) can follow: corners rounded
         into arcs it can turn, sampled every ``dt_s`` s at the route's speed
@@ -269,7 +286,21 @@ class Route:
             return f"{self.method} on {self.result['map']}: {self.outcome}"
         if m.get("note") == ALREADY_THERE:
             return f"{self.method} on {self.result['map']}: success, {ALREADY_THERE} (0 steps, path 0 px)"
-        return self._summary(m) + self._margin_text() + self._time_text() + self._trajectory_text()
+        return (
+            self._summary(m) + self._margin_text() + self._time_text() + self._trajectory_text() + self._traffic_text()
+        )
+
+    def _traffic_text(self) -> str:
+        tr = self.result["metrics"].get("traffic")
+        if tr is None:
+            return ""
+        n, closest = tr["targets"], tr["min_cpa_m"]
+        near = f", closest approach {closest:.0f} m" if closest is not None and np.isfinite(closest) else ""
+        rules = (
+            f"rules kept with {tr['complied']} of {tr['judged']} met" if tr["judged"] else "no risk of collision met"
+        )
+        return (f"; among {n} target{'s' if n != 1 else ''}{near}, {tr['domain_intrusions']} domain intrusions "
+                f"({tr['rules']['domain_radius']:g} m), {rules}")  # fmt: skip
 
     def _trajectory_text(self) -> str:
         tr = self.result.get("trajectory")

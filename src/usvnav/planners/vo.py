@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.traffic.encounters import Encounter, classify, closest_approach
-from usvnav.traffic.judge import Rules
+from usvnav.traffic.judge import TIME_TOLERANCE, Rules
 from usvnav.traffic.targets import Targets, course_of, velocity
 
 FloatArray = NDArray[np.float64]
@@ -87,7 +87,7 @@ def _risk(p: FloatArray, u: FloatArray, tp: FloatArray, tv: FloatArray, dcpa: fl
     """Each target's time to its closest approach for the own velocity ``u``, NaN where that approach is no risk
     (not under ``dcpa`` ahead within ``horizon``)."""
     d, t = closest_approach(p, u, tp, tv)
-    return np.where((d < dcpa) & (t > 0) & (t <= horizon), t, np.nan)
+    return np.where((d < dcpa) & (t > 0) & (t <= horizon * (1.0 + TIME_TOLERANCE)), t, np.nan)
 
 
 def vo_route(

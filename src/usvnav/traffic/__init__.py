@@ -11,7 +11,12 @@ from usvnav.traffic.imazu import IMAZU, ImazuSituation, imazu_situation
 from usvnav.traffic.judge import EncounterReport, Rules, judge
 from usvnav.traffic.targets import Targets, course_to_heading, heading_to_course
 
+DEFAULT_DOMAIN_M = Rules().domain_radius
+"""The ship domain of a plan with traffic when none is given: a circle of 50 m round the own vessel (about four
+lengths of a 12 m harbour USV; :class:`usvnav.traffic.judge.Rules`)."""
+
 __all__ = [
+    "DEFAULT_DOMAIN_M",
     "IMAZU",
     "Encounter",
     "EncounterReport",

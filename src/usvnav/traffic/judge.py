@@ -52,9 +52,21 @@ class Rules:
     """The least alteration of course readily apparent to the other vessel (rule 8 (b))."""
     steady_deg: float = 5.0
     """A course kept within this of the course at first risk is kept (rule 17 (a)(i))."""
+    collision_radius: float = 12.0
+    """Closer than this the hulls touch: a collision (metres: an Otter-size USV and a small target, half-lengths
+    summed with room)."""
     stand_on_share: float = 0.5
     """A stand-on vessel keeps its course until the time to the CPA is down to this share of what it was at first
     risk; then it may manoeuvre (rule 17 (a)(ii)). A share, not a time, so it means the same at any speed."""
+
+    def in_units(self, metres_per_unit: float) -> Rules:
+        """These rules with their lengths in a unit of ``metres_per_unit`` metres (the map's px), times as they
+        are."""
+        from dataclasses import replace
+
+        f = 1.0 / metres_per_unit
+        return replace(self, domain_radius=self.domain_radius * f, risk_dcpa=self.risk_dcpa * f,
+                       collision_radius=self.collision_radius * f)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -71,10 +83,28 @@ class EncounterReport:
     complies: bool | None
     """Whether the manoeuvre complied with the rule (None: no risk arose, no rule applied)."""
     why: str
+    bearing_deg: float | None = None
+    """At first risk: the target's relative bearing from the own vessel (deg clockwise from its bow)."""
+    relative_course_deg: float | None = None
+    """At first risk: the target's course less the own course (deg, [0, 360))."""
+    collided: bool = False
+    """Whether the CPA fell within ``Rules.collision_radius``: the hulls touched."""
 
     @property
     def rule(self) -> int | None:
         return None if self.encounter is None else self.encounter.rule
+
+
+TIME_TOLERANCE = 1e-9
+"""Relative tolerance of the risk window's end: a closest approach predicted at exactly ``risk_tcpa_s`` (the Imazu
+situations' own layout) is a risk whichever way the last bit of its arithmetic rounds."""
+
+
+def at_risk(dcpa: FloatArray, tcpa: FloatArray, rules: Rules) -> NDArray[np.bool_]:
+    """Whether predicted closest approaches ``dcpa`` at ``tcpa`` are risks of collision: closer than
+    ``rules.risk_dcpa``, ahead, and within ``rules.risk_tcpa_s`` (inclusive). The judge's test, and the planners'."""
+    with np.errstate(invalid="ignore"):
+        return (dcpa < rules.risk_dcpa) & (tcpa > 0) & (tcpa <= rules.risk_tcpa_s * (1.0 + TIME_TOLERANCE))
 
 
 def courses_deg(xy: FloatArray) -> FloatArray:
@@ -112,39 +142,58 @@ def judge(
     before = np.concatenate([[course[0] if initial_course_deg is None else initial_course_deg], course[:-1]])
     own_v = np.diff(xy, axis=0) / np.diff(t)[:, None]
     positions, velocities = targets.positions(t), targets.velocities(t)
-    pairs = enumerate(targets.ids)
-    return [_report(ident, t, xy, course, before, own_v, positions[k], velocities[k], rules) for k, ident in pairs]
+    reports = []
+    for k, ident in enumerate(targets.ids):
+        cpa = _exact_cpa(t, xy, targets, k)
+        at_cpa = (targets.positions(cpa[1])[k, 0], targets.velocities(cpa[1])[k, 0])
+        reports.append(_report(ident, t, xy, course, before, own_v, positions[k], velocities[k], rules, cpa, at_cpa))
+    return reports
+
+
+def _exact_cpa(t: FloatArray, xy: FloatArray, targets: Targets, k: int) -> tuple[float, float]:
+    """Target ``k``'s least distance over the route and when: on the route's times and the target's own rows'
+    between them, so both move straight at constant speed on every piece (exact for a track too)."""
+    rows = targets.rows[k][:, 0]
+    tt = np.union1d(t, rows[(rows > t[0]) & (rows < t[-1])])
+    own = np.stack([np.interp(tt, t, xy[:, 0]), np.interp(tt, t, xy[:, 1])], axis=1)
+    p, v = targets.positions(tt)[k], targets.velocities(tt)[k]
+    if not np.isfinite(p[:, 0]).any():
+        return float("inf"), float("nan")
+    return _segment_cpa(tt, own, p, v)
 
 
 def _report(
     ident: str, t: FloatArray, xy: FloatArray, course: FloatArray, before: FloatArray, own_v: FloatArray,
-    p: FloatArray, v: FloatArray, rules: Rules,
+    p: FloatArray, v: FloatArray, rules: Rules, cpa_at: tuple[float, float], at_cpa: tuple[FloatArray, FloatArray],
 ) -> EncounterReport:  # fmt: skip
-    cpa, cpa_t = _segment_cpa(t, xy, p, v)
+    cpa, cpa_t = cpa_at
     intruded = cpa < rules.domain_radius
     # the risk as the vessel met it: its course before each decision (a vessel that acts at once still met one)
     heading = np.radians(before)
     held = np.linalg.norm(own_v, axis=1)[:, None] * np.stack([np.sin(heading), np.cos(heading)], axis=1)
     dcpa, tcpa = closest_approach(xy[:-1], held, p[:-1], v[:-1])
-    risky = np.flatnonzero((dcpa < rules.risk_dcpa) & (tcpa > 0) & (tcpa <= rules.risk_tcpa_s))
+    risky = np.flatnonzero(at_risk(dcpa, tcpa, rules))
     if risky.size == 0:
         why = "the domain was intruded without a risk foreseen" if intruded else "no risk of collision arose"
-        return EncounterReport(ident, cpa, cpa_t, intruded, None, None, None if not intruded else False, why)
+        return EncounterReport(ident, cpa, cpa_t, intruded, None, None, None if not intruded else False, why,
+                               collided=cpa < rules.collision_radius)  # fmt: skip
     i = int(risky[0])
     target_course = float(course_of(v[i]))
     encounter = classify(xy[i], before[i], p[i], target_course)
     assert isinstance(encounter, Encounter)
-    after = (t[:-1] >= t[i]) & (t[:-1] <= cpa_t)
+    after = (t[:-1] >= t[i]) & (t[:-1] < cpa_t)  # the segments sailed from first risk until the CPA
     turn = np.mod(course[after] - before[i] + 180.0, 360.0) - 180.0  # + to starboard
-    complies, why = _complies(encounter, turn, t[:-1][after], tcpa[after], xy, p, v, t, cpa_t, rules)
+    complies, why = _complies(encounter, turn, tcpa[after], xy, t, cpa_t, at_cpa, rules)
     if intruded:
         complies, why = False, f"the domain ({rules.domain_radius:g}) was intruded: CPA {cpa:.1f}"
-    return EncounterReport(ident, cpa, cpa_t, intruded, encounter, float(t[i]), complies, why)
+    bearing = float(relative_bearing_deg(xy[i], before[i], p[i]))
+    return EncounterReport(ident, cpa, cpa_t, intruded, encounter, float(t[i]), complies, why, bearing,
+                           float(np.mod(target_course - before[i], 360.0)), cpa < rules.collision_radius)  # fmt: skip
 
 
 def _complies(
-    encounter: Encounter, turn: FloatArray, times: FloatArray, tcpa: FloatArray, xy: FloatArray, p: FloatArray,
-    v: FloatArray, t: FloatArray, cpa_t: float, rules: Rules,
+    encounter: Encounter, turn: FloatArray, tcpa: FloatArray, xy: FloatArray, t: FloatArray, cpa_t: float,
+    at_cpa: tuple[FloatArray, FloatArray], rules: Rules,
 ) -> tuple[bool, str]:  # fmt: skip
     starboard, port = float(turn.max(initial=0.0)), float(-turn.min(initial=0.0))
     if encounter is Encounter.HEAD_ON:
@@ -157,9 +206,7 @@ def _complies(
         if max(starboard, port) < rules.apparent_deg:
             return False, f"give-way: largest alteration {max(starboard, port):.0f} deg, not apparent (rule 8)"
         own = np.array([np.interp(cpa_t, t, xy[:, 0]), np.interp(cpa_t, t, xy[:, 1])])
-        k = min(int(np.searchsorted(t, cpa_t, side="right")) - 1, len(t) - 1)
-        target = p[k] + v[k] * (cpa_t - t[k])
-        target_course = float(course_of(v[k]))
+        target, target_course = at_cpa[0], float(course_of(at_cpa[1]))
         abaft = 90.0 <= float(relative_bearing_deg(target, target_course, own)) <= 270.0
         if not abaft:
             return False, "give-way: crossed ahead of the target (rule 15)"

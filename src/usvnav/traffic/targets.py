@@ -13,6 +13,7 @@ import io
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,6 +69,11 @@ class Targets:
             order.setdefault(str(ident), []).append(numbers)
         return cls(tuple(order), tuple(_track(ident, r) for ident, r in order.items()))
 
+    def scaled(self, factor: float) -> Targets:
+        """The same targets with lengths multiplied by ``factor`` (px to metres: the map's metres per px)."""
+        rows = tuple(np.concatenate([r[:, :1], r[:, 1:] * factor], axis=1) for r in self.rows)
+        return Targets(self.ids, rows)
+
     def positions(self, t_s: float | FloatArray) -> FloatArray:
         """(K, T, 2) every target's position at the times ``t_s`` (T,); NaN before a target's first row."""
         t = np.atleast_1d(np.asarray(t_s, np.float64))
@@ -98,33 +104,44 @@ GEO_COLUMNS = ("id", "t_s", "lat", "lon", "cog_deg", "sog_kn")
 """The header of a traffic file on a georeferenced map (WGS84, knots)."""
 
 
-def read_traffic_csv(text: str, metres_per_px: float | None, source: str = "traffic file") -> Targets:
-    """Targets from a traffic CSV in the px frame (:data:`PX_COLUMNS`), speeds converted to px/s with the map's
-    scale; a file that cannot be read is a ``ValueError`` of one line naming the file and the line."""
+def traffic_csv_rows(text: str, source: str = "traffic file") -> tuple[tuple[str, ...], list[tuple[Any, ...]]]:
+    """The header (:data:`PX_COLUMNS` or :data:`GEO_COLUMNS`) and the rows ``(id, five numbers)`` of a traffic
+    CSV as given; a file that cannot be read is a ``ValueError`` of one line naming the file and the line."""
     rows = list(csv.reader(io.StringIO(text)))
     if not rows:
         raise ValueError(f"{source} is empty: it needs the header {','.join(PX_COLUMNS)} and a row per target state")
     header = tuple(c.strip() for c in rows[0])
-    if header == GEO_COLUMNS:
-        raise ValueError(f"{source} gives lat/lon: read it against a georeferenced map (not a px frame)")
-    if header != PX_COLUMNS:
+    if header not in (PX_COLUMNS, GEO_COLUMNS):
         raise ValueError(f"{source}: the header must be {','.join(PX_COLUMNS)} or {','.join(GEO_COLUMNS)}, got "
                          f"{','.join(header)}")  # fmt: skip
-    if not (metres_per_px is not None and metres_per_px > 0):
-        raise ValueError(f"{source} gives speeds in m/s: the map needs a scale (metres per px) to use them")
-    parsed = []
+    parsed: list[tuple[Any, ...]] = []
     for line, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
             continue
-        if len(row) != len(PX_COLUMNS):
-            raise ValueError(f"{source} line {line}: {len(row)} values, the header has {len(PX_COLUMNS)}")
+        if len(row) != len(header):
+            raise ValueError(f"{source} line {line}: {len(row)} values, the header has {len(header)}")
         try:
-            t, x, y, cog, sog = (float(c) for c in row[1:])
+            numbers = tuple(float(c) for c in row[1:])
         except ValueError:
-            raise ValueError(f"{source} line {line}: t_s, x, y, cog_deg and sog_mps must be numbers") from None
-        parsed.append((row[0].strip(), t, x, y, cog, sog / metres_per_px))
+            raise ValueError(f"{source} line {line}: {', '.join(header[1:])} must be numbers") from None
+        if not all(math.isfinite(v) for v in numbers):
+            raise ValueError(f"{source} line {line}: {', '.join(header[1:])} must be finite numbers")
+        parsed.append((row[0].strip(), *numbers))
+    if not parsed:
+        raise ValueError(f"{source} has a header but no target row")
+    return header, parsed
+
+
+def read_traffic_csv(text: str, metres_per_px: float | None, source: str = "traffic file") -> Targets:
+    """Targets from a traffic CSV in the px frame (:data:`PX_COLUMNS`), speeds converted to px/s with the map's
+    scale; a file that cannot be read is a ``ValueError`` of one line naming the file and the line."""
+    header, rows = traffic_csv_rows(text, source)
+    if header == GEO_COLUMNS:
+        raise ValueError(f"{source} gives lat/lon: read it against a georeferenced map (not a px frame)")
+    if not (metres_per_px is not None and metres_per_px > 0):
+        raise ValueError(f"{source} gives speeds in m/s: the map needs a scale (metres per px) to use them")
     try:
-        return Targets.from_rows(parsed)
+        return Targets.from_rows([(i, t, x, y, cog, sog / metres_per_px) for i, t, x, y, cog, sog in rows])
     except ValueError as error:
         raise ValueError(f"{source}: {error}") from None
 
