@@ -20,8 +20,9 @@ def add_bench_parser(sub: Any) -> None:
     bn = sub.add_parser("bench", help=SUMMARIES["bench"])
     bn.add_argument(
         "suite",
-        choices=["generated", "paper", "harbours", "imazu"],
-        help="mission set: generated maps, the paper's, harbours, or the 22 Imazu encounter situations (traffic)",
+        choices=["generated", "paper", "harbours", "imazu", "traffic"],
+        help="mission set: generated maps, the paper's, harbours; with other vessels: the 22 Imazu encounter "
+        "situations (imazu) or harbour missions shared with 2-8 targets crossing the own route (traffic)",
     )
     bn.add_argument(
         "--n", type=bounded_int(1, 100_000, "a number of missions"), default=200, help="missions (default 200)"
@@ -67,6 +68,8 @@ def run_bench(args: argparse.Namespace) -> int:
         return _run_imazu(args)
     if given:
         raise CliError(f"{', '.join(given)}: options of bench imazu only")
+    if args.suite == "traffic":
+        return _run_traffic(args)
 
     sea = Sea(args.current, args.wind, args.vessel)
     default = SEA_METHODS if sea.active else CALM_METHODS
@@ -106,6 +109,29 @@ def _run_imazu(args: argparse.Namespace) -> int:
     result = run_imazu(args.out, methods, args.policy, s, args.animate, args.situations)
     print((args.out / "RESULTS.md").read_text().split("\n\n| method | rule")[0].rstrip())
     return 0 if all(m["collisions"] == 0 for m in result["summary"].values()) else 1
+
+
+def _run_traffic(args: argparse.Namespace) -> int:
+    from usvnav.experiments.bench import check_out
+    from usvnav.experiments.traffic_bench import TRAFFIC_METHODS, run_traffic_bench
+
+    other = {"--maps": args.maps is not None, "--current": args.current, "--wind": args.wind,
+             "--clearance-m": args.clearance_m is not None}  # fmt: skip
+    refused = [flag for flag, given in other.items() if given]
+    if refused:
+        raise CliError(f"{', '.join(refused)}: bench traffic runs the five harbour presets in calm, without a margin")
+    methods = [m.strip() for m in (args.methods or ",".join(TRAFFIC_METHODS)).split(",") if m.strip()]
+    if not methods or any(m not in TRAFFIC_METHODS for m in methods):
+        raise CliError(f"--methods: bench traffic runs {', '.join(TRAFFIC_METHODS)}, got {args.methods!r}")
+    check_out(args.out)
+
+    def progress(done: int, total: int) -> None:
+        if done % 25 == 0 or done == total:
+            print(f"bench traffic: {done} of {total} missions", file=sys.stderr, flush=True)
+
+    result = run_traffic_bench(args.out, args.n, methods, args.policy, args.seed, progress=progress)
+    print((args.out / "RESULTS.md").read_text().rstrip())
+    return 0 if result["summary"][methods[0]]["missions_with_collision"] == 0 else 1
 
 
 def bench_methods(text: str | None, default: tuple[str, ...]) -> list[str]:

@@ -13,7 +13,7 @@ import numpy as np
 from usvnav.envs.core import BatchedCore
 from usvnav.evaluation.export import add_lat_lon
 from usvnav.maps.grid import MapError, OccupancyGrid, Scenario
-from usvnav.planners.rl_traffic import TrafficAvoidance
+from usvnav.planners.rl_traffic import TargetWorld, TrafficAvoidance
 from usvnav.traffic.judge import Rules
 from usvnav.traffic.targets import Targets
 from usvnav.training.config import TrainConfig
@@ -26,7 +26,8 @@ class Traffic:
     ground (px/s: its step in px over this is the time a step takes), the rules in px and s, the lookahead's
     settings."""
 
-    targets: Targets
+    targets: Targets | TargetWorld
+    """Given targets, or ones that answer the own vessel (:class:`usvnav.planners.rl_traffic.TargetWorld`)."""
     own_speed_px_s: float
     rules: Rules
     avoidance: TrafficAvoidance = TrafficAvoidance()

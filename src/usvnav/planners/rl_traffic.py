@@ -26,12 +26,13 @@ distance to go), ties kept on the greedy move.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from usvnav.envs.core import BatchedCore
+from usvnav.envs.single.config import SINGLE_ACTIONS_RAD
 from usvnav.traffic.encounters import Encounter, classify, closest_approach, relative_bearing_deg
 from usvnav.traffic.judge import Rules, at_risk
 from usvnav.traffic.targets import Targets, course_of, heading_to_course
@@ -123,32 +124,67 @@ def _record_turns(
         roles.port[idx, j] = np.where(met, np.maximum(roles.port[idx, j], -turn[:, j]), roles.port[idx, j])
 
 
+class TargetWorld(Protocol):
+    """Targets that may answer the own vessel: what the lookahead is told of them at a time (``forecast``), how
+    they move on over one own step (``step``), and what they did (``realized``)."""
+
+    def forecast(self, t_s: float) -> Targets: ...
+
+    def step(self, t0_s: float, t1_s: float, own_xy: FloatArray, own_v: FloatArray) -> None: ...
+
+    def realized(self) -> Targets: ...
+
+
+class GivenTargets:
+    """Targets as given (a file's): they move as their rows say whatever the own vessel does, and the lookahead
+    is told their rows."""
+
+    def __init__(self, targets: Targets) -> None:
+        self.targets = targets
+
+    def forecast(self, t_s: float) -> Targets:
+        return self.targets
+
+    def step(self, t0_s: float, t1_s: float, own_xy: FloatArray, own_v: FloatArray) -> None:
+        return None
+
+    def realized(self) -> Targets:
+        return self.targets
+
+
 @one_blas_thread
 def traffic_paths(
-    core: BatchedCore, agent: Any, targets: Targets, dt_s: FloatArray, rules: Rules, horizon: int,
+    core: BatchedCore, agent: Any, targets: Targets | TargetWorld, dt_s: FloatArray, rules: Rules, horizon: int,
     config: TrafficAvoidance | None = None, t0_s: float = 0.0,
 ) -> MissionRollouts:  # fmt: skip
-    """Greedy episodes of all N envs at once among ``targets`` (px and px/s), every decision the traffic
-    lookahead's (module docstring) over ``horizon`` steps; ``dt_s`` (N,) the seconds each env's step takes, from
-    ``t0_s`` on (the targets' time of the first step). ``rules`` in px and s."""
+    """Greedy episodes of all N envs at once among ``targets`` (px and px/s: given, or a :class:`TargetWorld` that
+    answers the own vessel, then of one env), every decision the traffic lookahead's (module docstring) over
+    ``horizon`` steps; ``dt_s`` (N,) the seconds each env's step takes, from ``t0_s`` on (the targets' time of
+    the first step). ``rules`` in px and s."""
     import time
 
     cfg = config or TrafficAvoidance()
+    world = GivenTargets(targets) if isinstance(targets, Targets) else targets
+    if not isinstance(targets, Targets) and core.num_envs != 1:
+        raise ValueError("targets that answer the own vessel share the water with one env at a time")
     dt = np.broadcast_to(np.asarray(dt_s, np.float64), (core.num_envs,)).copy()
-    tally, roles = EpisodeTally(core), _Roles.empty(core.num_envs, len(targets.ids))
+    tally, roles = EpisodeTally(core), _Roles.empty(core.num_envs, len(world.forecast(t0_s).ids))
     decide, obs = 0.0, core.observe()
     for step in range(core.config.max_steps):
         t0 = time.perf_counter()
         a = np.array(agent.greedy(obs, core.mask if core.shielded else None))
         idx = np.flatnonzero(tally.running)
-        _meet_risks(core, idx, t0_s + step * dt[idx], dt[idx], targets, rules, roles)
-        a[idx] = _traffic_moves(
-            core, agent, idx, a[idx], t0_s + step * dt[idx], dt[idx], targets, rules, roles, horizon, cfg
-        )
+        t = t0_s + step * dt[idx]
+        seen = world.forecast(float(t[0]) if t.size else t0_s)
+        _meet_risks(core, idx, t, dt[idx], seen, rules, roles)
+        a[idx] = _traffic_moves(core, agent, idx, a[idx], t, dt[idx], seen, rules, roles, horizon, cfg)
         decide += time.perf_counter() - t0
         before = np.stack([core.x[idx], core.y[idx]], axis=-1)
         out = apply_actions(core, agent, a)
-        _record_turns(core, idx, before, t0_s + step * dt[idx], dt[idx], targets, roles)
+        _record_turns(core, idx, before, t, dt[idx], seen, roles)
+        if t.size:
+            moved = np.stack([core.x[idx], core.y[idx]], axis=-1)
+            world.step(float(t[0]), float(t[0] + dt[idx][0]), before[0], (moved[0] - before[0]) / dt[idx][0])
         obs = out.obs
         if not tally.add(core, out):
             break
@@ -173,6 +209,30 @@ class _Branches:
         self.sim: Any = core.branch(self.rows)
         everywhere = np.ones(self.rows.size, bool)
         self.allowed = self.sim.mask[np.arange(self.rows.size), self.move] if core.shielded else everywhere
+
+    head_on_until: FloatArray | None = None
+    """Per row the step (a float) until which a vessel meeting a target head-on turns nowhere to port of
+    ``head_on_course`` (true deg) beyond the steady band: the policy's moves are held to it (rule 14)."""
+    head_on_course: FloatArray | None = None
+    steady_deg: float = 5.0
+
+    def _no_port_turn(self, act: NDArray[np.integer], phi: FloatArray, h: int) -> NDArray[np.integer]:
+        """``act`` with every move that would turn a head-on vessel to port replaced by the allowed move nearest
+        to it."""
+        if self.head_on_until is None or self.head_on_course is None:
+            return act
+        active = h < self.head_on_until
+        if not active.any():
+            return act
+        course = heading_to_course(phi[:, None] + SINGLE_ACTIONS_RAD[None, :])  # (R, 13) after each move
+        turn = np.mod(course - self.head_on_course[:, None] + 180.0, 360.0) - 180.0
+        ok = turn >= -self.steady_deg
+        rows = np.arange(act.size)
+        bad = active & ~ok[rows, act] & ok.any(axis=1)
+        if not bad.any():
+            return act
+        gap = np.where(ok, np.abs(np.arange(ok.shape[1])[None, :] - act[:, None]), 10**6)
+        return np.where(bad, np.argmin(gap, axis=1), act)
 
     def _planned(self, h: int, greedy: NDArray[np.integer]) -> NDArray[np.integer]:
         """Every row's action on step ``h``."""
@@ -201,7 +261,8 @@ class _Branches:
             if not alive.any():
                 self.xy[:, h + 2 :], self.phi[:, h + 2 :] = self.xy[:, h + 1 : h + 2], self.phi[:, h + 1 : h + 2]
                 break
-            out = sim.step(self._planned(h + 1, np.asarray(agent.greedy(out.obs, sim.mask if sim.shielded else None))))
+            act = self._planned(h + 1, np.asarray(agent.greedy(out.obs, sim.mask if sim.shielded else None)))
+            out = sim.step(self._no_port_turn(act, sim.phi, h + 1))
         self.to_go = sim.to_go / sim.speed
 
 
@@ -267,6 +328,28 @@ def _compliant(
 _BEST = 1e9
 
 
+def _hold_head_on(
+    b: _Branches, core: BatchedCore, idx: NDArray[np.intp], t: FloatArray, dt: FloatArray, targets: Targets,
+    rules: Rules, roles: _Roles,
+) -> None:  # fmt: skip
+    """Tell the branches how long each env still meets a target head-on, and its course at first risk: until the
+    two would have met closing at their speeds' sum, half as long again (the own vessel, turned away, closes
+    slower) and two steps more."""
+    head = roles.code[idx] == _HEAD_ON  # (n, K)
+    if not head.any():
+        return
+    tp, tv = _now(targets, t)  # (K, n, 2)
+    p = np.stack([core.x[idx], core.y[idx]], axis=-1)
+    gap = np.linalg.norm(tp - p[None], axis=-1).T  # (n, K)
+    closing = np.linalg.norm(tv, axis=-1).T + core.speed[idx][:, None] / dt[:, None]
+    steps = np.where(head & np.isfinite(gap), 1.5 * gap / closing / dt[:, None] + 2.0, 0.0)
+    k = np.argmax(steps, axis=1)
+    n = np.arange(idx.size)
+    b.head_on_until = np.repeat(steps[n, k], b.per_env)
+    b.head_on_course = np.repeat(roles.course[idx][n, k], b.per_env)
+    b.steady_deg = rules.steady_deg
+
+
 def _traffic_moves(
     core: BatchedCore, agent: Any, idx: NDArray[np.intp], greedy: NDArray[np.integer], t: FloatArray,
     dt: FloatArray, targets: Targets, rules: Rules, roles: _Roles, horizon: int, cfg: TrafficAvoidance,
@@ -278,6 +361,7 @@ def _traffic_moves(
     until = np.where(standing, roles.release_t[idx], t[:, None]).max(axis=1, initial=0.0)
     delay = np.clip(np.ceil((until - t) / dt), 0, horizon - 1).astype(np.int64)
     b = _Branches(core, idx, cfg.holds, delay)
+    _hold_head_on(b, core, idx, t, dt, targets, rules, roles)
     b.sail(agent, horizon)
     env = np.repeat(np.arange(idx.size), b.per_env)
     tr, dtr = t[env], dt[env]

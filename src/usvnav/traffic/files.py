@@ -89,7 +89,7 @@ def read_traffic(path: str | Path | Targets, grid: OccupancyGrid) -> Targets:
         raise TrafficError(str(error)) from None
 
 
-def _clip(p0: np.ndarray, p1: np.ndarray, w: float, h: float) -> tuple[np.ndarray, np.ndarray] | None:
+def clip_to_chart(p0: np.ndarray, p1: np.ndarray, w: float, h: float) -> tuple[np.ndarray, np.ndarray] | None:
     """The part of the segment ``p0``-``p1`` on the map ``[0, w) x [0, h)`` (None: none of it)."""
     lo, hi = 0.0, 1.0
     d = p1 - p0
@@ -117,7 +117,7 @@ def check_on_water(targets: Targets, grid: OccupancyGrid, until_s: float, source
         pos = targets.positions(np.array(times))[targets.ids.index(ident)]
         for k in range(len(times) - 1 if len(times) > 1 else 1):
             a, b = pos[k], pos[min(k + 1, len(times) - 1)]
-            part = _clip(a, b, grid.width, grid.height)
+            part = clip_to_chart(a, b, grid.width, grid.height)
             if part is None:
                 continue
             (x0, y0), (x1, y1) = part
