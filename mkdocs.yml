@@ -134,7 +134,9 @@ nav:
           - "bench harbours, 25 m margin, seed 0": results/bench_harbours_margin25_seed0.md
           - "bench harbours, 25 m margin, seed 1": results/bench_harbours_margin25_seed1.md
           - "bench harbours, 25 m margin, seed 2": results/bench_harbours_margin25_seed2.md
-          - "Imazu, velocity-obstacle baseline": results/imazu_vo.md
+          - "bench imazu, 5 m/s (rl and vo)": results/imazu_5mps.md
+          - "bench imazu, rl at 2, 3 and 8 m/s": results/imazu_rl_speeds.md
+          - "bench traffic, n 500": results/bench_traffic_n500_seed0.md
           - "bench harbours, 25 m margin, held-out harbours": results/bench_harbours_margin25_heldout_seed5.md
           - "bench harbours, seed 0": results/bench_harbours_seed0.md
           - "bench harbours, seed 1": results/bench_harbours_seed1.md

@@ -225,3 +225,49 @@ def test_bench_imazu_keeps_the_rules_in_the_textbook_situations(tmp_path):
         assert r["time_lost"] <= 0.15
     assert (out / "imazu_01.png").stat().st_size > 10_000 and (out / "imazu_01.gif").read_bytes()[:4] == b"GIF8"
     assert "| rl | 3 | 3 | 0 | 0 | 3 |" in (out / "RESULTS.md").read_text()
+
+
+# ------------------------------------------------------------------------------------ targets that behave
+def open_raster(size: int = 400) -> object:
+    from usvnav.maps.geometry import CollisionRaster
+
+    return CollisionRaster.build(OccupancyGrid(np.zeros((size, size), bool), "open", None, 1.0), 0)
+
+
+def test_a_target_gives_way_only_when_the_rules_say_it_must():
+    from usvnav.traffic.behaviours import GIVES_WAY, Behaving, TrafficSim
+
+    rules = Rules(domain_radius=5.0, risk_dcpa=20.0, risk_tcpa_s=100.0)
+    # the target sails west at 1 px/s, the own vessel north at 1 px/s, both reaching (200, 200) at t = 60
+    west = np.array([[0.0, 260.0, 200.0, -1.0, 0.0]])
+    own_v = np.array([0.0, 1.0])
+    sim = TrafficSim([Behaving("T", GIVES_WAY, west.copy())], open_raster(), rules)
+    for k in range(10):
+        t0 = 10.0 * k
+        sim.step(t0, t0 + 10.0, np.array([200.0, 140.0]) + own_v * t0, own_v)
+    v = sim.realized().velocities(np.array([5.0, 55.0]))[0]
+    # the own vessel is on the target's port side: the target stands on (crossing), it keeps its course
+    assert v[1] == pytest.approx([-1.0, 0.0])
+    east = np.array([[0.0, 140.0, 200.0, 1.0, 0.0]])  # now the own vessel is on its starboard side: it gives way
+    sim = TrafficSim([Behaving("T", GIVES_WAY, east.copy())], open_raster(), rules)
+    for k in range(10):
+        t0 = 10.0 * k
+        sim.step(t0, t0 + 10.0, np.array([200.0, 140.0]) + own_v * t0, own_v)
+    done = sim.realized()
+    course = math.degrees(math.atan2(*done.velocities(np.array([25.0]))[0, 0])) % 360
+    assert course == pytest.approx(90.0 + 40.0)  # 40 deg to starboard of east
+    seen = sim.forecast(25.0)  # what AIS tells at 25 s: the state then, held
+    assert seen.positions(35.0)[0, 0] == pytest.approx(done.positions(25.0)[0, 0] + 10.0 * done.velocities(25.0)[0, 0])
+
+
+def test_bench_traffic_runs_the_harbours_and_the_blind_route_meets_its_targets(tmp_path):
+    out = tmp_path / "traffic"
+    rc = main(["bench", "traffic", "--n", "2", "--out", str(out)])
+    assert rc == 0  # no collision with any target
+    result = json.loads((out / "results.json").read_text())
+    rl, blind = result["summary"]["rl"], result["summary"]["rl-blind"]
+    assert rl["missions"] == blind["missions"] == 2 and rl["targets"] == blind["targets"] >= 4
+    assert rl["missions_with_collision"] == 0
+    assert blind["missions_with_collision"] >= 1  # every target is laid across the blind route
+    assert {r["map"] for r in result["rows"]} == {"portsmouth", "plymouth"}
+    assert "| rl | 2 | 2 (100.0%) | 0 |" in (out / "RESULTS.md").read_text()

@@ -86,7 +86,8 @@ def plan_missions(
     ``clearance_px``: a safety margin the vessels keep from land (they sense, shield and collide with the margin
     as land, and their chart is the geodesic that keeps it; :mod:`usvnav.planners.clearance`); the missions are
     then the planners' ``inner`` ones, outside the margin. ``traffic``: the targets to share the water with
-    (:func:`usvnav.planners.rl_traffic.traffic_paths`, over ``lookahead`` steps, at least one)."""
+    (:func:`usvnav.planners.rl_traffic.traffic_paths`, over ``lookahead`` steps, or as many as the rules' risk
+    window ``risk_tcpa_s`` spans if that is more)."""
     from dataclasses import replace
 
     from usvnav.envs.generalist import GeneralistConfig, GeneralistCore
@@ -109,8 +110,9 @@ def plan_missions(
         from usvnav.planners.rl_traffic import traffic_paths
 
         dt = float(speed) / traffic.own_speed_px_s
-        return traffic_paths(core, agent, traffic.targets, np.full(len(scenarios), dt), traffic.rules,
-                             max(lookahead, 1), traffic.avoidance, traffic.t0_s), core  # fmt: skip
+        horizon = max(lookahead, math.ceil(traffic.rules.risk_tcpa_s / dt))  # it sees as far as a risk is judged
+        return traffic_paths(core, agent, traffic.targets, np.full(len(scenarios), dt), traffic.rules, horizon,
+                             traffic.avoidance, traffic.t0_s), core  # fmt: skip
     return greedy_paths(core, agent, lookahead), core
 
 

@@ -3,9 +3,11 @@ vessel, constrained by the collision regulations.
 
 Every decision tries, on branches of the core (:meth:`usvnav.envs.generalist.GeneralistCore.branch`), each of
 the 13 heading changes held for each of ``holds`` steps (straight on after the turn) and then the greedy policy,
-``horizon`` steps in all, as the plain lookahead does (:func:`usvnav.training.rollout.greedy_paths`); the targets
-move as :class:`usvnav.traffic.targets.Targets` says they will (their constant velocity, or the track given: the
-lookahead assumes nothing else of them). Each branch is then judged:
+``horizon`` steps in all, as the plain lookahead does (:func:`usvnav.training.rollout.greedy_paths`); every such
+branch once from now and once after standing on (straight on until every stand-on duty below has ended). The
+targets move as the lookahead is told they will: a file's as its rows say (constant velocity, or the track
+given), and targets that answer the own vessel (:class:`TargetWorld`) as their state at the decision, held. Each
+branch is then judged:
 
 * **safe**: no land, and every target's closest approach over the branch (exact on each step, both moving
   straight) at least ``margin`` times the ship domain; **near-safe**: neither within the next ``near_steps``;
@@ -15,7 +17,8 @@ lookahead assumes nothing else of them). Each branch is then judged:
   approach, and an alteration to starboard of ``rules.apparent_deg`` (rule 8) by then; crossing give-way (rules
   15, 16): an apparent alteration, and passing astern of the target; stand-on and being overtaken (rule 17): the
   course kept within ``rules.steady_deg`` until the time to the closest approach is down to
-  ``rules.stand_on_share`` of what it was at first risk; overtaking (rule 13): safe suffices.
+  ``rules.stand_on_share`` of what it was at first risk; overtaking (rule 13): safe suffices. Inside the branches
+  the policy's own moves are held from turning a head-on vessel to port (:meth:`_Branches.no_port_turn`).
 
 The move taken is the first of the best branch: safe and compliant, else compliant and near-safe (the rules first
 while a danger is still beyond ``near_steps``: a stand-on vessel holds on), else safe, else near-safe, else the one
@@ -216,7 +219,7 @@ class _Branches:
     head_on_course: FloatArray | None = None
     steady_deg: float = 5.0
 
-    def _no_port_turn(self, act: NDArray[np.integer], phi: FloatArray, h: int) -> NDArray[np.integer]:
+    def no_port_turn(self, act: NDArray[np.integer], phi: FloatArray, h: int) -> NDArray[np.integer]:
         """``act`` with every move that would turn a head-on vessel to port replaced by the allowed move nearest
         to it."""
         if self.head_on_until is None or self.head_on_course is None:
@@ -262,7 +265,7 @@ class _Branches:
                 self.xy[:, h + 2 :], self.phi[:, h + 2 :] = self.xy[:, h + 1 : h + 2], self.phi[:, h + 1 : h + 2]
                 break
             act = self._planned(h + 1, np.asarray(agent.greedy(out.obs, sim.mask if sim.shielded else None)))
-            out = sim.step(self._no_port_turn(act, sim.phi, h + 1))
+            out = sim.step(self.no_port_turn(act, sim.phi, h + 1))
         self.to_go = sim.to_go / sim.speed
 
 
