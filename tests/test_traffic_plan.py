@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -213,8 +214,24 @@ def test_plan_traffic_errors_are_one_line_exit_2(argv, words, tmp_path, capsys, 
 # -------------------------------------------------------------------------------------------- bench imazu
 def test_bench_imazu_keeps_the_rules_in_the_textbook_situations(tmp_path):
     out = tmp_path / "imazu"
-    rc = main(["bench", "imazu", "--situations", "1", "2", "4", "--methods", "rl", "--animate", "1", "--out",
-               str(out)])  # fmt: skip
+    rc = main(
+        [
+            "bench",
+            "imazu",
+            "--situations",
+            "1",
+            "2",
+            "4",
+            "--methods",
+            "rl",
+            "--tcpa-s",
+            "300",
+            "--animate",
+            "1",
+            "--out",
+            str(out),
+        ]
+    )  # fmt: skip (300 s to the meeting: a smaller chart than the default 600 s)
     assert rc == 0
     result = json.loads((out / "results.json").read_text())
     rows = {r["situation"]: r for r in result["rows"]}
@@ -271,3 +288,14 @@ def test_bench_traffic_runs_the_harbours_and_the_blind_route_meets_its_targets(t
     assert blind["missions_with_collision"] >= 1  # every target is laid across the blind route
     assert {r["map"] for r in result["rows"]} == {"portsmouth", "plymouth"}
     assert "| rl | 2 | 2 (100.0%) | 0 |" in (out / "RESULTS.md").read_text()
+
+
+def test_the_documented_example_traffic_keeps_the_rules():
+    from usvnav.traffic.files import read_traffic
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "examples" / "poole_traffic.csv"
+    route = usvnav.plan("poole", traffic=path)
+    assert route.success and len(route.encounters) == len(read_traffic(path, route.grid).ids) == 3
+    assert not any(e["domain_intruded"] or e["collision"] for e in route.encounters)
+    assert all(e["complies"] is not False for e in route.encounters)
+    assert "among 3 targets" in route.summary()

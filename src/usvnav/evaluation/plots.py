@@ -326,8 +326,29 @@ def draw_chart(ax: Axes, grid: OccupancyGrid, result: dict[str, Any]) -> None:
     goal = result.get("goal")
     if goal is not None:
         ax.plot(goal[0], goal[1], "*", color="red", markersize=13, markeredgecolor="black", zorder=7, label="goal")
+    if result.get("targets"):
+        _draw_targets(ax, result)
     ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
     _chart_axes(ax, grid)
+
+
+def _draw_targets(ax: Axes, result: dict[str, Any], labels: int = 6) -> None:
+    """A plan's targets as simulated (grey, a dot at each own step) and the own vessel at the same times, about
+    ``labels`` of the times written beside both, so who is where when can be read off."""
+    own = np.asarray(result["vessels"][0]["path"], np.float64)
+    t_own = np.asarray(result["vessels"][0]["t_s"], np.float64)
+    every = max(1, len(t_own) // labels)
+    for k in range(0, len(t_own), every):
+        ax.annotate(f"{t_own[k]:.0f} s", own[k, :2], fontsize=6, xytext=(3, 3), textcoords="offset points", zorder=8)
+    for n, target in enumerate(result["targets"]):
+        q, t = np.asarray(target["path"], np.float64), np.asarray(target["t_s"], np.float64)
+        if not len(q):
+            continue
+        ax.plot(q[:, 0], q[:, 1], "o--", color="0.35", markersize=2.5, lw=1.0, zorder=6,
+                label="targets (a dot per own step)" if n == 0 else None)  # fmt: skip
+        ax.annotate(str(target["id"]), q[0, :2], fontsize=7, color="0.2", xytext=(-4, 4), textcoords="offset points")
+        for k in range(0, len(t), every):
+            ax.annotate(f"{t[k]:.0f} s", q[k, :2], fontsize=6, color="0.3", xytext=(3, -7), textcoords="offset points")
 
 
 def _chart_axes(ax: Axes, grid: OccupancyGrid) -> None:
