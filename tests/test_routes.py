@@ -21,6 +21,7 @@ from scipy import ndimage
 import usvnav
 from usvnav.maps.grid import OccupancyGrid
 from usvnav.maps.margin import margin_occupancy, segment_clearances
+from usvnav.traffic import Targets
 
 
 def cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -336,11 +337,14 @@ OPTIONS = {
     "policy": None, "lookahead": 5, "speed": 30.0, "leg_m": 480.0, "speed_mps": 2.0, "speed_kn": 4.0,
     "step_s": 150.0, "vessel": "paper", "current": "uniform:0.6,90", "wind": "12,270", "depart_h": 3.0,
     "clearance_m": 60.0, "clearance_px": 4.0,
+    "traffic": Targets.from_rows([("late", 1e5, 150.5, 40.5, 0.0, 0.0)]),  # on the water once the plan is over
+    "domain_m": 80.0,
 }  # fmt: skip
 BASE = {
     "rl": {"lookahead": 0}, "fmm": {}, "astar": {}, "apf": {}, "time-optimal": {"current": "tidal:2.0,ebb"},
 }  # fmt: skip
-SCALED_ONLY = {"leg_m", "speed_mps", "speed_kn", "step_s", "vessel", "clearance_m", "current", "wind", "depart_h"}
+SCALED_ONLY = {"leg_m", "speed_mps", "speed_kn", "step_s", "vessel", "clearance_m", "current", "wind", "depart_h",
+               "traffic", "domain_m"}  # fmt: skip
 
 
 def _comparable(route: usvnav.Route) -> str:
@@ -371,20 +375,22 @@ def test_every_plan_option_changes_the_result_of_its_method_or_is_refused(method
     mission = ((150.5, 40.5, 0.0), (350.5, 70.5))  # across the Solent: every planner arrives
     plain = usvnav.load_map("empty" if method == "apf" else "complex")  # a potential field stalls on the others
     used = set()
-    references: dict[tuple[bool, bool], str] = {}  # the plan without the option, by (scaled map, speed_mps set)
+    references: dict[tuple[bool, bool, bool], str] = {}  # the plan without the option, by (scaled map, speed_mps set)
     for option, value in values.items():
         grid = scaled if option in SCALED_ONLY or method == "time-optimal" else plain
         where = mission if grid is scaled else (None, None)
         base = dict(BASE[method])
         if option == "step_s":
             base["speed_mps"] = 2.0
+        if option == "domain_m":  # the domain of a plan among traffic
+            base["traffic"] = OPTIONS["traffic"]
         try:
             route = usvnav.plan(grid, *where, method=method, **{**base, option: value})
         except ValueError as error:
             refusals = ("does not use", "vessel shapes a trajectory", "give the margin in metres")
             assert any(r in str(error) for r in refusals), (option, str(error))
             continue
-        key = (grid is scaled, "speed_mps" in base)
+        key = (grid is scaled, "speed_mps" in base, "traffic" in base)
         if key not in references:
             reference = usvnav.plan(grid, *where, method=method, **base)
             assert reference.success, (method, option, reference.outcome)
