@@ -57,8 +57,7 @@ def _resolve_map(map: str | Path | OccupancyGrid | Any) -> tuple[OccupancyGrid, 
     return load_map(map), str(map), None, "single"
 
 
-KNOT_MPS = 1852.0 / 3600.0
-"""One knot in m/s."""
+from usvnav.traffic.files import KNOT_MPS  # noqa: E402 (one knot in m/s, where traffic files read knots)
 
 
 @dataclass(frozen=True)

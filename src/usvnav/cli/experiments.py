@@ -86,21 +86,27 @@ def run_bench(args: argparse.Namespace) -> int:
     return 0 if summary else 1
 
 
+def _traffic_suite_methods(args: argparse.Namespace, known: tuple[str, ...], where: str) -> list[str]:
+    """The methods of ``bench imazu`` / ``bench traffic`` (default all of ``known``), with the harbour suites'
+    flags they do not take refused in one line (``where``: why)."""
+    other = {"--maps": args.maps is not None, "--current": args.current, "--wind": args.wind,
+             "--clearance-m": args.clearance_m is not None}  # fmt: skip
+    refused = [flag for flag, given in other.items() if given]
+    if refused:
+        raise CliError(f"{', '.join(refused)}: bench {args.suite} {where}")
+    methods = [m.strip() for m in (args.methods or ",".join(known)).split(",") if m.strip()]
+    if not methods or any(m not in known for m in methods):
+        raise CliError(f"--methods: bench {args.suite} runs {', '.join(known)}, got {args.methods!r}")
+    return methods
+
+
 def _run_imazu(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from usvnav.experiments.bench import check_out
     from usvnav.experiments.imazu import IMAZU_METHODS, ImazuSettings, run_imazu
 
-    other = {"--maps": args.maps is not None, "--current": args.current, "--wind": args.wind,
-             "--clearance-m": args.clearance_m is not None}  # fmt: skip
-    refused = [flag for flag, given in other.items() if given]
-    if refused:
-        raise CliError(f"{', '.join(refused)}: bench imazu is on open water, in calm")
-    methods = [m.strip() for m in (args.methods or ",".join(IMAZU_METHODS)).split(",") if m.strip()]
-    unknown = [m for m in methods if m not in IMAZU_METHODS]
-    if unknown or not methods:
-        raise CliError(f"--methods: bench imazu runs {', '.join(IMAZU_METHODS)}, got {args.methods!r}")
+    methods = _traffic_suite_methods(args, IMAZU_METHODS, "is on open water, in calm")
     s = ImazuSettings()
     s = replace(s, speed_mps=args.speed_mps or s.speed_mps, tcpa_s=args.tcpa_s or s.tcpa_s)
     if args.domain_m is not None:
@@ -115,14 +121,7 @@ def _run_traffic(args: argparse.Namespace) -> int:
     from usvnav.experiments.bench import check_out
     from usvnav.experiments.traffic_bench import TRAFFIC_METHODS, run_traffic_bench
 
-    other = {"--maps": args.maps is not None, "--current": args.current, "--wind": args.wind,
-             "--clearance-m": args.clearance_m is not None}  # fmt: skip
-    refused = [flag for flag, given in other.items() if given]
-    if refused:
-        raise CliError(f"{', '.join(refused)}: bench traffic runs the five harbour presets in calm, without a margin")
-    methods = [m.strip() for m in (args.methods or ",".join(TRAFFIC_METHODS)).split(",") if m.strip()]
-    if not methods or any(m not in TRAFFIC_METHODS for m in methods):
-        raise CliError(f"--methods: bench traffic runs {', '.join(TRAFFIC_METHODS)}, got {args.methods!r}")
+    methods = _traffic_suite_methods(args, TRAFFIC_METHODS, "runs the five harbour presets in calm, without a margin")
     check_out(args.out)
 
     def progress(done: int, total: int) -> None:
