@@ -194,6 +194,7 @@ def test_plan_with_traffic_is_timed_and_judged_as_an_independent_computation_say
         (["plan", "rl", "--map", "poole", "--traffic", "missing.csv"], "does not exist"),
         (["plan", "rl", "--map", "poole", "--traffic", "BAD"], "line 2: 5 values, the header has 6"),
         (["plan", "rl", "--map", "poole", "--traffic", "LAND"], "target ferry enters land"),
+        (["plan", "rl", "--map", "poole", "--traffic", "SWAPPED"], "latitude and longitude swapped?"),
     ],
 )
 def test_plan_traffic_errors_are_one_line_exit_2(argv, words, tmp_path, capsys, poole_route):
@@ -201,7 +202,8 @@ def test_plan_traffic_errors_are_one_line_exit_2(argv, words, tmp_path, capsys, 
     (tmp_path / "BAD").write_text("id,t_s,x,y,cog_deg,sog_mps\nferry,0,10,10,0\n")
     x, y = poole_route.path_px[4, :2]
     (tmp_path / "LAND").write_text(f"id,t_s,x,y,cog_deg,sog_mps\nferry,0,{x},{y},0,8\n")  # north into the land
-    argv = [str(tmp_path / a) if a in ("T", "BAD", "LAND", "missing.csv") else a for a in argv]
+    (tmp_path / "SWAPPED").write_text("id,t_s,lat,lon,cog_deg,sog_kn\nferry,0,-1.95,50.68,90,5\n")  # lon, lat
+    argv = [str(tmp_path / a) if a in ("T", "BAD", "LAND", "SWAPPED", "missing.csv") else a for a in argv]
     try:
         rc = main(argv)
     except SystemExit as ex:

@@ -112,6 +112,7 @@ def check_on_water(targets: Targets, grid: OccupancyGrid, until_s: float, source
     from usvnav.maps.geometry import CollisionRaster
 
     raster = CollisionRaster.build(grid, 0)
+    _check_near_chart(targets, grid, until_s, source)
     for ident, rows in zip(targets.ids, targets.rows, strict=True):
         times = [float(t) for t in rows[:, 0]] + ([until_s] if until_s > rows[-1, 0] else [])
         pos = targets.positions(np.array(times))[targets.ids.index(ident)]
@@ -127,6 +128,22 @@ def check_on_water(targets: Targets, grid: OccupancyGrid, until_s: float, source
                 where = _where(grid, x0, y0)
                 raise TrafficError(f"{source}: target {ident} enters land {when} (from {where}): a target must stay "
                                    "on water")  # fmt: skip
+
+
+def _check_near_chart(targets: Targets, grid: OccupancyGrid, until_s: float, source: str) -> None:
+    """:class:`TrafficError` for a target that never comes within one chart diagonal of the chart until
+    ``until_s``: it can meet nothing there, and is most likely a mistake (latitude and longitude swapped, px
+    from another map)."""
+    diagonal = float(np.hypot(grid.width, grid.height))
+    for k, (ident, rows) in enumerate(zip(targets.ids, targets.rows, strict=True)):
+        t = np.linspace(float(rows[0, 0]), max(float(rows[-1, 0]), until_s), 200)
+        p = targets.positions(np.union1d(t, rows[:, 0]))[k]
+        off = np.maximum(np.maximum(-p, p - np.array([grid.width, grid.height])), 0.0)  # how far outside, per axis
+        gap = float(np.hypot(off[:, 0], off[:, 1]).min())
+        if gap > diagonal:
+            far = f"{gap * grid.metres_per_px / 1000:.0f} km" if grid.has_scale else f"{gap:.0f} px"
+            raise TrafficError(f"{source}: target {ident} stays {far} or more from the map {grid.name!r}: never "
+                               "near it (latitude and longitude swapped? x, y of another map?)")  # fmt: skip
 
 
 def _where(grid: OccupancyGrid, x: float, y: float) -> str:
